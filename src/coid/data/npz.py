@@ -1,0 +1,316 @@
+"""The pair-set format: CAD's flat NPZ layout, read and written, one file or a shard directory.
+
+Layout (see the CAD data README): graph ``g`` owns object rows ``graph_ptr[g]:graph_ptr[g+1]``;
+pair ``k`` is graph ``2k`` (vehicle a, CAD's s) and graph ``2k+1`` (vehicle b, CAD's t).
+
+Required: ``graph_ptr`` [G+1], ``x`` [N, d], ``pos`` [N, 3].
+Optional per object: ``pos_world``, ``pix``, ``label``, ``actor_id``, ``pos_world_clean``.
+Optional per graph: ``graph_name``, ``gnss_pose`` [G, 4, 4], ``clean_pose`` [G, 4, 4],
+``image_ref`` (path of the rendered frame, relative to the file).
+Optional per pair: ``pair_id``, ``pair_run``. Scalar: ``format_version``, ``source``.
+A directory holds shards and a ``manifest.json`` listing them in order.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from coid.data.runs import select_runs
+from coid.data.types import FEATURE_DIM, DataError, Observation, Pair
+
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+OBJECT_ARRAYS = ("x", "pos", "pos_world", "pix", "label", "actor_id", "pos_world_clean")
+GRAPH_ARRAYS = ("graph_name", "gnss_pose", "clean_pose", "image_ref")
+PAIR_ARRAYS = ("pair_id", "pair_run")
+FINITE_ARRAYS = ("pos", "pos_world", "x", "pix", "pos_world_clean")
+
+
+def _npz_shapes(path: Path) -> dict[str, tuple]:
+    """Array shapes from the NPZ member headers, without decompressing the data."""
+    shapes = {}
+    with zipfile.ZipFile(path) as zf:
+        for name in zf.namelist():
+            if not name.endswith(".npy"):
+                continue
+            with zf.open(name) as f:
+                major, _ = np.lib.format.read_magic(f)
+                read = (np.lib.format.read_array_header_1_0 if major == 1
+                        else np.lib.format.read_array_header_2_0)
+                shape, _, _ = read(f)
+            shapes[name[:-4]] = shape
+    return shapes
+
+
+class PairSet:
+    """Pairs held as flat arrays; ``pairs()`` yields ``Pair`` views without copying.
+
+    Args:
+        arrays: name -> array in the layout above (arrays are loaded only when first used).
+        source: where the data came from, for messages.
+        feature_dim: the expected feature width, or None to accept any.
+    """
+
+    def __init__(self, arrays, source: str = "<memory>", feature_dim: int | None = FEATURE_DIM,
+                 shapes: dict | None = None):
+        self._arrays = arrays
+        self._cache: dict[str, np.ndarray] = {}
+        self.source = source
+        self.shapes = shapes if shapes is not None else {k: np.shape(arrays[k]) for k in arrays}
+        self._validate_layout(feature_dim)
+        for name in ("pos", "pos_world"):  # small: check them now, not mid-evaluation
+            if self.has(name):
+                self.array(name)
+        self.index = np.arange(self.n_pairs_total)
+
+    # -- loading and checks ------------------------------------------------------------------
+    def _fail(self, problem: str):
+        raise DataError(f"{self.source}: {problem}")
+
+    def has(self, name: str) -> bool:
+        return name in self.shapes
+
+    def array(self, name: str) -> np.ndarray:
+        if name not in self._cache:
+            if name not in self.shapes:
+                self._fail(f"has no array '{name}'")
+            try:
+                a = np.asarray(self._arrays[name])
+            except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+                self._fail(f"array '{name}' cannot be read ({e})")
+            if name in FINITE_ARRAYS and a.dtype.kind == "f" and not np.isfinite(a).all():
+                bad = int(np.argwhere(~np.isfinite(a).reshape(len(a), -1).all(1))[0, 0])
+                self._fail(f"array '{name}' holds NaN or infinite values (first at row {bad})")
+            self._cache[name] = a
+        return self._cache[name]
+
+    def _validate_layout(self, feature_dim):
+        for name in ("graph_ptr", "x", "pos"):
+            if name not in self.shapes:
+                self._fail(f"missing array '{name}': not a coid/CAD pair file")
+        (g1,) = self.shapes["graph_ptr"]
+        n_graphs = g1 - 1
+        if n_graphs < 0 or n_graphs % 2:
+            self._fail(f"graph_ptr has {g1} entries: expected 2 graphs per pair, plus one")
+        ptr = self.array("graph_ptr")
+        n = self.shapes["pos"][0]
+        if n_graphs and (ptr[0] != 0 or ptr[-1] != n or (np.diff(ptr) < 0).any()):
+            self._fail(f"graph_ptr does not partition the {n} object rows")
+        for name in OBJECT_ARRAYS:
+            if name in self.shapes and self.shapes[name][0] != n:
+                self._fail(f"array '{name}' has {self.shapes[name][0]} rows, 'pos' has {n}")
+        for name, width in (("pos", 3), ("pos_world", 3), ("pix", 2), ("pos_world_clean", 3)):
+            if name in self.shapes and tuple(self.shapes[name][1:]) != (width,):
+                self._fail(f"array '{name}' has shape {self.shapes[name]}, expected [N, {width}]")
+        xs = self.shapes["x"]
+        if len(xs) != 2:
+            self._fail(f"features 'x' have shape {xs}, expected [N, d]")
+        if feature_dim is not None and xs[1] != feature_dim:
+            self._fail(f"features 'x' are {xs[1]} wide, expected {feature_dim}")
+        for name in GRAPH_ARRAYS:
+            if name in self.shapes and self.shapes[name][0] != n_graphs:
+                self._fail(f"array '{name}' has {self.shapes[name][0]} rows for {n_graphs} graphs")
+        for name in PAIR_ARRAYS:
+            if name in self.shapes and self.shapes[name][0] != n_graphs // 2:
+                self._fail(f"array '{name}' has {self.shapes[name][0]} rows for {n_graphs // 2} pairs")
+
+    # -- pairs ------------------------------------------------------------------------------
+    @property
+    def n_pairs_total(self) -> int:
+        return (self.shapes["graph_ptr"][0] - 1) // 2
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def pair_runs(self) -> np.ndarray:
+        """[P] run id of every pair of the file (CAD: from ``<run>_<frame>`` in graph_name)."""
+        if "_runs" not in self._cache:
+            if self.has("pair_run"):
+                runs = self.array("pair_run").astype(str)
+            elif self.has("graph_name"):
+                names = self.array("graph_name")[::2].astype(str)
+                runs = np.array([n.rsplit("/", 1)[-1].split("_")[0] for n in names])
+            else:
+                runs = np.full(self.n_pairs_total, "0")
+            self._cache["_runs"] = runs
+        return self._cache["_runs"]
+
+    def runs(self) -> list[str]:
+        return sorted(set(self.pair_runs()[self.index]))
+
+    def select(self, runs: str | None) -> PairSet:
+        """A view holding only the pairs of the runs that ``runs`` names (``069-083,085``)."""
+        if runs is None:
+            return self
+        chosen = select_runs(self.pair_runs()[self.index], runs)
+        keep = self.index[np.isin(self.pair_runs()[self.index], sorted(chosen))]
+        if len(keep) == 0:
+            self._fail(f"runs '{runs}' select no pair (runs here: {_run_summary(self.runs())})")
+        view = object.__new__(PairSet)
+        view.__dict__.update(self.__dict__)
+        view.index = keep
+        return view
+
+    def observation(self, g: int) -> Observation:
+        ptr = self.array("graph_ptr")
+        s = slice(int(ptr[g]), int(ptr[g + 1]))
+
+        def rows(name):
+            return self.array(name)[s] if self.has(name) else None
+
+        def graph(name):
+            return self.array(name)[g] if self.has(name) else None
+
+        meta = {"source": self.source}
+        if self.has("graph_name"):
+            meta["name"] = str(self.array("graph_name")[g])
+        if self.has("image_ref"):
+            meta["image"] = str(self.array("image_ref")[g])
+        return Observation(
+            features=self.array("x")[s], pos=self.array("pos")[s], pos_world=rows("pos_world"),
+            pix=rows("pix"), label=rows("label"), object_id=rows("actor_id"),
+            gnss_pose=graph("gnss_pose"), clean_pose=graph("clean_pose"),
+            pos_world_clean=rows("pos_world_clean"), meta=meta)
+
+    def pair(self, k: int) -> Pair:
+        """Pair ``k`` of the file (not of this view)."""
+        pid = int(self.array("pair_id")[k]) if self.has("pair_id") else k
+        name = str(self.array("graph_name")[2 * k]) if self.has("graph_name") else ""
+        frame = name.rsplit("/", 1)[-1].partition("_")[2]
+        return Pair(self.observation(2 * k), self.observation(2 * k + 1), pid,
+                    str(self.pair_runs()[k]), frame)
+
+    def pairs(self):
+        for k in self.index:
+            yield self.pair(int(k))
+
+    def graph_sizes(self) -> np.ndarray:
+        """[P, 2] object counts of the two graphs of every selected pair."""
+        sizes = np.diff(self.array("graph_ptr")).reshape(-1, 2)
+        return sizes[self.index]
+
+
+def _run_summary(runs: list[str]) -> str:
+    return ", ".join(runs) if len(runs) <= 12 else f"{runs[0]} .. {runs[-1]} ({len(runs)} runs)"
+
+
+def load(path: str | os.PathLike, feature_dim: int | None = FEATURE_DIM) -> PairSet:
+    """Open one ``.npz`` pair file or a directory of shards with a manifest."""
+    path = Path(path)
+    if path.is_dir():
+        return _load_dir(path, feature_dim)
+    if not path.exists():
+        raise DataError(f"{path}: no such file or directory")
+    try:
+        shapes = _npz_shapes(path)
+        arrays = np.load(path, allow_pickle=False)
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+        raise DataError(f"{path}: not a readable .npz pair file ({type(e).__name__}: {e})") from None
+    return PairSet(arrays, str(path), feature_dim, shapes)
+
+
+def _load_dir(path: Path, feature_dim) -> PairSet:
+    mf = path / MANIFEST
+    if not mf.exists():
+        raise DataError(f"{path}: a data directory needs a {MANIFEST} listing its shards")
+    try:
+        shards = json.loads(mf.read_text())["shards"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise DataError(f"{mf}: not a shard manifest ({e})") from None
+    if not shards:
+        raise DataError(f"{mf}: lists no shard")
+    parts = [load(path / s, feature_dim) for s in shards]
+    return concat(parts, str(path), feature_dim)
+
+
+def concat(parts: list[PairSet], source: str, feature_dim=FEATURE_DIM) -> PairSet:
+    """One pair set of several, in order (only the selected pairs of each)."""
+    arrays = [to_arrays(p) for p in parts]
+    names = set.intersection(*(set(a) for a in arrays))
+    out = {}
+    for name in names:
+        if name == "graph_ptr":
+            ptrs, off = [np.zeros(1, np.int64)], 0
+            for a in arrays:
+                ptrs.append(a["graph_ptr"][1:] + off)
+                off += a["graph_ptr"][-1]
+            out[name] = np.concatenate(ptrs)
+        elif np.ndim(arrays[0][name]) == 0:
+            out[name] = arrays[0][name]
+        else:
+            out[name] = np.concatenate([a[name] for a in arrays])
+    return PairSet(out, source, feature_dim)
+
+
+def to_arrays(ps: PairSet) -> dict[str, np.ndarray]:
+    """The selected pairs of ``ps`` as a dict of flat arrays in the layout above."""
+    ptr = ps.array("graph_ptr")
+    graphs = np.stack([2 * ps.index, 2 * ps.index + 1], 1).reshape(-1)
+    sizes = ptr[graphs + 1] - ptr[graphs]
+    rows = np.concatenate([np.arange(ptr[g], ptr[g + 1]) for g in graphs]) if len(graphs) else \
+        np.zeros(0, np.int64)
+    out = {"graph_ptr": np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)}
+    for name in ps.shapes:
+        if name == "graph_ptr":
+            continue
+        a = ps.array(name)
+        if name in OBJECT_ARRAYS:
+            out[name] = a[rows]
+        elif name in GRAPH_ARRAYS:
+            out[name] = a[graphs]
+        elif name in PAIR_ARRAYS:
+            out[name] = a[ps.index]
+        else:
+            out[name] = a
+    if "pair_run" not in out:
+        out["pair_run"] = ps.pair_runs()[ps.index]
+    return out
+
+
+def save(path: str | os.PathLike, arrays: dict[str, np.ndarray], compress: bool = True) -> None:
+    """Write arrays in the layout above, atomically: the final name appears only when complete."""
+    path = Path(path)
+    arrays = dict(arrays)
+    arrays.setdefault("format_version", np.int64(FORMAT_VERSION))
+    PairSet(arrays, str(path), feature_dim=None)  # refuse to write what could not be read back
+    tmp = path.with_name(path.name + ".partial")
+    with open(tmp, "wb") as f:
+        (np.savez_compressed if compress else np.savez)(f, **arrays)
+    os.replace(tmp, path)
+
+
+def write_manifest(directory: str | os.PathLike, shards: list[str], extra: dict | None = None):
+    directory = Path(directory)
+    body = {"format": "coid-pairs", "format_version": FORMAT_VERSION, "shards": shards}
+    body.update(extra or {})
+    tmp = directory / (MANIFEST + ".partial")
+    tmp.write_text(json.dumps(body, indent=1))
+    os.replace(tmp, directory / MANIFEST)
+
+
+def from_pairs(pairs: list[Pair]) -> dict[str, np.ndarray]:
+    """Flat arrays of a list of pairs (the inverse of ``PairSet.pairs``)."""
+    obs = [o for p in pairs for o in (p.a, p.b)]
+    out = {"graph_ptr": np.concatenate([[0], np.cumsum([len(o) for o in obs])]).astype(np.int64),
+           "x": np.concatenate([o.features for o in obs]).astype(np.float16),
+           "pos": np.concatenate([o.pos for o in obs]).astype(np.float32),
+           "pair_id": np.array([p.pair_id for p in pairs], np.int64),
+           "pair_run": np.array([p.run for p in pairs]),
+           "graph_name": np.array([f"{p.run}_{p.frame}" for p in pairs for _ in (0, 1)])}
+    optional = {"pos_world": ("pos_world", np.float32), "pix": ("pix", np.float32),
+                "label": ("label", np.int16), "actor_id": ("object_id", np.int64),
+                "pos_world_clean": ("pos_world_clean", np.float32)}
+    for name, (attr, dtype) in optional.items():
+        if all(getattr(o, attr) is not None for o in obs):
+            out[name] = np.concatenate([getattr(o, attr) for o in obs]).astype(dtype)
+    for name in ("gnss_pose", "clean_pose"):
+        if all(getattr(o, name) is not None for o in obs):
+            out[name] = np.stack([getattr(o, name) for o in obs]).astype(np.float64)
+    if all("image" in o.meta for o in obs):
+        out["image_ref"] = np.array([o.meta["image"] for o in obs])
+    return out

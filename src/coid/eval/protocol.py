@@ -1,0 +1,184 @@
+"""The evaluation protocol: fit a matcher's threshold on calibration runs, report on others.
+
+The threshold (gate or θ) is the argmax of pooled F1 on the calibration pairs; calibration and
+report data must not share a run; with no calibration the method's stored default is used, and
+the result says which (``threshold_source``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from coid.data.npz import PairSet
+from coid.data.types import CLASS_NAMES, DataError, Pair
+from coid.eval import metrics
+from coid.match.base import Matcher
+
+RANGE_BINS = (0.0, 15.0, 30.0, 45.0, 60.0, np.inf)
+
+
+@dataclass
+class Outcome:
+    """One pair's result against its ground truth."""
+
+    pair_id: int
+    run: str
+    gt: np.ndarray  # [g, 2]
+    pred: np.ndarray  # [k, 2]
+    confidence: np.ndarray  # [k]
+    correct: np.ndarray  # [k] bool
+    scores: np.ndarray  # [n, m]
+    gt_matrix: np.ndarray  # [n, m] 0/1
+    label_a: np.ndarray  # [n] class of a's objects
+    range_a: np.ndarray  # [n] bird's-eye distance of a's objects from a's camera
+    extra: dict = field(default_factory=dict)
+
+    def counts(self) -> tuple[int, int, int]:
+        return int(self.correct.sum()), len(self.pred), len(self.gt)
+
+
+def progress(it, total: int, desc: str, enabled: bool = True):
+    return tqdm(it, total=total, desc=desc, leave=False, disable=not enabled or total < 200,
+                mininterval=0.5, dynamic_ncols=True)
+
+
+def prepare_all(matcher: Matcher, data: PairSet, desc: str, show: bool = True):
+    """(pairs, prepared outputs, seconds spent preparing)."""
+    pairs, prepared, spent = [], [], 0.0
+    for pair in progress(data.pairs(), len(data), desc, show):
+        matcher.check(pair)
+        t0 = time.perf_counter()
+        prepared.append(matcher.prepare(pair))
+        spent += time.perf_counter() - t0
+        pairs.append(pair)
+    return pairs, prepared, spent
+
+
+def outcome(pair: Pair, m) -> Outcome:
+    gt = pair.ground_truth()
+    return Outcome(pair.pair_id, pair.run, gt, m.pairs, m.confidence,
+                   metrics.correct_flags(m.pairs, gt), m.scores, pair.gt_matrix(),
+                   pair.a.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1), m.extra)
+
+
+def counts_of(outcomes: list[Outcome]) -> np.ndarray:
+    return np.array([o.counts() for o in outcomes], np.int64).reshape(-1, 3)
+
+
+def fit_threshold(matcher: Matcher, pairs: list[Pair], prepared: list) -> dict:
+    """Scan the matcher's grid on calibration pairs; the argmax of pooled F1 wins."""
+    gts = [p.ground_truth() for p in pairs]
+    grid = np.asarray(matcher.grid(), np.float64)
+    f1s = []
+    for t in grid:
+        c = np.zeros(3, np.int64)
+        for prep, gt in zip(prepared, gts):
+            m = matcher.decide(prep, float(t))
+            c += (int(metrics.correct_flags(m.pairs, gt).sum()), len(m.pairs), len(gt))
+        f1s.append(metrics.prf(*c)[2])
+    best = int(np.argmax(f1s))
+    return {"threshold": float(grid[best]), "f1": float(f1s[best]), "grid": grid.tolist(),
+            "grid_f1": [float(f) for f in f1s]}
+
+
+def calibrate(matcher: Matcher, calib: PairSet, show: bool = True) -> dict:
+    pairs, prepared, _ = prepare_all(matcher, calib, f"calibrate {matcher.name}", show)
+    return fit_threshold(matcher, pairs, prepared)
+
+
+def check_disjoint(report: PairSet, calib: PairSet) -> None:
+    same = Path(report.source).resolve() == Path(calib.source).resolve()
+    shared = set(report.runs()) & set(calib.runs())
+    if same and shared:
+        raise DataError(f"calibration and report data share runs {sorted(shared)}: a threshold "
+                        "must be fit on data the reported figure is not computed on")
+
+
+def evaluate(matcher: Matcher, data: PairSet, calib: PairSet | None = None,
+             threshold: float | None = None, batch_average: bool = False, n_boot: int = 1000,
+             show: bool = True) -> tuple[dict, list[Outcome]]:
+    """Fit (or take) the threshold, run the matcher on ``data``, and return (summary, outcomes)."""
+    fit = None
+    if threshold is not None:
+        source = "given"
+    elif calib is not None:
+        check_disjoint(data, calib)
+        fit = calibrate(matcher, calib, show)
+        threshold = fit["threshold"]
+        source = f"calibrated on runs {_runs_text(calib.runs())} of {calib.source}"
+    else:
+        threshold = matcher.threshold
+        source = "stored default"
+    matcher.threshold = threshold
+
+    pairs, prepared, spent = prepare_all(matcher, data, f"evaluate {matcher.name}", show)
+    outcomes = []
+    t0 = time.perf_counter()
+    decided = [matcher.decide(p, threshold) for p in prepared]
+    spent += time.perf_counter() - t0
+    outcomes = [outcome(pair, m) for pair, m in zip(pairs, decided)]
+    summary = summarize(outcomes, n_boot=n_boot, batch_average=batch_average)
+    summary.update({"method": matcher.name, "threshold_name": matcher.threshold_name,
+                    "threshold": float(threshold), "threshold_source": source,
+                    "pairs_per_s": len(pairs) / spent if spent > 0 else float("inf"),
+                    "data": data.source, "runs": _runs_text(data.runs())})
+    if fit is not None:
+        summary["calibration_f1"] = fit["f1"]
+    return summary, outcomes
+
+
+def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool = False) -> dict:
+    counts = counts_of(outcomes)
+    p, r, f = metrics.pooled(counts)
+    conf = np.concatenate([o.confidence for o in outcomes]) if outcomes else np.zeros(0)
+    corr = np.concatenate([o.correct for o in outcomes]) if outcomes else np.zeros(0, bool)
+    n_truth = int(counts[:, 2].sum())
+    _, _, ap = metrics.pr_curve(conf, corr, n_truth)
+    all_s = np.concatenate([o.scores.ravel() for o in outcomes]) if outcomes else np.zeros(0)
+    all_y = np.concatenate([o.gt_matrix.ravel() for o in outcomes]) if outcomes else np.zeros(0)
+    out = {"n_pairs": len(outcomes), "n_truth": n_truth, "n_retrieved": int(counts[:, 1].sum()),
+           "n_correct": int(counts[:, 0].sum()), "precision": p, "recall": r, "f1": f, "auc": ap,
+           "auc_all_entries": metrics.average_precision_all_entries(all_s, all_y)}
+    if n_boot:
+        runs = np.array([o.run for o in outcomes])
+        out["ci95"] = metrics.bootstrap_runs(counts, runs, n_boot)
+    if batch_average:
+        bp, br, bf = metrics.batch_averaged(counts)
+        out["batch_averaged"] = {"precision": bp, "recall": br, "f1": bf}
+    out["by_class"] = breakdown(outcomes, "class")
+    out["by_range"] = breakdown(outcomes, "range")
+    return out
+
+
+def breakdown(outcomes: list[Outcome], by: str) -> dict:
+    """Precision, recall, F1 per class (of vehicle a's object) or per range bin."""
+    def key(o, idx):
+        if by == "class":
+            return [CLASS_NAMES.get(int(v), str(int(v))) for v in o.label_a[idx]]
+        bins = np.digitize(o.range_a[idx], RANGE_BINS[1:-1])
+        return [_range_name(b) for b in bins]
+
+    acc: dict[str, list[int]] = {}
+    for o in outcomes:
+        for k, ok in zip(key(o, o.pred[:, 0]), o.correct):
+            c = acc.setdefault(k, [0, 0, 0])
+            c[0] += int(ok)
+            c[1] += 1
+        for k in key(o, o.gt[:, 0]):
+            acc.setdefault(k, [0, 0, 0])[2] += 1
+    return {k: dict(zip(("precision", "recall", "f1"), metrics.prf(*v)), n_truth=v[2])
+            for k, v in sorted(acc.items())}
+
+
+def _range_name(b: int) -> str:
+    lo, hi = RANGE_BINS[b], RANGE_BINS[b + 1]
+    return f"{lo:.0f}-{hi:.0f} m" if np.isfinite(hi) else f">{lo:.0f} m"
+
+
+def _runs_text(runs: list[str]) -> str:
+    return ",".join(runs) if len(runs) <= 6 else f"{runs[0]}..{runs[-1]} ({len(runs)} runs)"

@@ -1,0 +1,88 @@
+"""Delaunay graphs over an observation's objects (paper §III-A).
+
+Planes: ``bev`` (camera x-z, the bird's-eye view; the default), ``image`` (pixel centres) and
+``xy`` (camera x-y, as the authors' code did; nearly degenerate, since every object sits near the
+camera's height). Edge attributes: ``sqdist`` (the paper's A_ij = |v_i - v_j|^2, from the 3D
+camera-frame positions) or ``dist_norm`` (distance over the graph's largest edge).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import Delaunay, QhullError
+
+from coid.data.types import Observation
+
+PLANES = ("bev", "image", "xy")
+EDGE_ATTRS = ("sqdist", "dist_norm")
+
+
+def plane_points(obs: Observation, plane: str = "bev") -> np.ndarray:
+    if plane == "bev":
+        return obs.pos[:, [0, 2]].astype(np.float64)
+    if plane == "xy":
+        return obs.pos[:, :2].astype(np.float64)
+    if plane == "image":
+        if obs.pix is None:
+            raise ValueError("the image plane needs pixel centres")
+        return obs.pix.astype(np.float64)
+    raise ValueError(f"unknown plane {plane!r}, expected one of {PLANES}")
+
+
+def delaunay_edges(points: np.ndarray) -> np.ndarray:
+    """[2, E] directed edges (both directions) of the Delaunay graph of [n, 2] points.
+
+    Degenerate sets never raise: up to three points (or a set Qhull rejects, such as collinear
+    points) give a chain along the main axis, or a complete graph for n <= 3; a point left out by
+    Qhull (a duplicate) is joined to its nearest neighbour.
+    """
+    n = len(points)
+    if n < 2:
+        return np.zeros((2, 0), np.int64)
+    pairs: set[tuple[int, int]] = set()
+    tri = None
+    if n > 3:
+        try:
+            tri = Delaunay(points)
+        except (QhullError, ValueError):
+            tri = None
+    if tri is not None:
+        for s in tri.simplices:
+            a, b, c = (int(v) for v in s)
+            pairs.update({(min(a, b), max(a, b)), (min(b, c), max(b, c)), (min(a, c), max(a, c))})
+    elif n <= 3:
+        pairs.update((i, j) for i in range(n) for j in range(i + 1, n))
+    else:
+        centred = points - points.mean(0)
+        axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+        order = np.argsort(centred @ axis, kind="stable")
+        pairs.update((min(a, b), max(a, b)) for a, b in zip(order[:-1], order[1:]))
+    touched = np.zeros(n, bool)
+    for i, j in pairs:
+        touched[i] = touched[j] = True
+    for i in np.flatnonzero(~touched):
+        d = np.linalg.norm(points - points[i], axis=1)
+        d[i] = np.inf
+        j = int(np.argmin(d))
+        pairs.add((min(i, j), max(i, j)))
+    und = np.array(sorted(pairs), np.int64).T
+    return np.concatenate([und, und[::-1]], axis=1)
+
+
+def edge_attributes(pos: np.ndarray, edge_index: np.ndarray, kind: str = "sqdist") -> np.ndarray:
+    """[E, 1] edge attributes from [n, 3] positions."""
+    if edge_index.shape[1] == 0:
+        return np.zeros((0, 1), np.float32)
+    d2 = ((pos[edge_index[0]] - pos[edge_index[1]]) ** 2).sum(1)
+    if kind == "sqdist":
+        return d2[:, None].astype(np.float32)
+    if kind == "dist_norm":
+        d = np.sqrt(d2)
+        return (d / max(d.max(), 1e-9))[:, None].astype(np.float32)
+    raise ValueError(f"unknown edge attribute {kind!r}, expected one of {EDGE_ATTRS}")
+
+
+def build_graph(obs: Observation, plane: str = "bev", edge_attr: str = "sqdist"):
+    """(edge_index [2, E] int64, edge_attr [E, 1] float32) of one observation."""
+    ei = delaunay_edges(plane_points(obs, plane))
+    return ei, edge_attributes(obs.pos.astype(np.float64), ei, edge_attr)

@@ -1,0 +1,102 @@
+"""Learning-free matchers: the baselines every learned method is compared with.
+
+- ``gnss``: world x-y distance through each vehicle's GNSS pose.
+- ``hog``: appearance cosine distance.
+- ``gnss-consensus``: per pair, the rigid correction that the most class-consistent candidate
+  matches support, then the corrected distances, class mismatches forbidden.
+- ``geometric-nognss``: no GNSS; the relative pose from the camera-frame bird's-eye positions by
+  2-point rigid hypotheses, then the distances.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coid.data.types import Pair
+from coid.match.base import CostMatcher
+from coid.match.registration import rigid_two_point, translation_consensus
+
+
+def class_mask(pair: Pair) -> np.ndarray:
+    """[n, m] True where the two detections' class labels agree (all True without labels)."""
+    if pair.a.label is None or pair.b.label is None:
+        return np.ones((len(pair.a), len(pair.b)), bool)
+    return pair.a.label[:, None] == pair.b.label[None, :]
+
+
+def distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+
+
+def pose_extra(r: np.ndarray, t: np.ndarray, n_inliers: int) -> dict:
+    return {"relative_pose": {"yaw_deg": float(np.degrees(np.arctan2(r[1, 0], r[0, 0]))),
+                              "t": [float(t[0]), float(t[1])], "inliers": int(n_inliers)}}
+
+
+class GnssMatcher(CostMatcher):
+    name = "gnss"
+    default_threshold = 4.0
+    needs_world = True
+
+    def cost(self, pair):
+        return distances(pair.a.world_xy.astype(np.float64), pair.b.world_xy.astype(np.float64)), {}
+
+    def grid(self):
+        return np.arange(0.5, 10.01, 0.25)
+
+
+class HogMatcher(CostMatcher):
+    name = "hog"
+    default_threshold = 0.3
+    needs_features = True
+
+    def cost(self, pair):
+        fa = pair.a.features.astype(np.float32)
+        fb = pair.b.features.astype(np.float32)
+        fa = fa / np.maximum(np.linalg.norm(fa, axis=1, keepdims=True), 1e-9)
+        fb = fb / np.maximum(np.linalg.norm(fb, axis=1, keepdims=True), 1e-9)
+        return (1.0 - fa @ fb.T).astype(np.float64), {}
+
+    def grid(self):
+        return np.arange(0.02, 1.001, 0.02)
+
+
+class GnssConsensusMatcher(CostMatcher):
+    """Options: ``candidate_radius`` (m), ``inlier`` (m), ``rotate`` (also fit yaw)."""
+
+    name = "gnss-consensus"
+    default_threshold = 1.5
+    needs_world = True
+
+    def cost(self, pair):
+        a = pair.a.world_xy.astype(np.float64)
+        b = pair.b.world_xy.astype(np.float64)
+        allowed = class_mask(pair)
+        r, t, n_in = translation_consensus(
+            a, b, allowed, candidate_radius=self.options.get("candidate_radius", 8.0),
+            inlier=self.options.get("inlier", 1.0), prior_sigma=self.options.get("prior_sigma"),
+            rotate=self.options.get("rotate", False))
+        cost = np.where(allowed, distances(a @ r.T + t, b), np.inf)
+        return cost, pose_extra(r, t, n_in)
+
+    def grid(self):
+        return np.arange(0.2, 5.01, 0.1)
+
+
+class GeometricNoGnssMatcher(CostMatcher):
+    """Options: ``inlier`` (m), ``length_tol`` (m)."""
+
+    name = "geometric-nognss"
+    default_threshold = 2.0
+
+    def cost(self, pair):
+        a = pair.a.bev.astype(np.float64)
+        b = pair.b.bev.astype(np.float64)
+        allowed = class_mask(pair)
+        r, t, n_in = rigid_two_point(a, b, allowed, inlier=self.options.get("inlier", 1.5),
+                                     length_tol=self.options.get("length_tol", 1.0))
+        cost = np.where(allowed, distances(a @ r.T + t, b), np.inf)
+        return cost, pose_extra(r, t, n_in)
+
+    def grid(self):
+        return np.arange(0.2, 6.01, 0.1)

@@ -1,0 +1,108 @@
+"""Relative SE(2) pose between two vehicles' object sets, from candidate correspondences.
+
+Both estimators score a hypothesis (R, t) mapping a's points onto b's by a soft one-to-one inlier
+count: each object's nearest allowed partner within ``inlier`` metres contributes
+1 - (residual / inlier)^2, and the count is the smaller of the row and column sums (so one object
+of b cannot support many of a). The best hypothesis is refit on its assigned inliers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coid.match.assign import assign
+
+
+def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
+    """Rotation R [2, 2] (det +1) and t [2] minimising sum w |R a + t - b|^2."""
+    w = np.ones(len(a)) if w is None else w
+    w = w / w.sum()
+    ca, cb = w @ a, w @ b
+    h = ((a - ca) * w[:, None]).T @ (b - cb)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r = vt.T @ np.diag([1.0, d]) @ u.T
+    return r, cb - r @ ca
+
+
+def soft_support(res: np.ndarray, allowed: np.ndarray, inlier: float) -> np.ndarray:
+    """[H] soft one-to-one inlier counts of residuals [H, n, m] (allowed: [n, m] bool)."""
+    s = np.clip(1.0 - (res / inlier) ** 2, 0.0, None) * allowed
+    return np.minimum(s.max(2).sum(1), s.max(1).sum(1))
+
+
+def refit(a, b, allowed, r, t, inlier: float, rotate: bool, iters: int = 3):
+    """Refit (R, t) on the one-to-one inliers of the current hypothesis; returns R, t, n_inliers."""
+    n_in = 0
+    for _ in range(iters):
+        res = np.linalg.norm((a @ r.T + t)[:, None, :] - b[None], axis=2)
+        res = np.where(allowed, res, np.inf)
+        i, j = assign(res, inlier)
+        n_in = len(i)
+        if n_in == 0:
+            break
+        if rotate and n_in >= 2:
+            r, t = kabsch_2d(a[i], b[j])
+        else:
+            t = (b[j] - a[i] @ r.T).mean(0)
+    return r, t, n_in
+
+
+def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
+                          prior_sigma: float | None = None, rotate: bool = False):
+    """Correction t (and R where ``rotate``) aligning a to b, hypothesised from single candidates.
+
+    Args:
+        a, b: [n, 2], [m, 2] positions in a common (world) frame, off by a small rigid error.
+        allowed: [n, m] bool, the pairs that may match (class-consistent).
+        candidate_radius: only pairs closer than this hypothesise a translation.
+        prior_sigma: if given, a Gaussian prior on t (metres) breaks near-ties toward small t.
+    """
+    eye = np.eye(2)
+    d = b[None] - a[:, None]  # [n, m, 2]: the translation each pair implies
+    cand = allowed & (np.linalg.norm(d, axis=2) < candidate_radius)
+    if not cand.any():
+        return eye, np.zeros(2), 0
+    ts = d[cand]  # [H, 2]
+    res = np.linalg.norm(a[None, :, None, :] + ts[:, None, None, :] - b[None, None], axis=3)
+    score = soft_support(res, allowed, inlier)
+    if prior_sigma:
+        score = score - 0.5 * (ts ** 2).sum(1) / prior_sigma ** 2 * 0.1
+    t0 = ts[int(np.argmax(score))]
+    return refit(a, b, allowed, eye, t0, inlier, rotate)
+
+
+def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0,
+                    min_span: float = 2.0, max_hypotheses: int = 4000, seed: int = 0):
+    """Relative pose (R, t), any rotation, from pairs of candidates whose spans agree in length.
+
+    a, b: [n, 2], [m, 2] positions in each vehicle's own frame (bird's-eye camera x-z).
+    """
+    eye = np.eye(2)
+    ci, cj = np.nonzero(allowed)
+    if len(ci) < 2:
+        return eye, np.zeros(2), 0
+    p, q = np.triu_indices(len(ci), 1)
+    ok = (ci[p] != ci[q]) & (cj[p] != cj[q])
+    p, q = p[ok], q[ok]
+    va = a[ci[q]] - a[ci[p]]
+    vb = b[cj[q]] - b[cj[p]]
+    la, lb = np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1)
+    ok = (np.abs(la - lb) < length_tol + 0.05 * la) & (la > min_span)
+    p, q, va, vb = p[ok], q[ok], va[ok], vb[ok]
+    if len(p) == 0:
+        return eye, np.zeros(2), 0
+    if len(p) > max_hypotheses:
+        pick = np.random.default_rng(seed).choice(len(p), max_hypotheses, replace=False)
+        p, q, va, vb = p[pick], q[pick], va[pick], vb[pick]
+    ang = np.arctan2(vb[:, 1], vb[:, 0]) - np.arctan2(va[:, 1], va[:, 0])
+    c, s = np.cos(ang), np.sin(ang)
+    rs = np.stack([np.stack([c, -s], 1), np.stack([s, c], 1)], 1)  # [H, 2, 2]
+    mid_a = 0.5 * (a[ci[p]] + a[ci[q]])
+    mid_b = 0.5 * (b[cj[p]] + b[cj[q]])
+    ts = mid_b - np.einsum("hij,hj->hi", rs, mid_a)
+    moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]  # [H, n, 2]
+    res = np.linalg.norm(moved[:, :, None, :] - b[None, None], axis=3)
+    score = soft_support(res, allowed, inlier)
+    h = int(np.argmax(score))
+    return refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)

@@ -1,0 +1,1 @@
+"""coid.models"""
