@@ -47,15 +47,24 @@ def progress(it, total: int, desc: str, enabled: bool = True):
                 mininterval=0.5, dynamic_ncols=True)
 
 
-def prepare_all(matcher: Matcher, data: PairSet, desc: str, show: bool = True):
-    """(pairs, prepared outputs, seconds spent preparing)."""
+def prepare_all(matcher: Matcher, data: PairSet, desc: str, show: bool = True,
+                chunk: int = 256):
+    """(pairs, prepared outputs, seconds spent preparing), in chunks of ``chunk`` pairs."""
     pairs, prepared, spent = [], [], 0.0
-    for pair in progress(data.pairs(), len(data), desc, show):
-        matcher.check(pair)
+    bar = progress(None, len(data), desc, show)
+    it = data.pairs()
+    while True:
+        block = [p for _, p in zip(range(chunk), it)]
+        if not block:
+            break
+        for pair in block:
+            matcher.check(pair)
         t0 = time.perf_counter()
-        prepared.append(matcher.prepare(pair))
+        prepared.extend(matcher.prepare_many(block))
         spent += time.perf_counter() - t0
-        pairs.append(pair)
+        pairs.extend(block)
+        bar.update(len(block))
+    bar.close()
     return pairs, prepared, spent
 
 

@@ -34,6 +34,10 @@ class Matcher:
     def prepare(self, pair: Pair) -> Any:
         raise NotImplementedError
 
+    def prepare_many(self, pairs: list[Pair]) -> list:
+        """``prepare`` of several pairs; networks override it to run them as one padded batch."""
+        return [self.prepare(p) for p in pairs]
+
     def decide(self, prepared: Any, threshold: float) -> Matches:
         raise NotImplementedError
 
