@@ -117,7 +117,8 @@ class PairSet:
                 self._fail(f"array '{name}' has {self.shapes[name][0]} rows for {n_graphs} graphs")
         for name in PAIR_ARRAYS:
             if name in self.shapes and self.shapes[name][0] != n_graphs // 2:
-                self._fail(f"array '{name}' has {self.shapes[name][0]} rows for {n_graphs // 2} pairs")
+                self._fail(f"array '{name}' has {self.shapes[name][0]} rows "
+                           f"for {n_graphs // 2} pairs")
 
     # -- pairs ------------------------------------------------------------------------------
     @property
@@ -210,7 +211,8 @@ def load(path: str | os.PathLike, feature_dim: int | None = FEATURE_DIM) -> Pair
         shapes = _npz_shapes(path)
         arrays = np.load(path, allow_pickle=False)
     except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
-        raise DataError(f"{path}: not a readable .npz pair file ({type(e).__name__}: {e})") from None
+        why = f"{type(e).__name__}: {e}"
+        raise DataError(f"{path}: not a readable .npz pair file ({why})") from None
     return PairSet(arrays, str(path), feature_dim, shapes)
 
 

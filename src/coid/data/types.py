@@ -81,7 +81,7 @@ class Pair:
     frame: str = ""
 
     def ground_truth(self) -> np.ndarray:
-        """[k, 2] index pairs (i in a, j in b) of the same object; needs object ids on both sides."""
+        """[k, 2] index pairs (i in a, j in b) of one object; needs object ids on both sides."""
         if self.a.object_id is None or self.b.object_id is None:
             raise DataError(f"pair {self.pair_id} has no object ids: no ground truth")
         return common_ids(self.a.object_id, self.b.object_id)

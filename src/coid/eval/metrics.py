@@ -72,7 +72,8 @@ def bootstrap_runs(counts: np.ndarray, runs: np.ndarray, n_boot: int = 1000, see
     Returns a dict name -> (low, high).
     """
     names = np.unique(runs)
-    per_run = np.stack([counts[runs == r].sum(0) for r in names]) if len(names) else np.zeros((0, 3))
+    per_run = (np.stack([counts[runs == r].sum(0) for r in names]) if len(names)
+               else np.zeros((0, 3)))
     rng = np.random.default_rng(seed)
     draws = np.array([pooled(per_run[rng.integers(0, len(names), len(names))])
                       for _ in range(n_boot)]) if len(names) else np.zeros((1, 3))

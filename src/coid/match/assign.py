@@ -18,7 +18,7 @@ BIG = 1e6  # stands in for a forbidden (infinite) cost; must stay finite for the
 
 
 def assign(cost: np.ndarray, gate: float, mode: str = "clipped") -> tuple[np.ndarray, np.ndarray]:
-    """Rows and columns of the pairs retrieved under ``gate`` from an [n, m] cost (inf = forbidden)."""
+    """Rows and columns retrieved under ``gate`` from an [n, m] cost (inf = forbidden)."""
     if cost.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     if mode == "clipped":

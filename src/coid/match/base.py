@@ -29,7 +29,8 @@ class Matcher:
 
     def check(self, pair: Pair) -> None:
         if self.needs_world and (pair.a.pos_world is None or pair.b.pos_world is None):
-            raise DataError(f"method '{self.name}' needs world positions (a GNSS pose) on both sides")
+            raise DataError(f"method '{self.name}' needs world positions (a GNSS pose) "
+                            "on both sides")
 
     def prepare(self, pair: Pair) -> Any:
         raise NotImplementedError

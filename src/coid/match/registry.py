@@ -5,8 +5,12 @@ from __future__ import annotations
 import importlib
 
 from coid.match.base import Matcher
-from coid.match.geometric import (GeometricNoGnssMatcher, GnssConsensusMatcher, GnssMatcher,
-                                  HogMatcher)
+from coid.match.geometric import (
+    GeometricNoGnssMatcher,
+    GnssConsensusMatcher,
+    GnssMatcher,
+    HogMatcher,
+)
 
 LEARNING_FREE = {m.name: m for m in (GnssMatcher, HogMatcher, GnssConsensusMatcher,
                                      GeometricNoGnssMatcher)}
@@ -16,6 +20,19 @@ LEARNED: dict[str, str] = {}
 
 def method_names() -> list[str]:
     return list(LEARNING_FREE) + list(LEARNED)
+
+
+def available_methods() -> list[str]:
+    """The learning-free methods, and the learned ones whose dependencies and weights exist."""
+    names = list(LEARNING_FREE)
+    for name, target in LEARNED.items():
+        try:
+            cls = getattr(importlib.import_module(target.split(":")[0]), target.split(":")[1])
+        except ImportError:
+            continue
+        if getattr(cls, "available", lambda: True)():
+            names.append(name)
+    return names
 
 
 def get_matcher(name: str, **kwargs) -> Matcher:

@@ -1,0 +1,178 @@
+"""The ``coid`` command line: thin wiring of the library's functions.
+
+Every data problem is one line on standard error naming the file and the problem, exit status 2.
+Progress bars go to standard error so that ``--json`` output stays clean.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from coid.data.types import DataError
+
+
+def _add_data_args(p, calibration: bool = True):
+    p.add_argument("data", help="a pair file (.npz) or a directory of shards with manifest.json")
+    p.add_argument("--runs", help="run ids to use, e.g. 084-087 or 069,071-073")
+    if calibration:
+        p.add_argument("--calibrate-runs", help="runs to fit the threshold on (of DATA, or of "
+                       "--calibrate FILE where given); must not overlap --runs")
+        p.add_argument("--calibrate", metavar="FILE", help="a separate calibration pair file")
+
+
+def _option(text: str):
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected key=value, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except ValueError:
+        return key, value
+
+
+def _add_method_args(p):
+    p.add_argument("--threshold", type=float, help="use this gate/θ instead of fitting one")
+    p.add_argument("--checkpoint", help="weights for a learned method (default: the shipped ones)")
+    p.add_argument("--assignment", choices=("clipped", "filter-after"),
+                   help="learning-free matchers: gate inside the Hungarian (default) or after")
+    p.add_argument("--option", type=_option, action="append", default=[], metavar="KEY=VALUE",
+                   help="a method option, e.g. rotate=true (repeatable)")
+
+
+def _open(args):
+    from coid.data.npz import load
+
+    data = load(args.data).select(args.runs)
+    calib = None
+    if getattr(args, "calibrate", None):
+        calib = load(args.calibrate).select(args.calibrate_runs)
+    elif getattr(args, "calibrate_runs", None):
+        calib = load(args.data).select(args.calibrate_runs)
+    return data, calib
+
+
+def _matcher(name: str, args):
+    from coid.match import get_matcher
+
+    kwargs = dict(args.option)
+    if args.assignment:
+        kwargs["assignment"] = args.assignment
+    if args.checkpoint:
+        kwargs["checkpoint"] = args.checkpoint
+    try:
+        return get_matcher(name, **kwargs)
+    except KeyError as e:
+        raise DataError(str(e.args[0])) from None
+
+
+def cmd_info(args):
+    from coid.data.npz import load
+    from coid.data.stats import describe, render
+
+    info = describe(load(args.data).select(args.runs))
+    print(json.dumps(info) if args.json else render(info))
+
+
+def cmd_evaluate(args):
+    from coid.eval.predictions import save_predictions
+    from coid.eval.protocol import evaluate
+    from coid.eval.tables import describe, to_json
+
+    data, calib = _open(args)
+    summary, outcomes = evaluate(_matcher(args.method, args), data, calib, args.threshold,
+                                 batch_average=args.batch_average)
+    if args.save_predictions:
+        save_predictions(args.save_predictions, outcomes)
+    print(to_json(summary) if args.json else describe(summary))
+
+
+def cmd_table(args):
+    from coid.eval.protocol import evaluate
+    from coid.eval.tables import JSON_KEYS, markdown_table
+    from coid.match.registry import available_methods
+
+    data, calib = _open(args)
+    names = args.method or available_methods()
+    summaries = [evaluate(_matcher(n, args), data, calib, args.threshold)[0] for n in names]
+    if args.json:
+        print(json.dumps([{k: s[k] for k in JSON_KEYS if k in s} for s in summaries]))
+    else:
+        print(f"data: {data.source}, runs {summaries[0]['runs']}; threshold: "
+              f"{summaries[0]['threshold_source']}\n")
+        print(markdown_table(summaries))
+
+
+def cmd_import_dmgm(args):
+    from coid.data.dmgm_format import import_dmgm
+    from coid.data.npz import save
+    from coid.eval.protocol import progress
+
+    arrays = import_dmgm(args.src, progress=lambda ids: progress(ids, len(ids), "import"))
+    save(args.dst, arrays)
+    print(f"wrote {args.dst}: {len(arrays['pair_id'])} pairs, {len(arrays['pos'])} objects")
+
+
+def cmd_demo(args):
+    from coid.eval.demo import run_demo
+
+    print(run_demo(n_pairs=args.pairs, seed=args.seed, out=args.out))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="coid", description="Correspondence identification "
+                                 "between two connected vehicles' observations.")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("info", help="pairs, runs, objects per graph, covisible per pair, classes")
+    _add_data_args(p, calibration=False)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("evaluate", help="precision, recall, F1, AUC of one method")
+    _add_data_args(p)
+    p.add_argument("--method", required=True)
+    _add_method_args(p)
+    p.add_argument("--batch-average", action="store_true",
+                   help="also report P/R/F1 averaged over batches of 500 pairs (authors' code)")
+    p.add_argument("--save-predictions", metavar="FILE", help="every pair's matches, JSON lines")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("table", help="one Markdown row per method")
+    _add_data_args(p)
+    p.add_argument("--method", action="append", help="methods to include (default: all)")
+    _add_method_args(p)
+    p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
+    p.set_defaults(func=cmd_table)
+
+    p = sub.add_parser("import-dmgm", help="convert the authors' proc_s/proc_t folders")
+    p.add_argument("src", help="folder holding proc_s/ and proc_t/")
+    p.add_argument("dst", help="the .npz file to write")
+    p.set_defaults(func=cmd_import_dmgm)
+
+    p = sub.add_parser("demo", help="generate a small synthetic set and compare every method")
+    p.add_argument("--pairs", type=int, default=600)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="also keep the generated data here (.npz)")
+    p.set_defaults(func=cmd_demo)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except DataError as e:
+        print(f"coid: error: {e}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

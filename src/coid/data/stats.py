@@ -1,0 +1,70 @@
+"""Descriptive statistics of a pair set (``coid info``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coid.data.npz import PairSet
+from coid.data.types import CLASS_NAMES, common_ids
+
+
+def describe(ps: PairSet) -> dict:
+    sizes = ps.graph_sizes()
+    covisible, world_err, ranges = [], [], []
+    labels = []
+    for pair in ps.pairs():
+        if pair.a.object_id is not None and pair.b.object_id is not None:
+            gt = common_ids(pair.a.object_id, pair.b.object_id)
+            covisible.append(len(gt))
+            if pair.a.pos_world is not None and len(gt):
+                d = pair.a.pos_world[gt[:, 0], :2] - pair.b.pos_world[gt[:, 1], :2]
+                world_err.append(np.linalg.norm(d, axis=1))
+        for obs in (pair.a, pair.b):
+            ranges.append(np.linalg.norm(obs.bev, axis=1))
+            if obs.label is not None:
+                labels.append(obs.label)
+
+    def spread(v):
+        v = np.asarray(v, np.float64)
+        return {"min": float(v.min()), "mean": float(v.mean()), "median": float(np.median(v)),
+                "max": float(v.max())} if v.size else None
+
+    out = {"source": ps.source, "n_pairs": len(ps), "n_graphs": 2 * len(ps),
+           "n_objects": int(sizes.sum()), "runs": ps.runs(),
+           "objects_per_graph": spread(sizes.ravel()), "covisible_per_pair": spread(covisible),
+           "range_m": spread(np.concatenate(ranges) if ranges else []),
+           "feature_dim": int(ps.shapes["x"][1])}
+    if world_err:
+        out["world_error_of_true_matches_m"] = spread(np.concatenate(world_err))
+    if labels:
+        ids, counts = np.unique(np.concatenate(labels), return_counts=True)
+        out["classes"] = {CLASS_NAMES.get(int(i), str(int(i))): int(c) for i, c in zip(ids, counts)}
+    runs = ps.pair_runs()[ps.index]
+    r, c = np.unique(runs, return_counts=True)
+    out["pairs_per_run"] = {str(k): int(v) for k, v in zip(r, c)}
+    return out
+
+
+def render(info: dict) -> str:
+    def line(name, s, unit=""):
+        if not s:
+            return f"{name:<24} -"
+        return (f"{name:<24} min {s['min']:.4g}  mean {s['mean']:.4g}  median {s['median']:.4g}"
+                f"  max {s['max']:.4g}{unit}")
+
+    runs = info["runs"]
+    lines = [f"{info['source']}",
+             f"{'pairs':<24} {info['n_pairs']}  ({info['n_graphs']} graphs, {info['n_objects']} "
+             f"objects, features {info['feature_dim']} wide)",
+             f"{'runs':<24} {len(runs)}: " + ", ".join(f"{k} ({v})" for k, v in
+                                                      info["pairs_per_run"].items()),
+             line("objects per graph", info["objects_per_graph"]),
+             line("covisible per pair", info["covisible_per_pair"]),
+             line("range (bird's-eye)", info["range_m"], " m")]
+    if "world_error_of_true_matches_m" in info:
+        lines.append(line("world error, true pairs", info["world_error_of_true_matches_m"], " m"))
+    if "classes" in info:
+        total = sum(info["classes"].values())
+        lines.append(f"{'classes':<24} " + ", ".join(
+            f"{k} {v} ({100 * v / total:.1f} %)" for k, v in info["classes"].items()))
+    return "\n".join(lines)

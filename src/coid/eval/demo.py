@@ -1,0 +1,27 @@
+"""The main job on the embedded default: generate a synthetic set, compare every method."""
+
+from __future__ import annotations
+
+from coid.data.npz import PairSet, from_pairs, save
+from coid.eval.protocol import evaluate
+from coid.eval.tables import markdown_table
+from coid.match.registry import available_methods, get_matcher
+from coid.sim.synthetic import generate_pairs
+
+
+def run_demo(n_pairs: int = 600, seed: int = 0, out: str | None = None) -> str:
+    arrays = from_pairs(generate_pairs(n_pairs, seed=seed))
+    if out:
+        save(out, arrays)
+    data = PairSet(arrays, source=out or f"synthetic(seed={seed})")
+    runs = data.runs()
+    half = max(1, len(runs) // 2)
+    calib_spec, report_spec = ",".join(runs[:half]), ",".join(runs[half:])
+    calib, report = data.select(calib_spec), data.select(report_spec)
+    summaries = [evaluate(get_matcher(name), report, calib, n_boot=200)[0]
+                 for name in available_methods()]
+    head = (f"synthetic street scenes: {len(data)} pairs in {len(runs)} runs (seed {seed}); "
+            f"thresholds fit on runs {runs[0]}-{runs[half - 1]}, reported on runs "
+            f"{runs[half]}-{runs[-1]} ({len(report)} pairs)\n")
+    return head + "\n" + markdown_table(summaries)
+

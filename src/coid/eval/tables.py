@@ -1,0 +1,65 @@
+"""Plain-text renderings of evaluation summaries: one method's block, a Markdown table."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+# keys of the one-line JSON a scripted caller reads (coid evaluate --json)
+JSON_KEYS = ("method", "n_pairs", "precision", "recall", "f1", "auc", "auc_all_entries",
+             "threshold", "threshold_name", "threshold_source", "pairs_per_s", "ci95",
+             "batch_averaged", "by_class", "by_range", "calibration_f1", "data", "runs")
+
+
+def to_json(summary: dict) -> str:
+    return json.dumps({k: summary[k] for k in JSON_KEYS if k in summary}, default=_plain)
+
+
+def _plain(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    raise TypeError(type(v))
+
+
+def _ci(summary: dict, key: str) -> str:
+    ci = summary.get("ci95", {}).get(key)
+    return f" [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else ""
+
+
+def describe(s: dict) -> str:
+    """A human-readable block for one method."""
+    lines = [
+        f"method      {s['method']}",
+        f"data        {s['data']}  runs {s['runs']}  ({s['n_pairs']} pairs, "
+        f"{s['n_truth']} true correspondences)",
+        f"{s['threshold_name']:<11} {s['threshold']:.4g}  ({s['threshold_source']})",
+        f"precision   {s['precision']:.4f}{_ci(s, 'precision')}",
+        f"recall      {s['recall']:.4f}{_ci(s, 'recall')}",
+        f"F1          {s['f1']:.4f}{_ci(s, 'f1')}   (95 % bootstrap over runs)",
+        f"AUC         {s['auc']:.4f}  (retrieved matches ranked by confidence; "
+        f"every score entry ranked, as the authors did: {s['auc_all_entries']:.4f})",
+        f"speed       {s['pairs_per_s']:.0f} pairs/s",
+    ]
+    if "batch_averaged" in s:
+        b = s["batch_averaged"]
+        lines.append(f"per-500     P {b['precision']:.4f}  R {b['recall']:.4f}  F1 {b['f1']:.4f}"
+                     "  (averaged over batches of 500 pairs, as the authors' code)")
+    for title, key in (("by class", "by_class"), ("by range", "by_range")):
+        parts = [f"{k}: F1 {v['f1']:.3f} (n={v['n_truth']})" for k, v in s.get(key, {}).items()]
+        if parts:
+            lines.append(f"{title:<11} " + ", ".join(parts))
+    return "\n".join(lines)
+
+
+def markdown_table(summaries: list[dict]) -> str:
+    head = ("| method | precision | recall | F1 | F1 95 % CI | AUC | threshold | pairs/s |\n"
+            "|---|---|---|---|---|---|---|---|")
+    rows = []
+    for s in summaries:
+        ci = s.get("ci95", {}).get("f1")
+        ci_text = f"{ci[0]:.3f}-{ci[1]:.3f}" if ci else ""
+        rows.append(f"| {s['method']} | {s['precision']:.3f} | {s['recall']:.3f} | {s['f1']:.3f} "
+                    f"| {ci_text} | {s['auc']:.3f} | {s['threshold_name']} {s['threshold']:.3g} "
+                    f"| {s['pairs_per_s']:.0f} |")
+    return "\n".join([head, *rows])
