@@ -15,7 +15,7 @@ CAD_VAL = CAD_DIR / "cad-val.npz"
 
 def need_cad():
     if not CAD_VAL.exists():
-        pytest.skip(f"the CAD validation data is not present at ../shared/data/cad/ "
+        pytest.skip("the CAD validation data is not present at ../shared/data/cad/ "
                     "(the authors' release is not part of this repository)")
     return CAD_VAL
 

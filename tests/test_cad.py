@@ -26,8 +26,9 @@ def test_import_dmgm_sample_equals_the_npz(tmp_path):
         np.testing.assert_array_equal(got[k], ref[k][:n_obj], err_msg=k)
 
 
-# the issue's floors; an independent implementation measured 0.889, 0.948, 0.866
-FLOORS = {"gnss": 0.88, "gnss-consensus": 0.94, "geometric-nognss": 0.85}
+# the issue asks >= 0.88, 0.94, 0.85 (an independent implementation: 0.889, 0.948, 0.866);
+# this one measured 0.889, 0.981, 0.915: the floors guard that
+FLOORS = {"gnss": 0.88, "gnss-consensus": 0.97, "geometric-nognss": 0.90}
 
 
 @pytest.mark.parametrize("name", list(FLOORS))

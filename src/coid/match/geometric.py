@@ -14,7 +14,7 @@ import numpy as np
 
 from coid.data.types import Pair
 from coid.match.base import CostMatcher
-from coid.match.registration import rigid_two_point, translation_consensus
+from coid.match.registration import residuals, rigid_two_point, translation_consensus
 
 
 def class_mask(pair: Pair) -> np.ndarray:
@@ -74,9 +74,10 @@ class GnssConsensusMatcher(CostMatcher):
         allowed = class_mask(pair)
         r, t, n_in = translation_consensus(
             a, b, allowed, candidate_radius=self.options.get("candidate_radius", 8.0),
-            inlier=self.options.get("inlier", 1.0), prior_sigma=self.options.get("prior_sigma"),
+            inlier=self.options.get("inlier", 3.0),
+            prior_sigma=self.options.get("prior_sigma", 6.0),
             rotate=self.options.get("rotate", False))
-        cost = np.where(allowed, distances(a @ r.T + t, b), np.inf)
+        cost = np.where(allowed, residuals(a, b, r, t), np.inf)
         return cost, pose_extra(r, t, n_in)
 
     def grid(self):
@@ -93,9 +94,9 @@ class GeometricNoGnssMatcher(CostMatcher):
         a = pair.a.bev.astype(np.float64)
         b = pair.b.bev.astype(np.float64)
         allowed = class_mask(pair)
-        r, t, n_in = rigid_two_point(a, b, allowed, inlier=self.options.get("inlier", 1.5),
-                                     length_tol=self.options.get("length_tol", 1.0))
-        cost = np.where(allowed, distances(a @ r.T + t, b), np.inf)
+        r, t, n_in = rigid_two_point(a, b, allowed, inlier=self.options.get("inlier", 3.0),
+                                     length_tol=self.options.get("length_tol", 1.5))
+        cost = np.where(allowed, residuals(a, b, r, t), np.inf)
         return cost, pose_extra(r, t, n_in)
 
     def grid(self):

@@ -25,22 +25,34 @@ def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
     return r, cb - r @ ca
 
 
-def soft_support(res: np.ndarray, allowed: np.ndarray, inlier: float) -> np.ndarray:
-    """[H] soft one-to-one inlier counts of residuals [H, n, m] (allowed: [n, m] bool)."""
-    s = np.clip(1.0 - (res / inlier) ** 2, 0.0, None) * allowed
+def soft_support(res2: np.ndarray, allowed: np.ndarray, inlier: float) -> np.ndarray:
+    """[H] soft one-to-one inlier counts of squared residuals [H, n, m] (allowed: [n, m] bool)."""
+    s = np.clip(1.0 - res2 / inlier ** 2, 0.0, None) * allowed
     return np.minimum(s.max(2).sum(1), s.max(1).sum(1))
 
 
+def residuals(a, b, r, t) -> np.ndarray:
+    """[n, m] distances |R a_i + t - b_j|."""
+    diff = (a @ r.T + t)[:, None, :] - b[None]
+    return np.sqrt(np.einsum("nmk,nmk->nm", diff, diff))
+
+
 def refit(a, b, allowed, r, t, inlier: float, rotate: bool, iters: int = 3):
-    """Refit (R, t) on the one-to-one inliers of the current hypothesis; returns R, t, n_inliers."""
-    n_in = 0
+    """Refit (R, t) on the one-to-one inliers of the current hypothesis; returns R, t, n_inliers.
+
+    Stops early once the inlier assignment no longer changes (then neither would the fit).
+    """
+    n_in, previous = 0, None
     for _ in range(iters):
-        res = np.linalg.norm((a @ r.T + t)[:, None, :] - b[None], axis=2)
-        res = np.where(allowed, res, np.inf)
+        res = np.where(allowed, residuals(a, b, r, t), np.inf)
         i, j = assign(res, inlier)
         n_in = len(i)
         if n_in == 0:
             break
+        key = (i.tobytes(), j.tobytes())
+        if key == previous:
+            break
+        previous = key
         if rotate and n_in >= 2:
             r, t = kabsch_2d(a[i], b[j])
         else:
@@ -56,7 +68,8 @@ def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
         a, b: [n, 2], [m, 2] positions in a common (world) frame, off by a small rigid error.
         allowed: [n, m] bool, the pairs that may match (class-consistent).
         candidate_radius: only pairs closer than this hypothesise a translation.
-        prior_sigma: if given, a Gaussian prior on t (metres) breaks near-ties toward small t.
+        prior_sigma: if given, a Gaussian prior on t (metres): the support is penalised by
+            |t|^2 / (2 prior_sigma^2), which breaks near-ties toward the smaller correction.
     """
     eye = np.eye(2)
     d = b[None] - a[:, None]  # [n, m, 2]: the translation each pair implies
@@ -64,10 +77,12 @@ def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
     if not cand.any():
         return eye, np.zeros(2), 0
     ts = d[cand]  # [H, 2]
-    res = np.linalg.norm(a[None, :, None, :] + ts[:, None, None, :] - b[None, None], axis=3)
-    score = soft_support(res, allowed, inlier)
+    # |a_i + t - b_j|^2 = |d_ij|^2 - 2 d_ij . t + |t|^2, without an [H, n, m, 2] tensor
+    res2 = ((d ** 2).sum(2)[None] - 2 * np.einsum("nmk,hk->hnm", d, ts)
+            + (ts ** 2).sum(1)[:, None, None])
+    score = soft_support(res2, allowed, inlier)
     if prior_sigma:
-        score = score - 0.5 * (ts ** 2).sum(1) / prior_sigma ** 2 * 0.1
+        score = score - 0.5 * (ts ** 2).sum(1) / prior_sigma ** 2
     t0 = ts[int(np.argmax(score))]
     return refit(a, b, allowed, eye, t0, inlier, rotate)
 
@@ -102,7 +117,8 @@ def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0,
     mid_b = 0.5 * (b[cj[p]] + b[cj[q]])
     ts = mid_b - np.einsum("hij,hj->hi", rs, mid_a)
     moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]  # [H, n, 2]
-    res = np.linalg.norm(moved[:, :, None, :] - b[None, None], axis=3)
-    score = soft_support(res, allowed, inlier)
+    res2 = ((moved ** 2).sum(2)[:, :, None] - 2 * np.einsum("hnk,mk->hnm", moved, b)
+            + (b ** 2).sum(1)[None, None])
+    score = soft_support(res2, allowed, inlier)
     h = int(np.argmax(score))
     return refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)
