@@ -6,6 +6,10 @@
   matches support, then the corrected distances, class mismatches forbidden.
 - ``geometric-nognss``: no GNSS; the relative pose from the camera-frame bird's-eye positions by
   2-point rigid hypotheses, then the distances.
+
+Stored default gates are the values fit on the CAD validation runs 069-083 (``coid evaluate
+cad-val.npz --method NAME --runs 084-087 --calibrate-runs 069-083`` prints them); options were
+chosen there too, never on the runs a figure is reported on.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ def pose_extra(r: np.ndarray, t: np.ndarray, n_inliers: int) -> dict:
 
 class GnssMatcher(CostMatcher):
     name = "gnss"
-    default_threshold = 4.0
+    default_threshold = 7.75
     needs_world = True
 
     def cost(self, pair):
@@ -47,7 +51,7 @@ class GnssMatcher(CostMatcher):
 
 class HogMatcher(CostMatcher):
     name = "hog"
-    default_threshold = 0.3
+    default_threshold = 0.38
     needs_features = True
 
     def cost(self, pair):
@@ -65,7 +69,7 @@ class GnssConsensusMatcher(CostMatcher):
     """Options: ``candidate_radius`` (m), ``inlier`` (m), ``rotate`` (also fit yaw)."""
 
     name = "gnss-consensus"
-    default_threshold = 1.5
+    default_threshold = 3.4
     needs_world = True
 
     def cost(self, pair):
@@ -88,7 +92,7 @@ class GeometricNoGnssMatcher(CostMatcher):
     """Options: ``inlier`` (m), ``length_tol`` (m)."""
 
     name = "geometric-nognss"
-    default_threshold = 2.0
+    default_threshold = 3.7
 
     def cost(self, pair):
         a = pair.a.bev.astype(np.float64)
