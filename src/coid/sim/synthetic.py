@@ -56,12 +56,14 @@ class SyntheticConfig:
     arm_length: float = 90.0  # each lane is a loop of 2 * arm_length: leavers re-enter far away
     # traffic (per run, drawn uniformly from the ranges)
     vehicles_per_lane: tuple[int, int] = (2, 5)
-    pedestrians: tuple[int, int] = (0, 5)  # on the 8 sidewalks together
+    pedestrians: tuple[int, int] = (0, 6)  # on the 8 sidewalks together
     vehicle_classes: tuple[tuple[int, float], ...] = ((CAR, 0.93), (TRUCK, 0.03), (BUS, 0.02),
                                                       (MOTORCYCLE, 0.02))
     speed: tuple[float, float] = (6.0, 12.0)  # desired speed of road vehicles, m/s
+    standstill_gap: tuple[float, float] = (1.5, 5.0)  # metres to the car ahead in a queue
+    lane_jitter: float = 0.4  # metres off the lane centre, either side
     walk_speed: tuple[float, float] = (0.8, 1.6)
-    standing_fraction: float = 0.3  # pedestrians waiting at a corner
+    standing_fraction: float = 0.5  # pedestrians waiting at a corner
     light_cycle_s: float = 40.0
     frame_dt: float = 0.5  # seconds between frames of a run
     # egos
@@ -81,10 +83,13 @@ class SyntheticConfig:
     surface_fraction: float = 0.25  # visible centre: this far from the centre toward the surface
     depth_noise: tuple[float, float] = (0.02, 0.1)  # sigma = a * range + b, metres, along the ray
     pixel_noise: float = 2.0
-    # GNSS: stationary Gauss-Markov error per vehicle, so consecutive frames share their error
+    # GNSS error per vehicle: a slowly varying part (stationary Gauss-Markov, time constant
+    # gnss_tau_s) holding gnss_slow_share of the variance, plus per-frame jitter; 0.35 gives
+    # consecutive frames CAD's correlation of the pair offset (about 0.35)
     gnss_sigma_xy: float = 1.2
     gnss_sigma_yaw_deg: float = 0.2
     gnss_tau_s: float = 30.0
+    gnss_slow_share: float = 0.35
     # frames kept (CAD's ranges)
     objects_per_view: tuple[int, int] = (5, 18)
     covisible_per_pair: tuple[int, int] = (3, 12)
@@ -151,7 +156,7 @@ class Looks:
         c = self.cfg
         w = np.maximum(np.cos(view[:, None] - np.arange(4) * np.pi / 2), 0.0)  # F, L, B, R
         w /= np.linalg.norm(w, axis=1, keepdims=True)  # L2: a blend as varied as one side
-        side = np.einsum("ns,nsd->nd", w, self.side[entry])
+        side = (w[:, None, :] @ self.side[entry])[:, 0]
         n = len(entry)
         # crops differ in quality (blur, truncation, light) beyond range: a lognormal factor
         quality = np.exp(c.look_quality_spread * rng.normal(size=n))
@@ -189,7 +194,7 @@ class Scene:
         ego_s = rng.uniform(*cfg.ego_start, 2)
         self.cols: dict[str, list] = {n: [] for n in (
             "lane", "s", "v", "v_des", "label", "size", "oid", "entry", "individual",
-            "walk_arm", "walk_side", "heading")}
+            "walk_arm", "walk_side", "heading", "gap", "lateral")}
         self.ego = []
         for lane, s in zip(ego_lanes, ego_s, strict=True):
             self.ego.append(self._add_vehicle(int(lane), float(s), label=CAR))
@@ -204,10 +209,12 @@ class Scene:
         self.hold = self.stop_line - rng.uniform(*cfg.ego_hold, 2)
         self.cross_frames = rng.integers(cfg.cross_frames[0], cfg.cross_frames[1] + 1, 2)
         self.cam_h = rng.uniform(*cfg.camera_height, 2)
-        # GNSS error state per ego: dx, dy (m), dyaw (rad), from the stationary distribution
-        self.gnss_sigma = np.array([cfg.gnss_sigma_xy, cfg.gnss_sigma_xy,
-                                    np.radians(cfg.gnss_sigma_yaw_deg)])
-        self.gnss = rng.normal(size=(2, 3)) * self.gnss_sigma
+        # GNSS error per ego: dx, dy (m), dyaw (rad); the slow part from its stationary law
+        sigma = np.array([cfg.gnss_sigma_xy, cfg.gnss_sigma_xy, np.radians(cfg.gnss_sigma_yaw_deg)])
+        self.slow_sigma = sigma * np.sqrt(cfg.gnss_slow_share)
+        self.jitter_sigma = sigma * np.sqrt(1.0 - cfg.gnss_slow_share)
+        self.gnss_slow = rng.normal(size=(2, 3)) * self.slow_sigma
+        self.gnss = self.gnss_slow + rng.normal(size=(2, 3)) * self.jitter_sigma
 
     # -- population ---------------------------------------------------------------------------
     def _identity(self, label: int):
@@ -232,7 +239,13 @@ class Scene:
         v_des = self.rng.uniform(*self.cfg.speed)
         return self._add(lane=lane, s=s, v=v_des, v_des=v_des, label=label, size=size, oid=oid,
                          entry=entry, individual=individual, walk_arm=-1, walk_side=0.0,
-                         heading=0.0)
+                         heading=0.0, **self._driver())
+
+    def _driver(self) -> dict:
+        """How a driver queues and keeps to the lane: irregular, so queues are no lattice."""
+        c = self.cfg
+        return {"gap": self.rng.uniform(*c.standstill_gap),
+                "lateral": self.rng.uniform(-c.lane_jitter, c.lane_jitter)}
 
     def _try_place(self, lane: int, tries: int = 30):
         """A vehicle at a random free place of the lane loop (none if the lane is full)."""
@@ -272,12 +285,13 @@ class Scene:
     def step(self):
         """Advance ``frame_dt``: car following with lights, pedestrians walking, GNSS drift."""
         cfg, a, dt = self.cfg, self.a, self.cfg.frame_dt
-        loop, min_gap, headway, accel = 2 * cfg.arm_length, 2.0, 1.0, 2.5
+        loop, headway, accel = 2 * cfg.arm_length, 1.0, 2.5
         # road vehicles sorted by lane, then along it; each follows the next one of its lane,
         # the front one follows the rear one round the loop
         veh = np.nonzero(a["lane"] >= 0)[0]
         order = veh[np.lexsort((a["s"][veh], a["lane"][veh]))]
         lane, s, half = a["lane"][order], a["s"][order], a["size"][order, 0] / 2
+        min_gap = a["gap"][order]
         i = np.arange(len(order))
         last = np.append(lane[1:] != lane[:-1], True)
         leader = np.where(last, np.searchsorted(lane, lane, "left"), i + 1)
@@ -303,8 +317,9 @@ class Scene:
         a["v"][out] *= -1.0  # turn back at the ends of the sidewalk
         a["s"][walk] = np.clip(a["s"][walk], lo, hi)
         rho = np.exp(-dt / cfg.gnss_tau_s)
-        self.gnss = rho * self.gnss + np.sqrt(1 - rho ** 2) * self.gnss_sigma * \
+        self.gnss_slow = rho * self.gnss_slow + np.sqrt(1 - rho ** 2) * self.slow_sigma * \
             self.rng.normal(size=(2, 3))
+        self.gnss = self.gnss_slow + self.rng.normal(size=(2, 3)) * self.jitter_sigma
         self.t += dt
 
     def _respawn(self, slot: int):
@@ -315,6 +330,8 @@ class Scene:
         a["label"][slot], a["size"][slot], a["entry"][slot] = label, size, entry
         a["individual"][slot], a["oid"][slot] = individual, oid
         a["v_des"][slot] = self.rng.uniform(*self.cfg.speed)
+        for name, value in self._driver().items():
+            a[name][slot] = value
 
     # -- geometry -----------------------------------------------------------------------------
     def layout(self) -> tuple[np.ndarray, np.ndarray]:
@@ -324,7 +341,9 @@ class Scene:
         xy, heading = np.zeros((n, 2)), a["heading"].astype(float).copy()
         veh = a["lane"] >= 0
         ln = a["lane"][veh]
-        xy[veh] = a["s"][veh, None] * self.lane_dir[ln] + self.lane_off[ln]
+        d = self.lane_dir[ln]
+        right = np.stack([d[:, 1], -d[:, 0]], 1)
+        xy[veh] = a["s"][veh, None] * d + self.lane_off[ln] + a["lateral"][veh, None] * right
         heading[veh] = np.arctan2(self.lane_dir[ln, 1], self.lane_dir[ln, 0])
         walk = ~veh
         arm_dir = DIRECTIONS[a["walk_arm"][walk]]  # outward along the arm
