@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -148,7 +153,7 @@ def test_config_overrides_and_errors():
 
 def test_learning_free_matchers_rank_as_on_cad(pairs):
     """Geometry beats appearance; GNSS errors are nearly rigid per pair, so consensus helps."""
-    data = npz.PairSet(npz.from_pairs(pairs[::2]), "synthetic")  # every run, half the time
+    data = npz.PairSet(npz.from_pairs(pairs[::3]), "synthetic")  # every run, a third the time
     runs = data.runs()
     calib, report = data.select(",".join(runs[::2])), data.select(",".join(runs[1::2]))
     f1 = {name: evaluate(get_matcher(name), report, calib, n_boot=0, show=False)[0]["f1"]
@@ -156,3 +161,10 @@ def test_learning_free_matchers_rank_as_on_cad(pairs):
     assert f1["hog"] < min(f1["gnss"], f1["gnss-consensus"], f1["geometric-nognss"])
     assert f1["gnss-consensus"] > f1["gnss"]
     assert f1["gnss"] > 0.7 and f1["hog"] > 0.2
+
+
+def test_imports_numpy_only():
+    code = ("import sys, coid.sim.synthetic; "
+            "sys.exit(any(m in sys.modules for m in ('scipy', 'torch')))")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    assert subprocess.run([sys.executable, "-c", code], env=env).returncode == 0

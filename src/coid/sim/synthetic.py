@@ -7,13 +7,14 @@ benchmark (see the data README) statistically, not to replace it:
   sidewalks; cars (most of the traffic), trucks, buses and motorcycles drive the lanes with a
   simple car-following rule and traffic lights; pedestrians walk the sidewalks;
 - a run (episode) is a sequence of frames ``frame_dt`` apart; two connected vehicles (the egos)
-  approach the intersection from different arms, wait at their stop lines and cross, so frames of
-  one run are strongly correlated, as in CAD;
+  approach the intersection from different arms, wait in the queue before their stop lines and
+  cross near the end of the run, so frames of one run are strongly correlated, as in CAD;
 - each ego has a front camera (120 deg FOV, 1920x1080, up to 70 m); an object is observed when in
   view, not hidden behind nearer objects' footprints (angular occlusion) and not randomly missed;
 - positions: the visible centre in the camera frame with depth noise along the ray, its pixel
   (pinhole), its world position through the clean pose and through a noisy GNSS pose whose error
-  is a slowly varying process per vehicle (so it is nearly rigid within a pair);
+  per vehicle is a slowly varying part plus per-frame jitter (rigid within a pair: one error per
+  vehicle and frame);
 - appearance: 900-d HOG-like rows from a small palette of looks per class plus view-dependent
   perturbation, so appearance helps but aliases.
 
@@ -33,7 +34,7 @@ import numpy as np
 from coid.data.types import FEATURE_DIM, Observation, Pair
 
 PERSON, CAR, MOTORCYCLE, BUS, TRUCK = 0, 2, 3, 5, 7
-# footprint length, width, height (m): mean, then spread (a truncated normal per object)
+# footprint length, width, height (m): mean, then spread (a normal per object, at least 0.3 m)
 SIZES = {CAR: ((4.5, 1.85, 1.5), (0.4, 0.1, 0.1)),
          TRUCK: ((8.0, 2.5, 3.3), (1.5, 0.1, 0.3)),
          BUS: ((12.0, 2.55, 3.2), (0.5, 0.05, 0.1)),
