@@ -150,3 +150,28 @@ def test_info_and_table(npz, capsys):
     rows = [r for r in out.splitlines() if r.startswith("| ") and "method" not in r]
     assert {r.split("|")[1].strip() for r in rows} >= {"gnss", "hog", "gnss-consensus",
                                                         "geometric-nognss"}
+
+
+def test_pair_with_an_empty_side_evaluates(tmp_path, pairs, capsys):
+    from coid.data.types import Observation, Pair
+
+    empty = Observation(features=np.zeros((0, 900), np.float16), pos=np.zeros((0, 3), np.float32),
+                        pos_world=np.zeros((0, 3), np.float32), pix=np.zeros((0, 2), np.float32),
+                        label=np.zeros(0, np.int16), object_id=np.zeros(0, np.int64))
+    p = pairs[0]
+    odd = [Pair(p.a, empty, 90, "009", "0001"), Pair(empty, p.b, 91, "009", "0002"), *pairs[1:]]
+    path = tmp_path / "empty.npz"
+    save(path, from_pairs(odd))
+    for method in ("gnss", "gnss-consensus", "geometric-nognss", "hog"):
+        code, out, err = run_cli(capsys, "evaluate", path, "--method", method, "--json")
+        assert code == 0, err
+        assert json.loads(out)["n_pairs"] == 7
+
+
+def test_light_layers_import_no_torch():
+    import subprocess
+    import sys
+
+    code = ("import sys, coid.data, coid.graph, coid.match, coid.eval.protocol, coid.cli, "
+            "coid.sim.synthetic; sys.exit('torch' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
