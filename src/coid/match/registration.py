@@ -87,16 +87,10 @@ def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
     return refit(a, b, allowed, eye, t0, inlier, rotate)
 
 
-def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0,
-                    min_span: float = 2.0, max_hypotheses: int = 4000, seed: int = 0):
-    """Relative pose (R, t), any rotation, from pairs of candidates whose spans agree in length.
-
-    a, b: [n, 2], [m, 2] positions in each vehicle's own frame (bird's-eye camera x-z).
-    """
-    eye = np.eye(2)
+def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float = 2.0,
+                         max_hypotheses: int = 4000, seed: int = 0):
+    """Rigid poses (R [H, 2, 2], t [H, 2]) from pairs of candidates whose spans agree in length."""
     ci, cj = np.nonzero(allowed)
-    if len(ci) < 2:
-        return eye, np.zeros(2), 0
     p, q = np.triu_indices(len(ci), 1)
     ok = (ci[p] != ci[q]) & (cj[p] != cj[q])
     p, q = p[ok], q[ok]
@@ -105,20 +99,33 @@ def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0,
     la, lb = np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1)
     ok = (np.abs(la - lb) < length_tol + 0.05 * la) & (la > min_span)
     p, q, va, vb = p[ok], q[ok], va[ok], vb[ok]
-    if len(p) == 0:
-        return eye, np.zeros(2), 0
     if len(p) > max_hypotheses:
         pick = np.random.default_rng(seed).choice(len(p), max_hypotheses, replace=False)
         p, q, va, vb = p[pick], q[pick], va[pick], vb[pick]
     ang = np.arctan2(vb[:, 1], vb[:, 0]) - np.arctan2(va[:, 1], va[:, 0])
     c, s = np.cos(ang), np.sin(ang)
-    rs = np.stack([np.stack([c, -s], 1), np.stack([s, c], 1)], 1)  # [H, 2, 2]
+    rs = np.stack([np.stack([c, -s], 1), np.stack([s, c], 1)], 1)
     mid_a = 0.5 * (a[ci[p]] + a[ci[q]])
     mid_b = 0.5 * (b[cj[p]] + b[cj[q]])
-    ts = mid_b - np.einsum("hij,hj->hi", rs, mid_a)
-    moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]  # [H, n, 2]
+    return rs, mid_b - np.einsum("hij,hj->hi", rs, mid_a)
+
+
+def score_poses(a, b, allowed, rs, ts, inlier: float):
+    """[H] soft one-to-one inlier count of each pose (R [H, 2, 2], t [H, 2]) mapping a onto b."""
+    moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]  # a in b's frame, [H, n, 2]
     res2 = ((moved ** 2).sum(2)[:, :, None] - 2 * np.einsum("hnk,mk->hnm", moved, b)
             + (b ** 2).sum(1)[None, None])
-    score = soft_support(res2, allowed, inlier)
-    h = int(np.argmax(score))
+    return soft_support(res2, allowed, inlier)
+
+
+def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0,
+                    **hypothesis_options):
+    """Relative pose (R, t), any rotation, from 2-point hypotheses; returns R, t, n_inliers.
+
+    a, b: [n, 2], [m, 2] positions in each vehicle's own frame (bird's-eye camera x-z).
+    """
+    rs, ts = two_point_hypotheses(a, b, allowed, length_tol, **hypothesis_options)
+    if len(rs) == 0:
+        return np.eye(2), np.zeros(2), 0
+    h = int(np.argmax(score_poses(a, b, allowed, rs, ts, inlier)))
     return refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)
