@@ -114,6 +114,13 @@ def cmd_import_dmgm(args):
     print(f"wrote {args.dst}: {len(arrays['pair_id'])} pairs, {len(arrays['pos'])} objects")
 
 
+def cmd_fit_coid(args):
+    from coid.data.npz import load
+    from coid.train.coid_fit import fit
+
+    print(json.dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed), indent=1))
+
+
 def cmd_demo(args):
     from coid.eval.demo import run_demo
 
@@ -151,6 +158,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("src", help="folder holding proc_s/ and proc_t/")
     p.add_argument("dst", help="the .npz file to write")
     p.set_defaults(func=cmd_import_dmgm)
+
+    p = sub.add_parser("fit-coid", help="fit the coid matcher's learned parts on training runs")
+    p.add_argument("data")
+    p.add_argument("--runs", help="training runs, e.g. 069-083")
+    p.add_argument("--out", required=True, help="the weights file to write (.npz)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_fit_coid)
 
     p = sub.add_parser("demo", help="generate a small synthetic set and compare every method")
     p.add_argument("--pairs", type=int, default=600)

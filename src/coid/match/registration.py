@@ -110,15 +110,16 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
     return rs, mid_b - np.einsum("hij,hj->hi", rs, mid_a)
 
 
-def score_poses(a, b, allowed, rs, ts, inlier: float):
-    """[H] soft one-to-one inlier count of each pose (R [H, 2, 2], t [H, 2]) mapping a onto b."""
+def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
+    """[H] soft one-to-one inlier count of each pose (R [H, 2, 2], t [H, 2]) mapping a onto b;
+    ``weight`` [n, m] scales each candidate's contribution (an appearance likelihood, say)."""
     moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]  # a in b's frame, [H, n, 2]
     res2 = ((moved ** 2).sum(2)[:, :, None] - 2 * np.einsum("hnk,mk->hnm", moved, b)
             + (b ** 2).sum(1)[None, None])
-    return soft_support(res2, allowed, inlier)
+    return soft_support(res2, allowed if weight is None else allowed * weight, inlier)
 
 
-def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0,
+def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0, weight=None,
                     **hypothesis_options):
     """Relative pose (R, t), any rotation, from 2-point hypotheses; returns R, t, n_inliers.
 
@@ -127,5 +128,5 @@ def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0,
     rs, ts = two_point_hypotheses(a, b, allowed, length_tol, **hypothesis_options)
     if len(rs) == 0:
         return np.eye(2), np.zeros(2), 0
-    h = int(np.argmax(score_poses(a, b, allowed, rs, ts, inlier)))
+    h = int(np.argmax(score_poses(a, b, allowed, rs, ts, inlier, weight)))
     return refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)

@@ -15,7 +15,8 @@ from coid.match.geometric import (
 LEARNING_FREE = {m.name: m for m in (GnssMatcher, HogMatcher, GnssConsensusMatcher,
                                      GeometricNoGnssMatcher)}
 # name -> "module:attribute", so that torch is imported only for the networks
-LEARNED: dict[str, str] = {}
+LEARNED: dict[str, str] = {"coid": "coid.match.coid:CoidMatcher",
+                           "coid-nognss": "coid.match.coid:CoidNoGnssMatcher"}
 
 
 def method_names() -> list[str]:

@@ -1,0 +1,136 @@
+"""coid's own matcher: explicit relative-pose estimation with learned similarity.
+
+1. Appearance: a learned metric on HOG (``models.pair_scorer.embed``).
+2. Relative pose: with GNSS (``coid``), the translation that the most class-consistent candidates
+   agree on in the world frame; without (``coid-nognss``), 2-point rigid hypotheses in the
+   bird's-eye plane, each candidate's support weighted by its appearance similarity.
+3. Match probability: an MLP on every candidate's residual after alignment, its ambiguity (margin
+   to the next-best partner), appearance, classes and ranges.
+4. Refinement: the pose refit by weighted Procrustes on the probable matches, and 3. again.
+5. Decision: Hungarian on -logit(p) clipped at -logit(p_min), i.e. the one-to-one assignment with
+   dustbins that maximises the summed log-odds; confidence = p.
+
+The estimated relative pose is returned with its uncertainty in ``Matches.extra``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coid.data.types import Matches, Pair
+from coid.match.assign import assign
+from coid.match.base import Matcher
+from coid.match.geometric import class_mask
+from coid.match.registration import kabsch_2d, residuals, rigid_two_point, translation_consensus
+from coid.models.pair_scorer import PairScorer, candidate_features, cosine, embed
+
+DEFAULTS = {
+    "inlier": 3.0,  # soft-support radius of pose hypotheses (m)
+    "candidate_radius": 8.0,  # GNSS: pairs closer than this hypothesise a correction (m)
+    "prior_sigma": 6.0,  # GNSS: weak prior on the correction's size (m)
+    "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1)); 0 won on
+    # held-out training runs (0.853 against 0.840 for 1 and 0.639 for 3)
+    "refine": 1,  # weighted-Procrustes refinement rounds
+}
+
+
+def _logit(p: np.ndarray) -> np.ndarray:
+    p = np.clip(p, 1e-6, 1 - 1e-6)
+    return np.log(p / (1 - p))
+
+
+class CoidMatcher(Matcher):
+    name = "coid"
+    variant = "gnss"
+    threshold_name = "p_min"
+    needs_world = True
+
+    def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
+        self.scorer = PairScorer(self.variant, checkpoint)
+        self.default_threshold = self.scorer.p_min
+        super().__init__(threshold, **options)
+        self.cfg = {**DEFAULTS, **options}
+
+    @classmethod
+    def available(cls) -> bool:
+        from coid.models.pair_scorer import SHIPPED
+
+        return SHIPPED.exists()
+
+    def grid(self):
+        return np.concatenate([np.arange(0.05, 0.95, 0.05), [0.95, 0.97, 0.99]])
+
+    # -- the parts ---------------------------------------------------------------------------
+    def planes(self, pair: Pair):
+        """Positions in the frame the pose is estimated in."""
+        if self.variant == "gnss":
+            return pair.a.world_xy.astype(np.float64), pair.b.world_xy.astype(np.float64)
+        return pair.a.bev.astype(np.float64), pair.b.bev.astype(np.float64)
+
+    def initial_pose(self, a, b, allowed, s_app):
+        c = self.cfg
+        if self.variant == "gnss":
+            return translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
+                                         c["prior_sigma"])
+        weight = np.exp(c["appearance_weight"] * (s_app - 1.0))
+        return rigid_two_point(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight)
+
+    def probabilities(self, pair, a, b, r, t, n_in, s_app, hog):
+        feats = candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
+                                   pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
+                                   np.linalg.norm(pair.b.bev, axis=1), n_in)
+        return self.scorer.probability(feats)
+
+    def prepare(self, pair: Pair):
+        n, m = len(pair.a), len(pair.b)
+        if n == 0 or m == 0:
+            return np.zeros((n, m)), {}
+        a, b = self.planes(pair)
+        allowed = class_mask(pair)
+        w, bias = self.scorer.embedding
+        s_app = embed(pair.a.features, w, bias) @ embed(pair.b.features, w, bias).T
+        hog = cosine(pair.a.features, pair.b.features)
+        r, t, n_in = self.initial_pose(a, b, allowed, s_app)
+        p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog)
+        for _ in range(int(self.cfg["refine"])):
+            i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
+            if len(i) < 2:
+                break
+            r, t = self.refit(a[i], b[j], p[i, j], r)
+            p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog)
+        return p, {"relative_pose": pose_estimate(a, b, p, r, t, self.variant)}
+
+    def refit(self, a, b, w, r):
+        if self.variant == "gnss":  # GNSS yaw is good to 0.2 deg: correct the translation only
+            return r, (w[:, None] * (b - a @ r.T)).sum(0) / w.sum()
+        return kabsch_2d(a, b, w)
+
+    def decide(self, prepared, threshold: float) -> Matches:
+        p, extra = prepared
+        if p.size == 0:
+            return Matches(np.zeros((0, 2), np.int64), np.zeros(0), p, extra)
+        i, j = assign(-_logit(p), float(-_logit(np.array(threshold))))
+        return Matches(np.stack([i, j], 1), p[i, j], p, extra)
+
+
+class CoidNoGnssMatcher(CoidMatcher):
+    name = "coid-nognss"
+    variant = "nognss"
+    needs_world = False
+
+
+def pose_estimate(a, b, p, r, t, variant: str) -> dict:
+    """The relative pose (a's frame onto b's; world-frame correction with GNSS) and its
+    uncertainty from the weighted residuals of the probable matches."""
+    i, j = assign(-_logit(p), 0.0)
+    w = p[i, j]
+    out = {"frame": "world x-y correction" if variant == "gnss" else "bird's-eye a -> b",
+           "yaw_deg": float(np.degrees(np.arctan2(r[1, 0], r[0, 0]))),
+           "t": [float(t[0]), float(t[1])], "n_matches": int(len(i))}
+    if len(i) >= 2:
+        res = b[j] - (a[i] @ r.T + t)
+        var = float((w * (res ** 2).sum(1)).sum() / (2 * w.sum()))  # per axis
+        spread = float((w * ((a[i] - a[i].mean(0)) ** 2).sum(1)).sum())
+        out["t_std"] = float(np.sqrt(var / w.sum()))
+        out["yaw_std_deg"] = float(np.degrees(np.sqrt(var / max(spread, 1e-9))))
+    return out

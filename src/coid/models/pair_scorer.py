@@ -1,0 +1,90 @@
+"""coid's learned parts, small enough to run in numpy at thousands of pairs per second.
+
+- ``embed``: a learned linear metric on the 900-d HOG, L2-normalised: appearance similarity
+  s_app = <e_i, e'_j> (trained contrastively on true pairs, see ``coid.train.coid_fit``).
+- ``PairScorer``: an MLP giving the probability that candidate (i, j) is a true correspondence,
+  from the candidate's geometry after relative-pose alignment and its appearance (``FEATURES``).
+
+Weights live in one ``.npz`` (``coid/checkpoints/coid.npz`` is shipped), loaded without torch.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+SHIPPED = Path(__file__).resolve().parents[1] / "checkpoints" / "coid.npz"
+
+FEATURES = ("residual", "residual_norm", "row_margin", "col_margin", "s_app", "hog_cos",
+            "same_class", "person_a", "large_a", "range_a", "range_b", "n_inliers", "n_a", "n_b")
+LARGE = (5, 7)  # bus, truck: their visible centres move most between viewpoints
+
+
+def embed(features: np.ndarray, w: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """[n, d] HOG -> [n, k] unit-norm embeddings."""
+    e = features.astype(np.float32) @ w + b
+    return e / np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-9)
+
+
+def cosine(fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
+    fa = fa.astype(np.float32)
+    fb = fb.astype(np.float32)
+    fa = fa / np.maximum(np.linalg.norm(fa, axis=1, keepdims=True), 1e-9)
+    fb = fb / np.maximum(np.linalg.norm(fb, axis=1, keepdims=True), 1e-9)
+    return fa @ fb.T
+
+
+def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, n_inliers):
+    """[n, m, F] features of every candidate (i, j), in the order of ``FEATURES``.
+
+    res: [n, m] bird's-eye residual after alignment (m); range_*: distance from each camera.
+    """
+    n, m = res.shape
+    big = 1e3
+    r = np.minimum(res, big)
+    sorted_row = np.sort(r, axis=1)
+    sorted_col = np.sort(r, axis=0)
+    # distance to the best *other* partner: small margins mean ambiguity (look-alikes nearby)
+    second_row = np.where(r <= sorted_row[:, :1], sorted_row[:, 1:2] if m > 1 else big,
+                          sorted_row[:, :1])
+    second_col = np.where(r <= sorted_col[:1, :], sorted_col[1:2, :] if n > 1 else big,
+                          sorted_col[:1, :])
+    sigma = np.sqrt(0.5 ** 2 + (0.03 * np.maximum(range_a[:, None], range_b[None, :])) ** 2)
+    ones = np.ones((n, m), np.float32)
+    feats = [r, r / sigma, np.minimum(second_row - r, 20.0), np.minimum(second_col - r, 20.0),
+             s_app, hog_cos, (label_a[:, None] == label_b[None, :]) * ones,
+             (label_a == 0)[:, None] * ones, np.isin(label_a, LARGE)[:, None] * ones,
+             range_a[:, None] / 50 * ones, range_b[None, :] / 50 * ones,
+             n_inliers / 10 * ones, n / 10 * ones, m / 10 * ones]
+    return np.stack(feats, axis=2).astype(np.float32)
+
+
+class PairScorer:
+    """Weights of one variant (``gnss`` or ``nognss``) from a coid weights file.
+
+    ``probability(feats)`` maps [..., F] candidate features to (0, 1); ``embedding`` is the
+    shared HOG metric; ``p_min`` the decision threshold fit with the weights (on training runs).
+    """
+
+    def __init__(self, variant: str, path: str | Path | None = None):
+        self.path = Path(path) if path else SHIPPED
+        with np.load(self.path) as z:
+            w = {k: z[k] for k in z.files}
+        self.embedding = (w["emb_w"], w["emb_b"])
+        pre = f"{variant}_"
+        self.mu, self.sd = w[pre + "feat_mu"], w[pre + "feat_sd"]
+        self.layers = [(w[f"{pre}w{i}"], w[f"{pre}b{i}"]) for i in range(int(w[pre + "n_layers"]))]
+        self.p_min = float(w[pre + "p_min"]) if pre + "p_min" in w else 0.5
+        self.meta = str(w["meta"]) if "meta" in w else ""
+
+    def logit(self, feats: np.ndarray) -> np.ndarray:
+        h = (feats - self.mu) / self.sd
+        for k, (w, b) in enumerate(self.layers):
+            h = h @ w + b
+            if k < len(self.layers) - 1:
+                h = np.maximum(h, 0.0)
+        return h[..., 0]
+
+    def probability(self, feats: np.ndarray) -> np.ndarray:
+        return 1.0 / (1.0 + np.exp(-np.clip(self.logit(feats), -30, 30)))

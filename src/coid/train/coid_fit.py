@@ -1,0 +1,154 @@
+"""Fit coid's learned parts on training runs: ``coid fit-coid DATA --runs 069-083 --out FILE``.
+
+1. The HOG metric: a linear map to 32 dimensions, trained with a symmetric InfoNCE loss on each
+   pair's true correspondences (other objects of the same pair are the negatives).
+2. For each variant (gnss, nognss): candidate features after the matcher's own pose stage, and an
+   MLP trained with binary cross-entropy on ground truth; then a second round on the features
+   after the matcher's refinement (which uses the first round's MLP).
+3. The decision threshold p_min, fit by pooled F1 on the same training runs.
+Needs torch (the ``nn`` extra); the result is a small ``.npz`` read by numpy alone.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from coid.data.npz import PairSet
+from coid.eval.protocol import calibrate, progress
+from coid.match.coid import CoidMatcher, CoidNoGnssMatcher
+from coid.match.geometric import class_mask
+from coid.match.registration import residuals
+from coid.models.pair_scorer import FEATURES, candidate_features, cosine, embed
+
+VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
+
+
+def train_embedding(pairs, dim=32, epochs=4, seed=0, tau=0.1):
+    import torch
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    lin = torch.nn.Linear(pairs[0].a.features.shape[1], dim)
+    opt = torch.optim.Adam(lin.parameters(), 1e-3, weight_decay=1e-3)
+    data = [(torch.tensor(p.a.features.astype(np.float32)),
+             torch.tensor(p.b.features.astype(np.float32)), p.ground_truth()) for p in pairs]
+    data = [d for d in data if len(d[2])]
+    f = torch.nn.functional
+    for _ in range(epochs):
+        for k in rng.permutation(len(data)):
+            fa, fb, gt = data[k]
+            s = f.normalize(lin(fa), dim=1) @ f.normalize(lin(fb), dim=1).T / tau
+            i, j = torch.tensor(gt[:, 0]), torch.tensor(gt[:, 1])
+            loss = f.cross_entropy(s[i], j) + f.cross_entropy(s.T[j], i)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    return lin.weight.detach().numpy().T.copy(), lin.bias.detach().numpy().copy()
+
+
+def collect(matcher: CoidMatcher, pairs, use_scorer: bool, show=True):
+    """Candidate features [N, F] and labels [N] after the pose stage (and refinement)."""
+    xs, ys = [], []
+    for pair in progress(pairs, len(pairs), f"features {matcher.variant}", show):
+        if len(pair.a) == 0 or len(pair.b) == 0:
+            continue
+        a, b = matcher.planes(pair)
+        w, bias = matcher.scorer.embedding
+        s_app = embed(pair.a.features, w, bias) @ embed(pair.b.features, w, bias).T
+        hog = cosine(pair.a.features, pair.b.features)
+        if use_scorer:
+            p, extra = matcher.prepare(pair)
+            pose = extra["relative_pose"]
+            ang = np.radians(pose["yaw_deg"])
+            r = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+            t, n_in = np.array(pose["t"]), pose["n_matches"]
+        else:
+            r, t, n_in = matcher.initial_pose(a, b, class_mask(pair), s_app)
+        feats = candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
+                                   pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
+                                   np.linalg.norm(pair.b.bev, axis=1), n_in)
+        xs.append(feats.reshape(-1, len(FEATURES)))
+        ys.append(pair.gt_matrix().reshape(-1))
+    return np.concatenate(xs), np.concatenate(ys)
+
+
+def train_mlp(x, y, hidden=32, epochs=30, seed=0):
+    import torch
+
+    torch.manual_seed(seed)
+    mu, sd = x.mean(0), x.std(0) + 1e-6
+    xt = torch.tensor((x - mu) / sd, dtype=torch.float32)
+    yt = torch.tensor(y, dtype=torch.float32)
+    net = torch.nn.Sequential(torch.nn.Linear(x.shape[1], hidden), torch.nn.ReLU(),
+                              torch.nn.Linear(hidden, hidden), torch.nn.ReLU(),
+                              torch.nn.Linear(hidden, 1))
+    opt = torch.optim.Adam(net.parameters(), 3e-3, weight_decay=1e-5)
+    gen = torch.Generator().manual_seed(seed)
+    for _ in range(epochs):
+        for idx in torch.randperm(len(xt), generator=gen).split(2048):
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(net(xt[idx])[:, 0],
+                                                                        yt[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    lins = [m for m in net if isinstance(m, torch.nn.Linear)]
+    out = {"feat_mu": mu.astype(np.float32), "feat_sd": sd.astype(np.float32),
+           "n_layers": np.int64(len(lins))}
+    for k, m in enumerate(lins):
+        out[f"w{k}"] = m.weight.detach().numpy().T.copy()
+        out[f"b{k}"] = m.bias.detach().numpy().copy()
+    return out
+
+
+def init_mlp(n_features: int) -> dict:
+    """Placeholder weights, so that a matcher can run its pose stage before any MLP exists."""
+    return {"feat_mu": np.zeros(n_features, np.float32), "feat_sd": np.ones(n_features, np.float32),
+            "n_layers": np.int64(1), "w0": np.zeros((n_features, 1), np.float32),
+            "b0": np.zeros(1, np.float32)}
+
+
+def write(path, weights: dict):
+    np.savez(path, **weights)
+
+
+def fit(data: PairSet, out: str, seed: int = 0, show: bool = True) -> dict:
+    import torch
+
+    torch.set_num_threads(1)  # the models are tiny: threads only add synchronisation
+    t0 = time.time()
+    pairs = list(data.pairs())
+    # Cross-fitting: the MLP learns from appearance similarities made by an embedding that never
+    # saw those runs (an actor recurs over a run's frames, so in-run similarities are too good).
+    runs = data.runs()
+    folds = [set(runs[0::2]), set(runs[1::2])]
+    fold_pairs = [[p for p in pairs if p.run in f] for f in folds]
+    fold_emb = [train_embedding(fold_pairs[1 - k], seed=seed) for k in range(2)]
+    emb_w, emb_b = train_embedding(pairs, seed=seed)
+    weights = {"emb_w": emb_w.astype(np.float32), "emb_b": emb_b.astype(np.float32)}
+    for v in VARIANTS:
+        weights.update({f"{v}_{k}": val for k, val in init_mlp(len(FEATURES)).items()})
+    report = {"runs": runs, "n_pairs": len(pairs), "seed": seed}
+    for v, cls in VARIANTS.items():
+        for rnd, use_scorer in enumerate((False, True)):
+            xs, ys = [], []
+            for k in range(2):
+                w, b = (e.astype(np.float32) for e in fold_emb[k])
+                write(out, {**weights, "emb_w": w, "emb_b": b})
+                x, y = collect(cls(checkpoint=out), fold_pairs[k], use_scorer, show)
+                xs.append(x)
+                ys.append(y)
+            x, y = np.concatenate(xs), np.concatenate(ys)
+            weights.update({f"{v}_{k}": val for k, val in train_mlp(x, y, seed=seed).items()})
+            report[f"{v}_round{rnd}_samples"] = int(len(y))
+        write(out, weights)
+        fitted = calibrate(cls(checkpoint=out), data, show)
+        weights[f"{v}_p_min"] = np.float64(fitted["threshold"])
+        report[f"{v}_p_min"] = fitted["threshold"]
+        report[f"{v}_train_f1"] = fitted["f1"]
+    report["seconds"] = round(time.time() - t0, 1)
+    weights["meta"] = np.array(json.dumps(report))
+    write(out, weights)
+    return report
