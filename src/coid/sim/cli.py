@@ -1,0 +1,111 @@
+"""``coid simulate`` and ``coid view``: parsers and commands, for coid.cli to wire in.
+
+Cluster use: every shard (one run) depends only on the seed and its index, so a job array runs
+one shard per task, and one final call with the same settings writes the manifests::
+
+    # SLURM: #SBATCH --array=0-694   (ceil(69469 / 100) shards)
+    coid simulate --pairs 69469 --out /data/cad-sim --seed 0 --only-shards $SLURM_ARRAY_TASK_ID
+    # then, once all tasks are done (it generates nothing but what is missing):
+    coid simulate --pairs 69469 --out /data/cad-sim --seed 0
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from coid.data.runs import parse_runs
+
+
+def add_simulate_parser(subparsers):
+    from coid.sim.scenes import SCENARIOS
+
+    p = subparsers.add_parser(
+        "simulate", help="generate a CAD-like pair set with SUMO traffic and Open3D rendering",
+        description="Generate pairs of connected-vehicle observations at street intersections "
+        "(needs the 'sim' extra). Resumable: run the same command again after a kill.")
+    p.add_argument("--scenarios", default=",".join(SCENARIOS),
+                   help=f"comma-separated, of: {', '.join(SCENARIOS)} (default: all)")
+    p.add_argument("--pairs", type=int, default=1000, help="pairs in all (default 1000)")
+    p.add_argument("--out", required=True, help="output directory (shards, manifests, config)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--save-images", action="store_true",
+                   help="also write both rendered frames of every pair as PNG (slow: every ray)")
+    p.add_argument("--pairs-per-run", type=int, default=100,
+                   help="pairs per episode; one episode is one run and one shard (default 100)")
+    p.add_argument("--width", type=int, default=1920)
+    p.add_argument("--height", type=int, default=1080)
+    p.add_argument("--fov", type=float, default=120.0, help="horizontal field of view, degrees")
+    p.add_argument("--depth-noise", type=float, default=0.0, help="m, standard deviation")
+    p.add_argument("--gnss-xy", type=float, default=1.2, help="m, standard deviation per axis")
+    p.add_argument("--gnss-yaw", type=float, default=0.2, help="degrees, standard deviation")
+    p.add_argument("--min-objects", type=int, default=5, help="objects per view, at least")
+    p.add_argument("--min-covisible", type=int, default=3, help="covisible per pair, at least")
+    p.add_argument("--only-shards", default=None,
+                   help="generate only these shard indices, e.g. 7 or 0-9,12 (a cluster job)")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run_simulate)
+    return p
+
+
+def _indices(spec: str | None) -> set[int] | None:
+    if spec is None:
+        return None
+    out = set()
+    for a, b in parse_runs(spec):
+        out.update(range(int(a), int(b) + 1))
+    return out
+
+
+def config_from_args(args):
+    from coid.sim.generate import SimConfig
+
+    sensor = {"width": args.width, "height": args.height, "hfov_deg": args.fov,
+              "depth_noise": args.depth_noise, "gnss_xy": args.gnss_xy,
+              "gnss_yaw_deg": args.gnss_yaw}
+    defaults = {"width": 1920, "height": 1080, "hfov_deg": 120.0, "depth_noise": 0.0,
+                "gnss_xy": 1.2, "gnss_yaw_deg": 0.2}
+    sensor = {k: v for k, v in sensor.items() if v != defaults[k]}  # config.json lists changes
+    return SimConfig(scenarios=[s for s in args.scenarios.split(",") if s], pairs=args.pairs,
+                     pairs_per_run=args.pairs_per_run, seed=args.seed,
+                     min_objects=args.min_objects, min_covisible=args.min_covisible,
+                     save_images=args.save_images, sensor=sensor)
+
+
+def run_simulate(args) -> int:
+    from coid.sim.generate import generate
+    from coid.sim.scenes import SCENARIOS
+
+    bad = [s for s in args.scenarios.split(",") if s and s not in SCENARIOS]
+    if bad:
+        print(f"coid simulate: unknown scenario(s) {', '.join(bad)}; known: "
+              f"{', '.join(SCENARIOS)}", file=sys.stderr)
+        return 2
+    res = generate(config_from_args(args), args.out, workers=args.workers,
+                   only=_indices(args.only_shards), progress=not args.no_progress)
+    res.pop("shards")
+    print(json.dumps(res, indent=1))
+    return 0
+
+
+def add_view_parser(subparsers):
+    p = subparsers.add_parser("view", help="draw one pair's two views with its correspondences",
+                              description="The two rendered views of a pair side by side, "
+                              "ground-truth correspondences drawn (green), or a method's "
+                              "(green right, red wrong) with --method.")
+    p.add_argument("data", help="a pair file or shard directory")
+    p.add_argument("--pair", type=int, required=True, help="pair id")
+    p.add_argument("--out", default=None, help="PNG path (default: pair-<id>.png)")
+    p.add_argument("--method", default=None, help="draw this matcher's answer instead")
+    p.set_defaults(func=run_view)
+    return p
+
+
+def run_view(args) -> int:
+    from coid.sim.view import draw_pair
+
+    out = args.out or f"pair-{args.pair}.png"
+    draw_pair(args.data, args.pair, out, method=args.method)
+    print(out)
+    return 0

@@ -1,0 +1,352 @@
+"""Dataset generation: episodes (runs) of SUMO traffic rendered from two connected vehicles, into
+coid's pair format, one shard per episode.
+
+Layout of an output directory::
+
+    DIR/config.json           the settings; a resume must use the same ones
+    DIR/train/0007.npz ...    one shard per run (episode); DIR/val/, DIR/test/ likewise
+    DIR/train/manifest.json   per split (load DIR/train to get the training pairs)
+    DIR/manifest.json         all shards
+    DIR/images/<run>/...      rendered frames (--save-images)
+
+Every shard depends only on (seed, shard index), so shards can be generated in any order, by
+any number of processes or cluster jobs; a shard file appears under its final name only when
+complete (``coid.data.npz.save`` writes ``.partial`` then renames), so a killed run resumes by
+generating the shards that are missing. Splits are by whole run, never by frame.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from coid.data import npz
+from coid.data.types import Pair
+
+SPLITS = ("train", "val", "test")
+# the paper's split: 60,260 / 3,747 / 5,462 pairs
+SPLIT_SHARES = (60260 / 69469, 3747 / 69469, 5462 / 69469)
+
+
+@dataclass
+class SimConfig:
+    scenarios: list[str] = field(default_factory=lambda: ["cross", "tee", "offset", "avenue",
+                                                          "roundabout"])
+    pairs: int = 1000
+    pairs_per_run: int = 100
+    seed: int = 0
+    frame_stride: int = 5  # record every 5th 0.1 s step (2 Hz) while the CAVs meet
+    warmup_s: float = 60.0
+    record_radius: float = 50.0  # m from the junction centre
+    min_objects: int = 5  # per view (CAD's smallest graph has 5)
+    min_covisible: int = 3  # per pair (CAD's smallest has 3)
+    parked_density: float = 0.3
+    save_images: bool = False
+    sensor: dict = field(default_factory=dict)  # SensorConfig fields that differ from defaults
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class ShardSpec:
+    index: int
+    run: str
+    scenario: str
+    n_pairs: int
+    split: str
+
+    @property
+    def relpath(self) -> str:
+        return f"{self.split}/{self.run}.npz"
+
+
+def plan(cfg: SimConfig) -> list[ShardSpec]:
+    """The shards of a dataset: scenarios in turn, the split drawn by run from the seed."""
+    n = max(1, math.ceil(cfg.pairs / cfg.pairs_per_run))
+    sizes = [cfg.pairs_per_run] * (n - 1) + [cfg.pairs - cfg.pairs_per_run * (n - 1)]
+    n_val = round(n * SPLIT_SHARES[1]) if n >= 10 else int(n >= 3)
+    n_test = round(n * SPLIT_SHARES[2]) if n >= 10 else int(n >= 3)
+    order = np.random.default_rng([cfg.seed, 999]).permutation(n)
+    split = {int(i): "train" for i in order}
+    for i in order[:n_val]:
+        split[int(i)] = "val"
+    for i in order[n_val:n_val + n_test]:
+        split[int(i)] = "test"
+    return [ShardSpec(i, f"{i:04d}", cfg.scenarios[i % len(cfg.scenarios)], sizes[i], split[i])
+            for i in range(n)]
+
+
+# -- one episode ----------------------------------------------------------------------------------
+HEIGHTS = {"car": 1.6, "van": 2.1, "truck": 3.6, "bus": 3.1, "motorcycle": 1.9, "person": 1.8}
+
+
+def _corners(kind: str, x: float, y: float, yaw: float) -> np.ndarray:
+    from coid.sim.meshes import KINDS
+
+    _, length, width = KINDS[kind]
+    c, s = math.cos(yaw), math.sin(yaw)
+    pts = []
+    for dx in (-length / 2, length / 2):
+        for dy in (-width / 2, width / 2):
+            for z in (0.0, HEIGHTS[kind]):
+                pts.append((x + c * dx - s * dy, y + s * dx + c * dy, z))
+    return np.array(pts)
+
+
+class Episode:
+    """One run: a scenario's street, its traffic, and the pairs the two CAVs observe."""
+
+    def __init__(self, spec: ShardSpec, cfg: SimConfig):
+        from coid.sim import meshes as M
+        from coid.sim import scenes
+        from coid.sim.sensor import ObjectInfo, SensorConfig
+        from coid.sim.street import build_street
+        from coid.sim.traffic import Traffic
+
+        self.spec, self.cfg = spec, cfg
+        self.rng = np.random.default_rng([cfg.seed, spec.index])
+        self.sensor = SensorConfig(**cfg.sensor)
+        self.layout = scenes.layout(spec.scenario)
+        street = build_street(self.layout, self.rng, cfg.parked_density)
+        parts, inst = [street.scenery], [np.zeros(len(street.scenery.f), np.int64)]
+        self.static_objects = {}
+        for i, p in enumerate(street.parked):
+            oid = i + 1  # static objects: ids 1.., road users: 1000..
+            parts.append(M.Mesh(p.mesh.placed(p.x, p.y, p.yaw), p.mesh.f, p.mesh.c))
+            inst.append(np.full(len(p.mesh.f), oid))
+            self.static_objects[oid] = ObjectInfo(M.KINDS[p.kind][0],
+                                                  _corners(p.kind, p.x, p.y, p.yaw))
+        self.static = M.Mesh.concat(parts)
+        self.static_inst = np.concatenate(inst)
+        self.traffic = Traffic(self.layout, int(self.rng.integers(2**31)), self.rng)
+        self.ids: dict[str, int] = {}
+        self.meshes: dict[str, M.Mesh] = {}
+        self.render_s = 0.0
+        self.rays = 0
+        self.rejected = 0
+        self.reasons: list[tuple] = []
+
+    def _frame(self):
+        from coid.sim import meshes as M
+        from coid.sim.render import Frame
+        from coid.sim.sensor import ObjectInfo
+
+        parts, inst = [self.static], [self.static_inst]
+        objects = dict(self.static_objects)
+        for a in self.traffic.actors():
+            if a.sumo_id not in self.ids:
+                self.ids[a.sumo_id] = 1000 + len(self.ids)
+                self.meshes[a.sumo_id] = M.vehicle(a.kind, self.rng)
+            oid, mesh = self.ids[a.sumo_id], self.meshes[a.sumo_id]
+            parts.append(M.Mesh(mesh.placed(a.x, a.y, a.yaw), mesh.f, mesh.c))
+            inst.append(np.full(len(mesh.f), oid))
+            objects[oid] = ObjectInfo(M.KINDS[a.kind][0], _corners(a.kind, a.x, a.y, a.yaw))
+        return Frame(M.Mesh.concat(parts), np.concatenate(inst), threads=1), objects
+
+    def _pose(self, vid: str) -> np.ndarray:
+        from coid.sim.render import camera_pose
+
+        x, y, yaw = self.traffic.front(vid)
+        # on a mast just ahead of the bumper: no ray can hit the own vehicle
+        return camera_pose(x + 0.1 * math.cos(yaw), y + 0.1 * math.sin(yaw), yaw,
+                           self.sensor.mount_height)
+
+    def _meeting(self, vid: str) -> bool:
+        x, y, yaw = self.traffic.front(vid)
+        d = np.array(self.layout.centre) - (x, y)
+        along = d @ (math.cos(yaw), math.sin(yaw))
+        return bool(np.hypot(*d) < self.cfg.record_radius and along > -5.0)
+
+    def pairs(self, out_dir: Path | None = None, on_pair=None) -> list[Pair]:
+        from coid.sim.sensor import detect, observe_detections
+
+        cfg, tr = self.cfg, self.traffic
+        tr.warm_up(cfg.warmup_s)
+        out: list[Pair] = []
+        attempts = 0
+        while len(out) < self.spec.n_pairs:
+            attempts += 1
+            if attempts > 40 + self.spec.n_pairs:
+                raise RuntimeError(f"run {self.spec.run} ({self.spec.scenario}): only "
+                                   f"{len(out)} of {self.spec.n_pairs} pairs after {attempts} "
+                                   "encounters; lower --min-objects/--min-covisible")
+            a, b = tr.add_cavs()
+            met, seen = False, set()
+            for step in range(3000):  # at most 5 min per encounter
+                tr.step()
+                alive = {v for v in (a, b) if tr.alive(v)}
+                seen |= alive
+                if len(alive) < 2:
+                    if seen - alive or step > 600:
+                        break  # one has left the map (or never got in): next encounter
+                    continue  # still waiting to be inserted
+                if step % cfg.frame_stride:
+                    continue
+                both = self._meeting(a) and self._meeting(b)
+                if met and not both:
+                    break  # one of them has gone through the junction
+                if not both:
+                    continue
+                met = True
+                t0 = time.perf_counter()
+                frame, objects = self._frame()
+                pid = self.spec.index * cfg.pairs_per_run + len(out)
+                name = f"{int(round(tr.t.simulation.getTime() * 10)):05d}"
+                poses = [self._pose(v) for v in (a, b)]
+                dets = [detect(frame, p, objects, self.sensor, self.rng) for p in poses]
+                ids = [{d.oid for d in ds} for ds in dets]
+                if (min(len(ids[0]), len(ids[1])) < cfg.min_objects
+                        or len(ids[0] & ids[1]) < cfg.min_covisible):
+                    self.render_s += time.perf_counter() - t0
+                    self.rays += frame.rays_cast
+                    self.rejected += 1
+                    self.reasons.append((len(ids[0]), len(ids[1]), len(ids[0] & ids[1])))
+                    continue  # filtered before the crops are cast: rejected frames cost less
+                obs = [observe_detections(frame, p, ds, self.sensor, self.rng, {"cav": v})
+                       for p, ds, v in zip(poses, dets, (a, b), strict=False)]
+                self.render_s += time.perf_counter() - t0
+                self.rays += frame.rays_cast
+                pair = Pair(obs[0], obs[1], pid, self.spec.run, name)
+                if cfg.save_images and out_dir is not None:
+                    self._save_images(frame, pair, out_dir)
+                out.append(pair)
+                if on_pair:
+                    on_pair()
+                if len(out) >= self.spec.n_pairs:
+                    break
+            for v in (a, b):
+                if tr.alive(v):
+                    tr.t.vehicle.remove(v)  # a fresh encounter next: no pair twice in one place
+        tr.close()
+        return out
+
+    def _save_images(self, frame, pair: Pair, out_dir: Path):
+        from PIL import Image
+
+        from coid.sim.render import render_full
+
+        folder = out_dir / "images" / pair.run
+        folder.mkdir(parents=True, exist_ok=True)
+        for side, obs in (("a", pair.a), ("b", pair.b)):
+            img = render_full(frame, obs.clean_pose, self.sensor.camera, self.rng)
+            path = folder / f"{pair.frame}_{side}.png"
+            tmp = path.with_name(path.stem + ".partial.png")
+            Image.fromarray(img["rgb"]).save(tmp)
+            tmp.replace(path)
+            obs.meta["image"] = f"../images/{pair.run}/{path.name}"
+
+
+def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
+    """Generate and write one shard; returns timing figures."""
+    t0 = time.perf_counter()
+    ep = Episode(spec, cfg)
+    pairs = ep.pairs(out, on_pair=(lambda: queue.put(1)) if queue is not None else None)
+    arrays = npz.from_pairs(pairs)
+    arrays["source"] = np.array(f"coid.sim {spec.scenario}")
+    path = out / spec.relpath
+    path.parent.mkdir(parents=True, exist_ok=True)
+    npz.save(path, arrays)
+    return {"run": spec.run, "pairs": len(pairs), "seconds": time.perf_counter() - t0,
+            "render_s": ep.render_s, "rays": ep.rays,
+            "rejected_frames": ep.rejected}
+
+
+def _done(out: Path, spec: ShardSpec) -> bool:
+    path = out / spec.relpath
+    if not path.exists():
+        return False
+    try:
+        ps = npz.load(path)
+        return len(ps) == spec.n_pairs
+    except Exception:  # unreadable: generate it again (its name is replaced atomically)
+        return False
+
+
+def _worker(args):
+    spec, cfg, out, queue = args
+    return run_shard(spec, cfg, out, queue)
+
+
+def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] | None = None,
+             progress: bool = True) -> dict:
+    """Generate (or resume) the dataset ``cfg`` under ``out``; ``only`` restricts the work to some
+    shard indices (one cluster job each). Writes the manifests once every shard exists."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg_path = out / "config.json"
+    body = cfg.to_json()
+    if cfg_path.exists():
+        old = json.loads(cfg_path.read_text())
+        if old != body:
+            raise ValueError(f"{out} holds data of other settings ({cfg_path}); use another "
+                             "directory or the same settings to resume")
+    else:
+        tmp = cfg_path.with_name(f"config.json.{os.getpid()}.partial")  # jobs may race here
+        tmp.write_text(json.dumps(body, indent=1))
+        tmp.replace(cfg_path)
+    shards = plan(cfg)
+    todo = [s for s in shards if (only is None or s.index in only) and not _done(out, s)]
+    for s in todo:  # leftovers of a killed run, for the shards this call will write itself
+        for p in (out / s.split).glob(f"{s.run}.npz.partial"):
+            p.unlink()
+    stats = []
+    t0 = time.perf_counter()
+    total = sum(s.n_pairs for s in todo)
+    with tqdm(total=total, desc="simulate", unit="pair", disable=not progress,
+              dynamic_ncols=True) as bar:
+        if workers <= 1:
+            for s in todo:
+                stats.append(run_shard(s, cfg, out, None if not progress else _BarQueue(bar)))
+        else:
+            ctx = mp.get_context("spawn")  # libsumo holds one simulation per process
+            with ctx.Manager() as mgr:
+                q = mgr.Queue()
+                with ctx.Pool(workers, maxtasksperchild=1) as pool:
+                    res = pool.imap_unordered(_worker, [(s, cfg, out, q) for s in todo])
+                    pending = len(todo)
+                    while pending:
+                        try:
+                            stats.append(res.next(timeout=0.2))
+                            pending -= 1
+                        except mp.TimeoutError:
+                            pass
+                        while not q.empty():
+                            q.get()
+                            bar.update(1)
+    wall = time.perf_counter() - t0
+    complete = all(_done(out, s) or (s in todo and any(st["run"] == s.run for st in stats))
+                   for s in shards)
+    if complete:
+        write_manifests(out, shards, cfg)
+    n = sum(st["pairs"] for st in stats)
+    return {"shards_written": len(stats), "pairs_written": n, "wall_s": wall,
+            "pairs_per_s": n / wall if wall > 0 and n else 0.0, "complete": complete,
+            "shards": stats}
+
+
+class _BarQueue:
+    def __init__(self, bar):
+        self.bar = bar
+
+    def put(self, k):
+        self.bar.update(k)
+
+
+def write_manifests(out: Path, shards: list[ShardSpec], cfg: SimConfig):
+    runs = {s.run: {"scenario": s.scenario, "split": s.split} for s in shards}
+    for split in SPLITS:
+        mine = [s for s in shards if s.split == split]
+        if mine:
+            npz.write_manifest(out / split, [f"{s.run}.npz" for s in mine],
+                               {"runs": {s.run: runs[s.run] for s in mine}})
+    npz.write_manifest(out, [s.relpath for s in shards], {"runs": runs, "seed": cfg.seed})

@@ -1,0 +1,35 @@
+"""GNSS pose noise after the SBG Ellipse2-D spec the paper uses: N(0, 1.2 m) on each map axis
+(x and y; the CAD data shows no altitude noise) and N(0, 0.2 deg) on yaw."""
+
+from __future__ import annotations
+
+import numpy as np
+
+SIGMA_XY = 1.2
+SIGMA_YAW_DEG = 0.2
+
+
+def noisy_pose(clean: np.ndarray, rng: np.random.Generator, sigma_xy: float = SIGMA_XY,
+               sigma_yaw_deg: float = SIGMA_YAW_DEG) -> np.ndarray:
+    """The measured camera-to-world pose: the clean one turned about the vertical through the
+    camera by a yaw error and shifted on the map plane."""
+    dx, dy = rng.normal(0, sigma_xy, 2)
+    a = np.radians(rng.normal(0, sigma_yaw_deg))
+    rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    out = np.array(clean, np.float64, copy=True)
+    out[:3, :3] = rz @ clean[:3, :3]
+    out[:3, 3] = clean[:3, 3] + (dx, dy, 0.0)
+    return out
+
+
+def resample(obs, rng: np.random.Generator, sigma_xy: float = SIGMA_XY,
+             sigma_yaw_deg: float = SIGMA_YAW_DEG):
+    """A copy of a simulated observation with fresh GNSS noise of the given spread (a noise sweep,
+    or augmentation); needs its clean pose."""
+    from dataclasses import replace
+
+    if obs.clean_pose is None:
+        raise ValueError("re-sampling GNSS noise needs the clean pose (simulated data)")
+    pose = noisy_pose(obs.clean_pose, rng, sigma_xy, sigma_yaw_deg)
+    world = (obs.pos.astype(np.float64) @ pose[:3, :3].T + pose[:3, 3]).astype(np.float32)
+    return replace(obs, gnss_pose=pose, pos_world=world)

@@ -1,0 +1,182 @@
+"""A connected vehicle's camera: detections from the rendered instance map, as CARLA's instance
+segmentation gives them, and their observation, casting only the rays the observation needs.
+
+Per view: one coarse grid of rays (every ``stride``-th pixel) finds the visible objects, a finer
+grid over each finds its box, visible area and occlusion; then, only for pairs that pass the
+dataset's filter, one 48x48 grid per detection (``supersample``^2 rays per cell, averaged, for
+boxes larger than the crop) renders exactly the crop HOG is computed on and the depth inside it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from coid.data.types import Observation
+from coid.sim import gnss
+from coid.sim.hog import CROP, hog48
+from coid.sim.observe import assemble
+from coid.sim.render import Camera, Frame, pixel_grid
+
+LUMA = np.array([0.2125, 0.7154, 0.0721], np.float32)
+
+
+@dataclass
+class SensorConfig:
+    width: int = 1920
+    height: int = 1080
+    hfov_deg: float = 120.0
+    mount_height: float = 2.4  # camera above the ground, m
+    mask_stride: int = 0  # coarse grid step in pixels; 0: 8 at 1920 wide, scaled with the width
+    min_area: float = 500.0  # visible pixels at 1920x1080 (scaled with the image area)
+    min_visible: float = 0.2  # visible share of the object's projected box: occlusion limit
+    max_range: float = 80.0  # m, z-depth
+    miss_rate: float = 0.03  # detections dropped at random (detector misses)
+    box_jitter: float = 0.04  # box edge noise, share of the box size (standard deviation)
+    depth_noise: float = 0.0  # m, along the ray (standard deviation)
+    supersample: int = 2
+    image_noise: float = 0.01  # grey-level sensor noise (0-1 scale)
+    gnss_xy: float = gnss.SIGMA_XY
+    gnss_yaw_deg: float = gnss.SIGMA_YAW_DEG
+
+    @property
+    def camera(self) -> Camera:
+        return Camera(self.width, self.height, self.hfov_deg)
+
+    @property
+    def stride(self) -> int:
+        return self.mask_stride or max(1, round(8 * self.width / 1920))
+
+
+@dataclass
+class ObjectInfo:
+    label: int  # COCO id
+    corners: np.ndarray  # [8, 3] world corners of its bounding box
+
+
+def project(points: np.ndarray, pose: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Pixels [k, 2] of world points, NaN behind the camera."""
+    cam = (points - pose[:3, 3]) @ pose[:3, :3]
+    z = cam[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = (cam[:, :2] / z[:, None]) * K[[0, 1], [0, 1]] + K[:2, 2]
+    uv[z < 0.2] = np.nan
+    return uv
+
+
+@dataclass
+class Detection:
+    oid: int
+    label: int
+    box: np.ndarray  # [4] x1, y1, x2, y2 as detected (jittered)
+    z: float  # median z-depth of its visible pixels on the detection grid
+    area: float  # visible pixels
+
+
+def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: SensorConfig,
+           rng: np.random.Generator) -> list[Detection]:
+    """The objects a detector reports: visible enough, near enough, not missed; boxes jittered.
+
+    A coarse grid (``stride``) finds candidates; each candidate's box, grown by one coarse cell,
+    is cast again at a quarter of the stride, which gives its visible area and tight box.
+    """
+    cam = cfg.camera
+    K = cam.intrinsics
+    W, H, s = cam.width, cam.height, cfg.stride
+    nx, ny = W // s, H // s
+    cw, ch = W / nx, H / ny
+    coarse = frame.cast(pose, K, pixel_grid(0, 0, W, H, nx, ny), shade=False)
+    inst = coarse["instance"].reshape(ny, nx)
+    scale = (W * H) / (1920 * 1080)
+    min_area = cfg.min_area * scale
+    counts = np.bincount(inst.ravel())
+    cands = []
+    for k, sl in enumerate(ndimage.find_objects(inst.astype(np.int32))):
+        oid = k + 1
+        # the coarse count is noisy: keep those within half of the limit for the fine look
+        if sl is None or oid not in objects or counts[oid] * cw * ch < 0.5 * min_area:
+            continue
+        box = np.array([(sl[1].start - 1) * cw, (sl[0].start - 1) * ch, (sl[1].stop + 1) * cw,
+                        (sl[0].stop + 1) * ch])
+        cands.append((oid, np.clip(box, 0, [W, H, W, H])))
+    # a quarter of the stride, but at most 64 x 64 rays per candidate (a near bus is huge)
+    shapes = [(max(1, min(64, round((b[2] - b[0]) / max(1, s // 4)))),
+               max(1, min(64, round((b[3] - b[1]) / max(1, s // 4))))) for _, b in cands]
+    grids = [pixel_grid(*b, *sh) for (_, b), sh in zip(cands, shapes, strict=False)]
+    dets = []
+    if not cands:
+        return dets
+    hit = frame.cast(pose, K, np.concatenate(grids), shade=False)
+    off = np.cumsum([0] + [len(g) for g in grids])
+    for (oid, b), g, sh, a0, a1 in zip(cands, grids, shapes, off[:-1], off[1:], strict=False):
+        own = hit["instance"][a0:a1] == oid
+        fx, fy = (b[2] - b[0]) / sh[0], (b[3] - b[1]) / sh[1]
+        area = own.sum() * fx * fy
+        if area < min_area:
+            continue
+        z = float(np.median(hit["depth"][a0:a1][own]))
+        if z > cfg.max_range:
+            continue
+        p = g[own]
+        box = np.array([p[:, 0].min() - fx / 2, p[:, 1].min() - fy / 2, p[:, 0].max() + fx / 2,
+                        p[:, 1].max() + fy / 2])
+        uv = project(objects[oid].corners, pose, K)
+        if np.isfinite(uv).all():
+            lo = np.clip(uv.min(0), 0, [W, H])
+            hi = np.clip(uv.max(0), 0, [W, H])
+            if area / max((hi - lo).prod(), 1.0) < cfg.min_visible:
+                continue  # mostly occluded
+        if rng.random() < cfg.miss_rate:
+            continue
+        size = np.array([box[2] - box[0], box[3] - box[1]] * 2)
+        box = np.clip(box + rng.normal(0, cfg.box_jitter, 4) * size, 0, [W, H, W, H])
+        if box[2] - box[0] < 2 or box[3] - box[1] < 2:
+            continue
+        dets.append(Detection(oid, objects[oid].label, box, z, float(area)))
+    return dets
+
+
+def observe_detections(frame: Frame, clean_pose: np.ndarray, dets: list[Detection],
+                       cfg: SensorConfig, rng: np.random.Generator,
+                       meta: dict | None = None) -> Observation:
+    """The observation of ``dets``: each box's 48x48 crop is cast directly (``supersample``^2
+    rays per cell where the box is larger than the crop), its HOG, and its depth."""
+    K = cfg.camera.intrinsics
+    feats = np.zeros((len(dets), 900), np.float32)
+    zs = np.array([d.z for d in dets], np.float64)
+    groups: dict[int, list[int]] = {}
+    for i, d in enumerate(dets):
+        big = max(d.box[2] - d.box[0], d.box[3] - d.box[1]) > CROP * 2
+        groups.setdefault(cfg.supersample if big else 1, []).append(i)
+    for ss, idx in groups.items():
+        n = CROP * ss
+        crops = frame.cast(clean_pose, K, np.concatenate([pixel_grid(*dets[i].box, n, n)
+                                                          for i in idx]))
+        c = crops["colour"]
+        g = c[:, 0] * LUMA[0] + c[:, 1] * LUMA[1] + c[:, 2] * LUMA[2]
+        g = g + rng.normal(0, cfg.image_noise, g.shape).astype(np.float32)
+        g = np.clip(g, 0, 1).reshape(len(idx), CROP, ss, CROP, ss).mean((2, 4))
+        feats[idx] = hog48(g)
+        cinst = crops["instance"].reshape(len(idx), n * n)
+        cdepth = crops["depth"].reshape(len(idx), n * n)
+        for j, i in enumerate(idx):
+            own = cinst[j] == dets[i].oid
+            if own.any():
+                zs[i] = float(np.median(cdepth[j][own]))
+    noisy = gnss.noisy_pose(clean_pose, rng, cfg.gnss_xy, cfg.gnss_yaw_deg)
+    pix = np.array([((d.box[0] + d.box[2]) / 2, (d.box[1] + d.box[3]) / 2)
+                    for d in dets]).reshape(-1, 2)
+    obs = assemble(feats, pix, zs, [d.label for d in dets], K, noisy,
+                   ids=np.array([d.oid for d in dets], np.int64), clean_pose=clean_pose,
+                   depth_noise=cfg.depth_noise, rng=rng, meta=meta)
+    obs.meta["boxes"] = np.array([d.box for d in dets]).reshape(-1, 4)
+    return obs
+
+
+def sense(frame: Frame, clean_pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: SensorConfig,
+          rng: np.random.Generator, meta: dict | None = None) -> Observation:
+    """Detect, then observe: one camera frame's observation."""
+    return observe_detections(frame, clean_pose, detect(frame, clean_pose, objects, cfg, rng),
+                              cfg, rng, meta)

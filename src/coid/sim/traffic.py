@@ -1,0 +1,190 @@
+"""SUMO traffic through libsumo: random demand per episode, pedestrians, and the two connected
+vehicles (CAVs) that approach the junction from different directions.
+
+SUMO drives everything by its own rules (traffic lights, right of way, car following, yielding
+to pedestrians at crossings). libsumo runs one simulation per process, so each worker process
+runs its episodes one after another.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from coid.sim.meshes import KINDS
+from coid.sim.scenes import Layout
+
+STEP = 0.1  # s: 10 FPS, the CAD camera rate
+
+VCLASS = {"car": "passenger", "van": "delivery", "truck": "truck", "bus": "bus",
+          "motorcycle": "motorcycle"}
+# demand mix: mostly cars, as in CAD (88 % of its detections are cars, 11 % people)
+# (trucks and buses are big, so they are seen far more often than they are driven: keep them rare)
+VEHICLE_MIX = {"car": 0.90, "van": 0.06, "truck": 0.015, "bus": 0.01, "motorcycle": 0.015}
+
+
+@dataclass
+class Actor:
+    sumo_id: str
+    kind: str
+    x: float  # footprint centre, world frame
+    y: float
+    yaw: float  # radians, counter-clockwise from +x
+
+
+@dataclass
+class Demand:
+    """Per-episode demand, drawn at random from these ranges."""
+
+    vehicles_per_hour: tuple[float, float] = (500.0, 1100.0)  # per approach
+    pedestrians: tuple[int, int] = (6, 20)  # on the sidewalks at any time
+    opposite_share: float = 0.5  # encounters where the two CAVs come from opposite arms
+    pedestrian_radius: float = 45.0  # m along their edge from the junction, where they appear
+
+
+class Traffic:
+    """One SUMO episode on ``layout``; ``step()`` advances 0.1 s."""
+
+    def __init__(self, layout: Layout, seed: int, rng: np.random.Generator,
+                 demand: Demand | None = None):
+        import libsumo
+        import sumolib
+
+        self.t = libsumo
+        self.layout = layout
+        self.rng = rng
+        d = demand or Demand()
+        self.rate = rng.uniform(*d.vehicles_per_hour) / 3600.0
+        self.n_ped = int(rng.integers(d.pedestrians[0], d.pedestrians[1] + 1))
+        self.ped_radius = d.pedestrian_radius
+        self.opposite_share = d.opposite_share
+        if self.t.isLoaded():
+            self.t.close()
+        self.t.start([sumolib.checkBinary("sumo"), "-n", str(layout.net_file), "--step-length",
+                      str(STEP), "--seed", str(seed % 2**31), "--no-step-log", "true",
+                      "--no-warnings", "true", "--time-to-teleport", "60",
+                      "--pedestrian.model", "striping", "--collision.action", "none"])
+        for kind, (_, length, width) in KINDS.items():
+            if kind == "person":
+                continue
+            self.t.vehicletype.copy("DEFAULT_VEHTYPE", kind)
+            self.t.vehicletype.setVehicleClass(kind, VCLASS[kind])
+            self.t.vehicletype.setLength(kind, length)
+            self.t.vehicletype.setWidth(kind, width)
+            self.t.vehicletype.setSpeedFactor(kind, float(rng.uniform(0.8, 1.1)))
+        self.routes: dict[str, list[str]] = {}
+        for a in layout.fringe_in:
+            for b in layout.fringe_out:
+                r = self.t.simulation.findRoute(a, b)
+                if r.edges and len(r.edges) > 1 and b != _reverse(a):
+                    rid = f"r{len(self.routes)}"
+                    self.t.route.add(rid, list(r.edges))
+                    self.routes[rid] = list(r.edges)
+        self.edges = [e[0] for e in _plain_edges(layout)]
+        self.n = 0
+        self.kinds: dict[str, str] = {}
+
+    def close(self):
+        if self.t.isLoaded():
+            self.t.close()
+
+    # -- demand ---------------------------------------------------------------------------------
+    def _add_vehicle(self, route: str, kind: str, vid: str | None = None) -> str:
+        vid = vid or f"v{self.n}"
+        self.n += 1
+        self.t.vehicle.add(vid, route, typeID=kind, departLane="random", departSpeed="max")
+        self.kinds[vid] = kind
+        return vid
+
+    def _add_person(self, on_edge_pos: bool = True):
+        pid = f"p{self.n}"
+        self.n += 1
+        e1, e2 = self.rng.choice(self.edges, 2, replace=False)
+        length = self.t.lane.getLength(f"{e1}_0")
+        # people gather near the junction (corners, crossings), where both CAVs can see them
+        near = min(length, self.ped_radius)
+        pos = length - self.rng.uniform(0, near) if e1 in self.layout.fringe_in else \
+            self.rng.uniform(0, near)
+        try:
+            stages = self.t.simulation.findIntermodalRoute(e1, e2, modes="")
+            if not stages:
+                return
+            self.t.person.add(pid, e1, float(pos))
+            self.t.person.setSpeed(pid, float(self.rng.uniform(0.8, 1.5)))
+            for s in stages:
+                self.t.person.appendStage(pid, s)
+        except self.t.TraCIException:  # an unreachable pair: skip it
+            return
+        self.kinds[pid] = "person"
+
+    def step(self):
+        kinds = list(VEHICLE_MIX)
+        p = np.array(list(VEHICLE_MIX.values()))
+        for a in self.layout.fringe_in:
+            if self.rng.random() < self.rate * STEP:
+                routes = [r for r, e in self.routes.items() if e[0] == a]
+                if routes:
+                    self._add_vehicle(str(self.rng.choice(routes)),
+                                      str(self.rng.choice(kinds, p=p / p.sum())))
+        deficit = self.n_ped - self.t.person.getIDCount()
+        for _ in range(min(max(deficit, 0), 3)):
+            self._add_person()
+        self.t.simulationStep()
+
+    def warm_up(self, seconds: float):
+        for _ in range(int(seconds / STEP)):
+            self.step()
+
+    def add_cavs(self) -> tuple[str, str]:
+        """Two connected cars entering from two different approaches, through the junction."""
+        a = str(self.rng.choice(self.layout.fringe_in))
+        others = [e for e in self.layout.fringe_in if e != a]
+        opposite = min(others, key=lambda e: float(self._heading(e) @ self._heading(a)))
+        # facing each other half of the time (their views then overlap most), else any other arm
+        b = opposite if self.rng.random() < self.opposite_share else str(self.rng.choice(others))
+        ids = []
+        for e in (a, b):
+            routes = [r for r, edges in self.routes.items() if edges[0] == e]
+            ids.append(self._add_vehicle(str(self.rng.choice(routes)), "car", f"cav{self.n}"))
+        return ids[0], ids[1]
+
+    # -- state ----------------------------------------------------------------------------------
+    def _heading(self, edge: str) -> np.ndarray:
+        shape = np.array(self.t.lane.getShape(f"{edge}_0"))
+        d = shape[-1] - shape[0]
+        return d / np.linalg.norm(d)
+
+    def alive(self, vid: str) -> bool:
+        return vid in self.t.vehicle.getIDList()
+
+    def actors(self) -> list[Actor]:
+        out = []
+        for vid in self.t.vehicle.getIDList():
+            x, y = self.t.vehicle.getPosition(vid)  # the front bumper's centre
+            yaw = math.radians(90.0 - self.t.vehicle.getAngle(vid))
+            half = KINDS[self.kinds.get(vid, "car")][1] / 2
+            out.append(Actor(vid, self.kinds.get(vid, "car"), x - half * math.cos(yaw),
+                             y - half * math.sin(yaw), yaw))
+        for pid in self.t.person.getIDList():
+            x, y = self.t.person.getPosition(pid)
+            yaw = math.radians(90.0 - self.t.person.getAngle(pid))
+            out.append(Actor(pid, "person", x, y, yaw))
+        return out
+
+    def front(self, vid: str) -> tuple[float, float, float]:
+        """(x, y, yaw) of a vehicle's front bumper."""
+        x, y = self.t.vehicle.getPosition(vid)
+        return x, y, math.radians(90.0 - self.t.vehicle.getAngle(vid))
+
+
+def _reverse(edge: str) -> str:
+    a, _, b = edge.partition("_")
+    return f"{b}_{a}"
+
+
+def _plain_edges(layout: Layout):
+    from coid.sim.scenes import net_spec
+
+    return net_spec(layout.name).edges

@@ -1,0 +1,99 @@
+"""End to end: SUMO traffic -> rendering -> shards; same seed same data; a kill resumes cleanly."""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("open3d")
+pytest.importorskip("libsumo")
+
+import coid  # noqa: E402
+from coid.data import npz  # noqa: E402
+from coid.sim.generate import SimConfig, generate, plan  # noqa: E402
+
+SMALL = dict(scenarios=["tee", "cross"], pairs=6, pairs_per_run=2, seed=4, warmup_s=20.0,
+             sensor={"width": 320, "height": 180})
+
+SCRIPT = """
+import sys
+from coid.sim.generate import SimConfig, generate
+generate(SimConfig(**{cfg!r}), sys.argv[1], workers=1, progress=False)
+"""
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim-ref")
+    res = generate(SimConfig(**SMALL), out, workers=1, progress=False)
+    assert res["complete"] and res["pairs_written"] == 6
+    return out
+
+
+def test_format_splits_and_frames(reference):
+    ps = npz.load(reference)
+    assert len(ps) == 6 and len(set(ps.array("pair_id").tolist())) == 6
+    assert len(ps.runs()) == 3
+    splits = {s.split for s in plan(SimConfig(**SMALL))}
+    for split in splits:  # each split loads on its own, by whole runs
+        assert len(npz.load(reference / split)) > 0
+    for p in ps.pairs():
+        for o in (p.a, p.b):
+            assert len(o) >= 5 and o.features.shape[1] == 900
+            # world positions are the camera positions through the stored (noisy) pose
+            R, t = o.gnss_pose[:3, :3], o.gnss_pose[:3, 3]
+            np.testing.assert_allclose(o.pos @ R.T + t, o.pos_world, atol=1e-3)
+            Rc, tc = o.clean_pose[:3, :3], o.clean_pose[:3, 3]
+            np.testing.assert_allclose(o.pos @ Rc.T + tc, o.pos_world_clean, atol=1e-3)
+            assert set(np.unique(o.label)) <= {0, 2, 3, 5, 7}
+        assert len(p.ground_truth()) >= 3
+
+
+def _arrays(directory):
+    return npz.to_arrays(npz.load(directory))
+
+
+def test_killed_generation_resumes_without_duplicates(reference, tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(Path(coid.__file__).parents[1]))
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT.format(cfg=SMALL), str(tmp_path)],
+                            env=env)
+    shards = [tmp_path / s.relpath for s in plan(SimConfig(**SMALL))]
+    t0 = time.time()
+    while not shards[0].exists() and time.time() - t0 < 240 and proc.poll() is None:
+        time.sleep(0.05)
+    proc.kill()  # SIGKILL: no clean-up runs
+    proc.wait()
+    assert shards[0].exists(), "the first shard never appeared"
+    # what a kill can leave: a half-written temporary file, and (from some other mishap) a
+    # corrupt file under a final name; neither may survive the resume
+    shards[1].parent.mkdir(parents=True, exist_ok=True)
+    Path(str(shards[1]) + ".partial").write_bytes(b"PK\x03\x04 half a zip")
+    if not shards[2].exists():
+        shards[2].parent.mkdir(parents=True, exist_ok=True)
+        shards[2].write_bytes(b"not a zip")
+    first = shards[0].stat().st_mtime_ns
+    res = generate(SimConfig(**SMALL), tmp_path, workers=1, progress=False)
+    assert res["complete"]
+    assert shards[0].stat().st_mtime_ns == first  # a finished shard is kept, not redone
+    assert not list(tmp_path.rglob("*.partial"))
+    got, ref = _arrays(tmp_path), _arrays(reference)
+    ids = got["pair_id"]
+    assert len(ids) == 6 and len(np.unique(ids)) == 6  # no duplicates
+    assert set(got) == set(ref)
+    for name in ref:  # the same seed gives the same data, killed or not
+        if ref[name].dtype.kind in "fc":
+            np.testing.assert_allclose(got[name], ref[name], atol=1e-4, err_msg=name)
+        else:
+            np.testing.assert_array_equal(got[name], ref[name], err_msg=name)
+    # a finished dataset: running again writes nothing
+    again = generate(SimConfig(**SMALL), tmp_path, workers=1, progress=False)
+    assert again["shards_written"] == 0 and again["complete"]
+
+
+def test_other_settings_refused(reference):
+    with pytest.raises(ValueError, match="other settings"):
+        generate(SimConfig(**dict(SMALL, seed=99)), reference, workers=1, progress=False)

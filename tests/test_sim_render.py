@@ -1,0 +1,57 @@
+"""A small scene renders the expected instance ids, z-depths and colours at known pixels."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("open3d")
+
+from coid.sim import meshes as M  # noqa: E402
+from coid.sim.render import Camera, Frame, camera_pose, pixel_grid, render_full  # noqa: E402
+
+
+def small_scene():
+    # camera at the origin 2 m up, looking north (+y); a red box 20 m ahead straight on, a
+    # white one 10 m ahead to the right, ground below
+    ground = M.box(-100, 100, -100, 100, -0.05, 0.0, [0.3, 0.3, 0.3])
+    red = M.box(-1, 1, 19, 21, 0, 4, [1, 0, 0])  # front face at y = 19
+    white = M.box(4, 6, 10, 12, 0, 4, [1, 1, 1])  # front face at y = 10
+    mesh = M.Mesh.concat([ground, red, white])
+    inst = np.concatenate([np.zeros(12), np.full(12, 7), np.full(12, 9)])
+    return Frame(mesh, inst), camera_pose(0, 0, np.pi / 2, 2.0)
+
+
+def test_instances_depth_at_known_pixels():
+    frame, pose = small_scene()
+    cam = Camera(320, 180, 90.0)  # f = 160 px, centre (160, 90)
+    K = cam.intrinsics
+    f = K[0, 0]
+    # the image centre looks straight ahead: the red box's face, z = 19
+    # a point at (x=5, y=10, z=2): right 5 m, ahead 10 m, at camera height -> u = 160 + f/2
+    uv = np.array([[160.0, 90.0], [160 + f * 5 / 10, 90.0], [160.0, 10.0], [160.0, 170.0]])
+    out = frame.cast(pose, K, uv)
+    assert out["instance"].tolist()[:2] == [7, 9]
+    assert out["instance"][2] == 0 and np.isinf(out["depth"][2])  # sky
+    assert out["instance"][3] == 0 and np.isfinite(out["depth"][3])  # the ground
+    # z-depth, not ray length: the off-axis ray to the white face reads 10, not hypot(5, 10)
+    np.testing.assert_allclose(out["depth"][:2], [19.0, 10.0], atol=1e-3)
+    # ground: the ray through row 170 drops 80/f per metre ahead: hits at z = 2 f / 80
+    np.testing.assert_allclose(out["depth"][3], 2.0 * f / 80, rtol=1e-3)
+    assert out["colour"][0, 0] > 0.4 and out["colour"][0, 1] < 0.05  # red, shaded
+
+
+def test_full_render_matches_sparse_rays():
+    frame, pose = small_scene()
+    cam = Camera(64, 36, 90.0)
+    full = render_full(frame, pose, cam)
+    sparse = frame.cast(pose, cam.intrinsics, pixel_grid(0, 0, 64, 36, 64, 36))
+    np.testing.assert_array_equal(full["instance"].ravel(), sparse["instance"])
+    assert full["rgb"].shape == (36, 64, 3) and full["rgb"].dtype == np.uint8
+    assert set(np.unique(full["instance"])) == {0, 7, 9}
+
+
+def test_camera_pose_axes():
+    T = camera_pose(3, 4, 0.0, 2.0)  # looking east
+    np.testing.assert_allclose(T[:3, 2], [1, 0, 0], atol=1e-12)  # forward
+    np.testing.assert_allclose(T[:3, 0], [0, -1, 0], atol=1e-12)  # right = south
+    np.testing.assert_allclose(T[:3, 1], [0, 0, -1], atol=1e-12)  # down
+    assert np.isclose(np.linalg.det(T[:3, :3]), 1.0)
