@@ -47,7 +47,8 @@ class SimConfig:
     record_radius: float = 50.0  # m from the junction centre
     min_objects: int = 5  # per view (CAD's smallest graph has 5)
     min_covisible: int = 3  # per pair (CAD's smallest has 3)
-    parked_density: float = 0.3
+    parked_density: float = 0.2
+    demand: dict = field(default_factory=dict)  # coid.sim.traffic.Demand fields to change
     save_images: bool = False
     sensor: dict = field(default_factory=dict)  # SensorConfig fields that differ from defaults
 
@@ -109,7 +110,7 @@ class Episode:
         from coid.sim import scenes
         from coid.sim.sensor import ObjectInfo, SensorConfig
         from coid.sim.street import build_street
-        from coid.sim.traffic import Traffic
+        from coid.sim.traffic import Demand, Traffic
 
         self.spec, self.cfg = spec, cfg
         self.rng = np.random.default_rng([cfg.seed, spec.index])
@@ -126,7 +127,8 @@ class Episode:
                                                   _corners(p.kind, p.x, p.y, p.yaw))
         self.static = M.Mesh.concat(parts)
         self.static_inst = np.concatenate(inst)
-        self.traffic = Traffic(self.layout, int(self.rng.integers(2**31)), self.rng)
+        self.traffic = Traffic(self.layout, int(self.rng.integers(2**31)), self.rng,
+                               Demand(**cfg.demand))
         self.ids: dict[str, int] = {}
         self.meshes: dict[str, M.Mesh] = {}
         self.render_s = 0.0
@@ -167,17 +169,26 @@ class Episode:
 
     def pairs(self, out_dir: Path | None = None, on_pair=None) -> list[Pair]:
         from coid.sim.sensor import detect, observe_detections
+        from coid.sim.traffic import Demand, Traffic
 
         cfg, tr = self.cfg, self.traffic
         tr.warm_up(cfg.warmup_s)
         out: list[Pair] = []
-        attempts = 0
+        dry, restarts = 0, 0
         while len(out) < self.spec.n_pairs:
-            attempts += 1
-            if attempts > 40 + self.spec.n_pairs:
-                raise RuntimeError(f"run {self.spec.run} ({self.spec.scenario}): only "
-                                   f"{len(out)} of {self.spec.n_pairs} pairs after {attempts} "
-                                   "encounters; lower --min-objects/--min-covisible")
+            if dry >= 15:  # traffic stuck (a jam) or too sparse: the same street, fresh traffic
+                restarts += 1
+                if restarts > 3:
+                    raise RuntimeError(f"run {self.spec.run} ({self.spec.scenario}): only "
+                                       f"{len(out)} of {self.spec.n_pairs} pairs; lower "
+                                       "--min-objects/--min-covisible")
+                tr.close()
+                tr = self.traffic = Traffic(self.layout, int(self.rng.integers(2**31)), self.rng,
+                                            Demand(**cfg.demand))
+                tr.warm_up(cfg.warmup_s)
+                dry = 0
+            n_before = len(out)
+            dry += 1
             a, b = tr.add_cavs()
             met, seen = False, set()
             for step in range(3000):  # at most 5 min per encounter
@@ -222,6 +233,8 @@ class Episode:
                     on_pair()
                 if len(out) >= self.spec.n_pairs:
                     break
+            if len(out) > n_before:
+                dry = 0
             for v in (a, b):
                 if tr.alive(v):
                     tr.t.vehicle.remove(v)  # a fresh encounter next: no pair twice in one place
@@ -246,7 +259,7 @@ class Episode:
 
 def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
     """Generate and write one shard; returns timing figures."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ep = Episode(spec, cfg)
     pairs = ep.pairs(out, on_pair=(lambda: queue.put(1)) if queue is not None else None)
     arrays = npz.from_pairs(pairs)
@@ -255,6 +268,7 @@ def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
     path.parent.mkdir(parents=True, exist_ok=True)
     npz.save(path, arrays)
     return {"run": spec.run, "pairs": len(pairs), "seconds": time.perf_counter() - t0,
+            "cpu_s": time.process_time() - c0,
             "render_s": ep.render_s, "rays": ep.rays,
             "rejected_frames": ep.rejected}
 
@@ -329,9 +343,13 @@ def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] |
     if complete:
         write_manifests(out, shards, cfg)
     n = sum(st["pairs"] for st in stats)
+    per = (lambda key: sum(st[key] for st in stats) / n) if n else (lambda key: 0.0)
+    # cpu_s_per_pair: the process CPU time per pair, all included (imports, SUMO, street):
+    # on W free cores, W / cpu_s_per_pair is the rate; wall figures depend on the machine's load
     return {"shards_written": len(stats), "pairs_written": n, "wall_s": wall,
             "pairs_per_s": n / wall if wall > 0 and n else 0.0, "complete": complete,
-            "shards": stats}
+            "cpu_s_per_pair": per("cpu_s"), "render_wall_s_per_pair": per("render_s"),
+            "rays_per_pair": per("rays"), "shards": stats}
 
 
 class _BarQueue:

@@ -80,7 +80,7 @@ def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: 
     """The objects a detector reports: visible enough, near enough, not missed; boxes jittered.
 
     A coarse grid (``stride``) finds candidates; each candidate's box, grown by one coarse cell,
-    is cast again at a quarter of the stride, which gives its visible area and tight box.
+    is cast again at half the stride, which gives its visible area and tight box.
     """
     cam = cfg.camera
     K = cam.intrinsics
@@ -101,9 +101,10 @@ def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: 
         box = np.array([(sl[1].start - 1) * cw, (sl[0].start - 1) * ch, (sl[1].stop + 1) * cw,
                         (sl[0].stop + 1) * ch])
         cands.append((oid, np.clip(box, 0, [W, H, W, H])))
-    # a quarter of the stride, but at most 64 x 64 rays per candidate (a near bus is huge)
-    shapes = [(max(1, min(64, round((b[2] - b[0]) / max(1, s // 4)))),
-               max(1, min(64, round((b[3] - b[1]) / max(1, s // 4))))) for _, b in cands]
+    # half the stride (4 px at 1920: finer than the box jitter), at most 48 x 48 rays a candidate
+    step, cap = max(1, s // 2), 48
+    shapes = [(max(1, min(cap, round((b[2] - b[0]) / step))),
+               max(1, min(cap, round((b[3] - b[1]) / step)))) for _, b in cands]
     grids = [pixel_grid(*b, *sh) for (_, b), sh in zip(cands, shapes, strict=False)]
     dets = []
     if not cands:
@@ -138,33 +139,49 @@ def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: 
     return dets
 
 
+def resize_bilinear(img: np.ndarray, h: int, w: int) -> np.ndarray:
+    """[H, W] -> [h, w], sampling at cell centres with linear interpolation (OpenCV's INTER_LINEAR
+    convention); from twice the size it is exactly the 2x2 mean."""
+    def axis(n_in, n_out):
+        x = np.clip((np.arange(n_out) + 0.5) * n_in / n_out - 0.5, 0, n_in - 1)
+        i0 = np.minimum(np.floor(x).astype(int), n_in - 1)
+        i1 = np.minimum(i0 + 1, n_in - 1)
+        return i0, i1, (x - i0)
+
+    r0, r1, fr = axis(img.shape[0], h)
+    c0, c1, fc = axis(img.shape[1], w)
+    rows = img[r0] * (1 - fr)[:, None] + img[r1] * fr[:, None]
+    return rows[:, c0] * (1 - fc) + rows[:, c1] * fc
+
+
 def observe_detections(frame: Frame, clean_pose: np.ndarray, dets: list[Detection],
                        cfg: SensorConfig, rng: np.random.Generator,
                        meta: dict | None = None) -> Observation:
-    """The observation of ``dets``: each box's 48x48 crop is cast directly (``supersample``^2
-    rays per cell where the box is larger than the crop), its HOG, and its depth."""
+    """The observation of ``dets``. Each box is cast at the camera's own pixel pitch (at most
+    ``supersample`` x 48 rays a side), and resized to the 48x48 crop as a detector pipeline resizes
+    a crop of the full image: a small box is up-sampled from its few pixels, a large one averaged.
+    This renders what a full image would show in the box, with no more rays than it has pixels."""
     K = cfg.camera.intrinsics
     feats = np.zeros((len(dets), 900), np.float32)
     zs = np.array([d.z for d in dets], np.float64)
-    groups: dict[int, list[int]] = {}
-    for i, d in enumerate(dets):
-        big = max(d.box[2] - d.box[0], d.box[3] - d.box[1]) > CROP * 2
-        groups.setdefault(cfg.supersample if big else 1, []).append(i)
-    for ss, idx in groups.items():
-        n = CROP * ss
-        crops = frame.cast(clean_pose, K, np.concatenate([pixel_grid(*dets[i].box, n, n)
-                                                          for i in idx]))
-        c = crops["colour"]
+    cap = CROP * cfg.supersample
+    shapes = [(int(min(cap, max(2, np.ceil(d.box[2] - d.box[0])))),
+               int(min(cap, max(2, np.ceil(d.box[3] - d.box[1]))))) for d in dets]
+    if dets:
+        grids = [pixel_grid(*d.box, *sh) for d, sh in zip(dets, shapes, strict=True)]
+        hit = frame.cast(clean_pose, K, np.concatenate(grids))
+        off = np.cumsum([0] + [len(g) for g in grids])
+        c = hit["colour"]
         g = c[:, 0] * LUMA[0] + c[:, 1] * LUMA[1] + c[:, 2] * LUMA[2]
-        g = g + rng.normal(0, cfg.image_noise, g.shape).astype(np.float32)
-        g = np.clip(g, 0, 1).reshape(len(idx), CROP, ss, CROP, ss).mean((2, 4))
-        feats[idx] = hog48(g)
-        cinst = crops["instance"].reshape(len(idx), n * n)
-        cdepth = crops["depth"].reshape(len(idx), n * n)
-        for j, i in enumerate(idx):
-            own = cinst[j] == dets[i].oid
+        g = np.clip(g + rng.normal(0, cfg.image_noise, g.shape).astype(np.float32), 0, 1)
+        crops = np.empty((len(dets), CROP, CROP))
+        for i, (d, (nx, ny)) in enumerate(zip(dets, shapes, strict=True)):
+            a0, a1 = off[i], off[i + 1]
+            crops[i] = resize_bilinear(g[a0:a1].reshape(ny, nx), CROP, CROP)
+            own = hit["instance"][a0:a1] == d.oid
             if own.any():
-                zs[i] = float(np.median(cdepth[j][own]))
+                zs[i] = float(np.median(hit["depth"][a0:a1][own]))
+        feats = hog48(crops)
     noisy = gnss.noisy_pose(clean_pose, rng, cfg.gnss_xy, cfg.gnss_yaw_deg)
     pix = np.array([((d.box[0] + d.box[2]) / 2, (d.box[1] + d.box[3]) / 2)
                     for d in dets]).reshape(-1, 2)

@@ -25,6 +25,9 @@ VCLASS = {"car": "passenger", "van": "delivery", "truck": "truck", "bus": "bus",
 VEHICLE_MIX = {"car": 0.90, "van": 0.06, "truck": 0.015, "bus": 0.01, "motorcycle": 0.015}
 
 
+CAPACITY = {"roundabout": 0.55, "tee": 0.8}
+
+
 @dataclass
 class Actor:
     sumo_id: str
@@ -38,10 +41,10 @@ class Actor:
 class Demand:
     """Per-episode demand, drawn at random from these ranges."""
 
-    vehicles_per_hour: tuple[float, float] = (500.0, 1100.0)  # per approach
-    pedestrians: tuple[int, int] = (6, 20)  # on the sidewalks at any time
+    vehicles_per_hour: tuple[float, float] = (350.0, 900.0)  # per approach
+    pedestrians: tuple[int, int] = (8, 24)  # on the sidewalks at any time
     opposite_share: float = 0.5  # encounters where the two CAVs come from opposite arms
-    pedestrian_radius: float = 45.0  # m along their edge from the junction, where they appear
+    pedestrian_radius: float = 35.0  # m along their edge from the junction, where they appear
 
 
 class Traffic:
@@ -56,7 +59,8 @@ class Traffic:
         self.layout = layout
         self.rng = rng
         d = demand or Demand()
-        self.rate = rng.uniform(*d.vehicles_per_hour) / 3600.0
+        # a one-lane ring or stem takes less traffic than two lanes with lights
+        self.rate = rng.uniform(*d.vehicles_per_hour) / 3600.0 * CAPACITY.get(layout.name, 1.0)
         self.n_ped = int(rng.integers(d.pedestrians[0], d.pedestrians[1] + 1))
         self.ped_radius = d.pedestrian_radius
         self.opposite_share = d.opposite_share
@@ -85,6 +89,7 @@ class Traffic:
         self.edges = [e[0] for e in _plain_edges(layout)]
         self.n = 0
         self.kinds: dict[str, str] = {}
+        self._depart: dict[str, str] = {}
 
     def close(self):
         if self.t.isLoaded():
@@ -95,6 +100,7 @@ class Traffic:
         vid = vid or f"v{self.n}"
         self.n += 1
         self.t.vehicle.add(vid, route, typeID=kind, departLane="random", departSpeed="max")
+        self._depart[vid] = self.routes[route][0]
         self.kinds[vid] = kind
         return vid
 
@@ -122,8 +128,15 @@ class Traffic:
     def step(self):
         kinds = list(VEHICLE_MIX)
         p = np.array(list(VEHICLE_MIX.values()))
+        # an approach whose last vehicle still waits to get in takes no more: a backlog would
+        # grow without end in a jam, and the CAVs would wait behind it
+        pending = {self._depart.get(v)
+                   for v in self.t.simulation.getPendingVehicles()}
         for a in self.layout.fringe_in:
-            if self.rng.random() < self.rate * STEP:
+            draw = self.rng.random()
+            if a in pending:
+                continue
+            if draw < self.rate * STEP:
                 routes = [r for r, e in self.routes.items() if e[0] == a]
                 if routes:
                     self._add_vehicle(str(self.rng.choice(routes)),
