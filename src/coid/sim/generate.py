@@ -47,7 +47,7 @@ class SimConfig:
     record_radius: float = 50.0  # m from the junction centre
     min_objects: int = 5  # per view (CAD's smallest graph has 5)
     min_covisible: int = 3  # per pair (CAD's smallest has 3)
-    parked_density: float = 0.2
+    parked_density: float = 0.12
     demand: dict = field(default_factory=dict)  # coid.sim.traffic.Demand fields to change
     save_images: bool = False
     sensor: dict = field(default_factory=dict)  # SensorConfig fields that differ from defaults

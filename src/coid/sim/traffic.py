@@ -22,7 +22,7 @@ VCLASS = {"car": "passenger", "van": "delivery", "truck": "truck", "bus": "bus",
           "motorcycle": "motorcycle"}
 # demand mix: mostly cars, as in CAD (88 % of its detections are cars, 11 % people)
 # (trucks and buses are big, so they are seen far more often than they are driven: keep them rare)
-VEHICLE_MIX = {"car": 0.90, "van": 0.06, "truck": 0.015, "bus": 0.01, "motorcycle": 0.015}
+VEHICLE_MIX = {"car": 0.925, "van": 0.058, "truck": 0.007, "bus": 0.005, "motorcycle": 0.005}
 
 
 CAPACITY = {"roundabout": 0.55, "tee": 0.8}
@@ -41,8 +41,8 @@ class Actor:
 class Demand:
     """Per-episode demand, drawn at random from these ranges."""
 
-    vehicles_per_hour: tuple[float, float] = (350.0, 900.0)  # per approach
-    pedestrians: tuple[int, int] = (8, 24)  # on the sidewalks at any time
+    vehicles_per_hour: tuple[float, float] = (300.0, 750.0)  # per approach
+    pedestrians: tuple[int, int] = (7, 20)  # on the sidewalks at any time
     opposite_share: float = 0.5  # encounters where the two CAVs come from opposite arms
     pedestrian_radius: float = 35.0  # m along their edge from the junction, where they appear
 
