@@ -55,3 +55,39 @@ def test_camera_pose_axes():
     np.testing.assert_allclose(T[:3, 0], [0, -1, 0], atol=1e-12)  # right = south
     np.testing.assert_allclose(T[:3, 1], [0, 0, -1], atol=1e-12)  # down
     assert np.isclose(np.linalg.det(T[:3, :3]), 1.0)
+
+
+def test_sparse_observation_matches_full_render():
+    """The simulator's rays (coarse grid, per-box grids, crops) give what observe() computes on
+    the full rendered image with the same boxes and instance masks."""
+    from coid.sim.generate import _corners
+    from coid.sim.observe import Detections, observe
+    from coid.sim.sensor import ObjectInfo, SensorConfig, detect, observe_detections
+
+    rng = np.random.default_rng(3)
+    ground = M.box(-100, 100, -100, 100, -0.05, 0.0, [0.3, 0.3, 0.3])
+    parts, inst, objects = [ground], [np.zeros(12)], {}
+    for oid, (kind, x, y, yaw) in enumerate([("car", -3, 14, 0.3), ("bus", 6, 30, 1.2),
+                                             ("person", 1, 9, 0.0), ("van", -8, 25, 2.0)], 1):
+        m = M.vehicle(kind, rng)
+        parts.append(M.Mesh(m.placed(x, y, yaw), m.f, m.c))
+        inst.append(np.full(len(m.f), oid))
+        objects[oid] = ObjectInfo(M.KINDS[kind][0], _corners(kind, x, y, yaw))
+    frame = Frame(M.Mesh.concat(parts), np.concatenate(inst))
+    pose = camera_pose(0, 0, np.pi / 2, 2.4)
+    cfg = SensorConfig(width=640, height=360, image_noise=0.0, box_jitter=0.0, miss_rate=0.0)
+    dets = detect(frame, pose, objects, cfg, rng)
+    assert sorted(d.oid for d in dets) == [1, 2, 3, 4]
+    sparse = observe_detections(frame, pose, dets, cfg, rng)
+    full = render_full(frame, pose, cfg.camera)
+    det = Detections(np.array([d.box for d in dets]), np.array([d.label for d in dets]),
+                     np.array([d.oid for d in dets]), [full["instance"] == d.oid for d in dets])
+    ref = observe(full["rgb"], full["depth"], det, cfg.camera.intrinsics, sparse.gnss_pose)
+    np.testing.assert_allclose(sparse.pos, ref.pos, atol=0.05)
+    np.testing.assert_allclose(sparse.pos_world, ref.pos_world, atol=0.05)
+    fa = sparse.features / np.linalg.norm(sparse.features, axis=1, keepdims=True)
+    fb = ref.features / np.linalg.norm(ref.features, axis=1, keepdims=True)
+    same = 1 - (fa * fb).sum(1)
+    other = 1 - fa @ fb.T
+    assert same.max() < 0.1  # ray positions differ from pixel centres by under half a pixel
+    assert same.max() < np.min(other[~np.eye(len(dets), dtype=bool)])

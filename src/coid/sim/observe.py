@@ -55,17 +55,39 @@ def grey(rgb: np.ndarray) -> np.ndarray:
     return x[..., 0] * 0.2125 + x[..., 1] * 0.7154 + x[..., 2] * 0.0721
 
 
-def crop48(image_grey: np.ndarray, box) -> np.ndarray:
-    """The box's area resampled to 48x48: each output cell averages the source pixels whose
-    centres fall in it (area averaging), nearest pixel where the box is smaller than 48."""
+def resize_bilinear(img: np.ndarray, h: int, w: int) -> np.ndarray:
+    """[H, W] -> [h, w], sampling at cell centres with linear interpolation (OpenCV's INTER_LINEAR
+    convention); from twice the size it is exactly the 2x2 mean."""
+    def axis(n_in, n_out):
+        x = np.clip((np.arange(n_out) + 0.5) * n_in / n_out - 0.5, 0, n_in - 1)
+        i0 = np.minimum(np.floor(x).astype(int), n_in - 1)
+        i1 = np.minimum(i0 + 1, n_in - 1)
+        return i0, i1, (x - i0)
+
+    r0, r1, fr = axis(img.shape[0], h)
+    c0, c1, fc = axis(img.shape[1], w)
+    rows = img[r0] * (1 - fr)[:, None] + img[r1] * fr[:, None]
+    return rows[:, c0] * (1 - fc) + rows[:, c1] * fc
+
+
+def crop_shape(box, cap: int = 2 * CROP) -> tuple[int, int]:
+    """(nx, ny) samples a box is read at: one per pixel, at most ``cap`` a side."""
+    x1, y1, x2, y2 = box
+    return (int(min(cap, max(2, np.ceil(x2 - x1)))), int(min(cap, max(2, np.ceil(y2 - y1)))))
+
+
+def crop48(image_grey: np.ndarray, box, cap: int = 2 * CROP) -> np.ndarray:
+    """The box read on ``crop_shape`` cell centres (nearest pixel), resized bilinearly to 48x48:
+    a small box is up-sampled from its own pixels, a large one averaged down from up to twice
+    the crop's size. The simulator casts its rays at exactly these points."""
     H, W = image_grey.shape
     x1, y1, x2, y2 = box
-    xs = x1 + (np.arange(CROP * 4) + 0.5) * (x2 - x1) / (CROP * 4)  # 4x4 samples per output cell
-    ys = y1 + (np.arange(CROP * 4) + 0.5) * (y2 - y1) / (CROP * 4)
+    nx, ny = crop_shape(box, cap)
+    xs = x1 + (np.arange(nx) + 0.5) * (x2 - x1) / nx
+    ys = y1 + (np.arange(ny) + 0.5) * (y2 - y1) / ny
     ci = np.clip(np.floor(xs).astype(int), 0, W - 1)
     ri = np.clip(np.floor(ys).astype(int), 0, H - 1)
-    s = image_grey[np.ix_(ri, ci)]
-    return s.reshape(CROP, 4, CROP, 4).mean((1, 3))
+    return resize_bilinear(image_grey[np.ix_(ri, ci)], CROP, CROP)
 
 
 def backproject(pix: np.ndarray, z: np.ndarray, K: np.ndarray) -> np.ndarray:

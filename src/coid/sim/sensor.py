@@ -17,7 +17,7 @@ from scipy import ndimage
 from coid.data.types import Observation
 from coid.sim import gnss
 from coid.sim.hog import CROP, hog48
-from coid.sim.observe import assemble
+from coid.sim.observe import assemble, crop_shape, resize_bilinear
 from coid.sim.render import Camera, Frame, pixel_grid
 
 LUMA = np.array([0.2125, 0.7154, 0.0721], np.float32)
@@ -139,34 +139,17 @@ def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: 
     return dets
 
 
-def resize_bilinear(img: np.ndarray, h: int, w: int) -> np.ndarray:
-    """[H, W] -> [h, w], sampling at cell centres with linear interpolation (OpenCV's INTER_LINEAR
-    convention); from twice the size it is exactly the 2x2 mean."""
-    def axis(n_in, n_out):
-        x = np.clip((np.arange(n_out) + 0.5) * n_in / n_out - 0.5, 0, n_in - 1)
-        i0 = np.minimum(np.floor(x).astype(int), n_in - 1)
-        i1 = np.minimum(i0 + 1, n_in - 1)
-        return i0, i1, (x - i0)
-
-    r0, r1, fr = axis(img.shape[0], h)
-    c0, c1, fc = axis(img.shape[1], w)
-    rows = img[r0] * (1 - fr)[:, None] + img[r1] * fr[:, None]
-    return rows[:, c0] * (1 - fc) + rows[:, c1] * fc
-
-
 def observe_detections(frame: Frame, clean_pose: np.ndarray, dets: list[Detection],
                        cfg: SensorConfig, rng: np.random.Generator,
                        meta: dict | None = None) -> Observation:
     """The observation of ``dets``. Each box is cast at the camera's own pixel pitch (at most
     ``supersample`` x 48 rays a side), and resized to the 48x48 crop as a detector pipeline resizes
     a crop of the full image: a small box is up-sampled from its few pixels, a large one averaged.
-    This renders what a full image would show in the box, with no more rays than it has pixels."""
+    It gives nearly the crop a full image would (tested), with no more rays than it has pixels."""
     K = cfg.camera.intrinsics
     feats = np.zeros((len(dets), 900), np.float32)
     zs = np.array([d.z for d in dets], np.float64)
-    cap = CROP * cfg.supersample
-    shapes = [(int(min(cap, max(2, np.ceil(d.box[2] - d.box[0])))),
-               int(min(cap, max(2, np.ceil(d.box[3] - d.box[1]))))) for d in dets]
+    shapes = [crop_shape(d.box, CROP * cfg.supersample) for d in dets]
     if dets:
         grids = [pixel_grid(*d.box, *sh) for d, sh in zip(dets, shapes, strict=True)]
         hit = frame.cast(clean_pose, K, np.concatenate(grids))
