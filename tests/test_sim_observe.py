@@ -63,3 +63,21 @@ def test_gnss_noise_spread():
     np.testing.assert_allclose(poses[:, 2, 2], clean[2, 2], atol=1e-12)  # still level
     for R in poses[:50, :3, :3]:
         np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+
+
+def test_gnss_resample_keeps_camera_frame_and_clean_truth():
+    K = np.array([[80.0, 0, 80], [0, 80.0, 45], [0, 0, 1]])
+    depth = np.full((90, 160), 15.0, np.float32)
+    clean = camera_pose(0.0, 0.0, 0.3, 2.4)
+    rng = np.random.default_rng(2)
+    o = observe(np.zeros((90, 160, 3)), depth, {"boxes": [[10, 10, 40, 40], [90, 20, 150, 70]],
+                                                  "labels": [2, 0]}, K,
+                gnss.noisy_pose(clean, rng), clean_pose=clean)
+    np.testing.assert_allclose(o.pos_world_clean, o.pos @ clean[:3, :3].T + clean[:3, 3],
+                               atol=1e-4)
+    r = gnss.resample(o, rng, sigma_xy=3.0)
+    np.testing.assert_array_equal(r.pos, o.pos)
+    np.testing.assert_array_equal(r.pos_world_clean, o.pos_world_clean)
+    R, t = r.gnss_pose[:3, :3], r.gnss_pose[:3, 3]
+    np.testing.assert_allclose(r.pos_world, o.pos @ R.T + t, atol=1e-4)
+    assert not np.allclose(r.pos_world, o.pos_world)
