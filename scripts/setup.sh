@@ -12,4 +12,9 @@ if [[ ",$extras," == *",nn,"* || ",$extras," == *",train,"* ]]; then
   # "--index-url <your CPU wheel index>", or install torch yourself first.
   .venv/bin/python -m pip install -q "torch==${COID_TORCH_VERSION:-2.13.0}" ${COID_TORCH_ARGS:-}
 fi
+if [[ ",$extras," == *",sim,"* ]] && ! ldconfig -p | grep -q libusb-1.0; then
+  # Open3D's CPU build links Debian's libusb-1.0-0
+  sudo_=""; [ "$(id -u)" = 0 ] || sudo_="sudo"
+  $sudo_ apt-get update -qq && $sudo_ apt-get install -y -qq libusb-1.0-0 >/dev/null
+fi
 .venv/bin/python -m pip install -q -e ".[${extras}]"

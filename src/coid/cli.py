@@ -166,6 +166,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_fit_coid)
 
+    from coid.sim.cli import add_simulate_parser, add_view_parser
+
+    add_simulate_parser(sub)
+    add_view_parser(sub)
+
     p = sub.add_parser("demo", help="generate a small synthetic set and compare every method")
     p.add_argument("--pairs", type=int, default=600)
     p.add_argument("--seed", type=int, default=0)
@@ -177,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        args.func(args)
+        code = args.func(args)
     except DataError as e:
         print(f"coid: error: {e}", file=sys.stderr)
         return 2
@@ -185,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except KeyboardInterrupt:
         return 130
-    return 0
+    return int(code or 0)
 
 
 if __name__ == "__main__":
