@@ -19,6 +19,7 @@ import numpy as np
 from coid.data.types import Pair
 from coid.match.base import CostMatcher
 from coid.match.registration import residuals, rigid_two_point, translation_consensus
+from coid.models.pair_scorer import cosine
 
 
 def class_mask(pair: Pair) -> np.ndarray:
@@ -55,11 +56,7 @@ class HogMatcher(CostMatcher):
     needs_features = True
 
     def cost(self, pair):
-        fa = pair.a.features.astype(np.float32)
-        fb = pair.b.features.astype(np.float32)
-        fa = fa / np.maximum(np.linalg.norm(fa, axis=1, keepdims=True), 1e-9)
-        fb = fb / np.maximum(np.linalg.norm(fb, axis=1, keepdims=True), 1e-9)
-        return (1.0 - fa @ fb.T).astype(np.float64), {}
+        return (1.0 - cosine(pair.a.features, pair.b.features)).astype(np.float64), {}
 
     def grid(self):
         return np.arange(0.02, 1.001, 0.02)
