@@ -1,0 +1,62 @@
+"""DMGM checkpoints: one ``torch.save`` of plain types (loadable with ``weights_only=True``).
+
+Keys: ``format`` ("coid-dmgm"), ``model`` (the DmgmConfig dict: plane, edge attribute, θ, K, ...),
+``state_dict``, ``metrics``, ``code_version``; training checkpoints add ``optimizer``, ``epoch``,
+``rng`` and ``history`` so a killed run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import torch
+
+import coid
+from coid.data.types import DataError
+
+FORMAT = "coid-dmgm"
+PACKAGED = Path(coid.__file__).parent / "checkpoints"
+
+
+def code_version() -> str:
+    """The coid version, plus the git commit (and '+dirty') when run from a checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, text=True,
+                             capture_output=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, text=True, capture_output=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        sha, dirty = "", ""
+    return coid.__version__ + (f"+g{sha}" if sha else "") + (".dirty" if sha and dirty else "")
+
+
+def save_atomic(obj: dict, path: str | os.PathLike) -> None:
+    """Write so that ``path`` is always either the old or the new complete file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict:
+    path = Path(path)
+    if not path.exists():
+        raise DataError(f"{path}: no such checkpoint")
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - any unreadable file is the same user error
+        raise DataError(f"{path}: not a readable DMGM checkpoint ({type(e).__name__}: {e})") \
+            from None
+    if not isinstance(ck, dict) or ck.get("format") != FORMAT:
+        raise DataError(f"{path}: not a DMGM checkpoint (format {ck.get('format')!r})"
+                        if isinstance(ck, dict) else f"{path}: not a DMGM checkpoint")
+    return ck
+
+
+def packaged(name: str) -> Path:
+    """The shipped checkpoint of a method name ('dmgm', 'dmgm-nognss')."""
+    return PACKAGED / f"{name}.pt"

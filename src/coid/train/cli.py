@@ -1,0 +1,72 @@
+"""``coid train CONFIG.yaml [--set key=value ...] [--export PATH]``: the logic behind the command.
+
+``--set`` takes dotted keys into the config (``--set model.steps=0 --set epochs=30``); values are
+read as YAML scalars, so ``true``, ``1e-3`` and ``069-083`` mean what they look like.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import yaml
+
+from coid.train.loop import merge_config, train
+
+
+def apply_sets(cfg: dict, sets: list[str]) -> dict:
+    for item in sets or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set {item!r}: expected key=value")
+        node = cfg
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        parsed = yaml.safe_load(value)
+        # run specs such as 069-083 must stay strings
+        node[leaf] = value if leaf.endswith("runs") else parsed
+    return cfg
+
+
+def load_config(path: str | None, sets: list[str] | None = None) -> dict:
+    cfg = {}
+    if path:
+        with open(path) as f:
+            cfg = yaml.safe_load(f) or {}
+    return merge_config(apply_sets(cfg, sets))
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("train", help="train DMGM from a YAML config")
+    p.add_argument("config", help="YAML config (see src/coid/configs/dmgm.yaml)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key (dotted for model keys: model.steps=0)")
+    p.add_argument("--export", metavar="PATH",
+                   help="after training, write a shipped checkpoint (fp16, θ fit on train runs)")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    cfg = load_config(args.config, args.set)
+    result = train(cfg)
+    print(json.dumps({"checkpoint": result["checkpoint"], "seconds": result["seconds"],
+                      "last": result["history"][-1] if result["history"] else None}))
+    if getattr(args, "export", None):
+        from coid.train.export import export
+
+        print(json.dumps(export(result["checkpoint"], args.export, show=False)))
+    return 0
+
+
+def main(argv=None) -> int:  # python -m coid.train.cli CONFIG.yaml ... until cli.py wires it
+    parser = argparse.ArgumentParser(prog="coid")
+    sub = parser.add_subparsers(required=True)
+    add_parser(sub)
+    args = parser.parse_args(["train", *(argv if argv is not None else __import__("sys").argv[1:])])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,198 @@
+"""Training DMGM: ``train(config)`` with the paper's defaults, resumable and deterministic.
+
+A config is a dict (from YAML) of the ``TRAIN_DEFAULTS`` keys plus ``model:`` (DmgmConfig fields).
+Each epoch ends with ``<out>/last.pt`` written atomically (weights, optimizer, RNG states, history,
+config, code version), so a killed run restarted with the same command continues exactly where
+the last complete epoch left it. Under ``torchrun`` (WORLD_SIZE > 1) each process takes its share
+of every batch and DistributedDataParallel averages the gradients (gloo on CPU, nccl on GPUs).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from tqdm import tqdm
+
+from coid.data.npz import load
+from coid.eval import metrics
+from coid.models.checkpoint import FORMAT, code_version, load_checkpoint, save_atomic
+from coid.models.dmgm import DMGM, LOSSES, DmgmConfig, collate, decide, pair_item, unpad
+
+TRAIN_DEFAULTS = {
+    "data": "cad-val.npz",
+    "train_runs": "069-083",
+    "dev_runs": "084-087",
+    "epochs": 60,
+    "batch_size": 500,
+    "lr": 1e-3,
+    "loss": "mse",
+    "seed": 0,
+    "out": "runs/dmgm",
+    "threads": 2,
+    "dev_every": 1,  # epochs between dev evaluations (monitoring only, never selection)
+    "resume": True,
+    "tensorboard": True,
+    "progress": True,
+    "max_pairs": 0,  # >0: only the first pairs of each split (smoke tests)
+}
+
+
+def merge_config(cfg: dict | None) -> dict:
+    """Defaults, overlaid with ``cfg``; unknown keys are refused."""
+    cfg = copy.deepcopy(cfg or {})
+    model = cfg.pop("model", {}) or {}
+    unknown = set(cfg) - set(TRAIN_DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown training config keys {sorted(unknown)}")
+    out = {**TRAIN_DEFAULTS, **cfg}
+    out["model"] = DmgmConfig.from_dict(model).to_dict()
+    return out
+
+
+def load_items(data, runs: str, model_cfg: DmgmConfig, max_pairs: int = 0):
+    ps = (load(data) if isinstance(data, (str, os.PathLike)) else data).select(runs)
+    pairs = list(ps.pairs())
+    if max_pairs:
+        pairs = pairs[:max_pairs]
+    return [pair_item(p, model_cfg) for p in pairs]
+
+
+@torch.no_grad()
+def dev_f1(model: DMGM, items: list, theta: float, batch: int = 256) -> dict:
+    """Pooled precision, recall, F1 on items at a fixed θ (monitoring, not the protocol)."""
+    was = model.training
+    model.eval()
+    counts = np.zeros(3, np.int64)
+    for i in range(0, len(items), batch):
+        b = collate(items[i:i + batch])
+        for Y, it in zip(unpad(model(b)["Y"], b), items[i:i + batch]):
+            m = decide(Y, theta)
+            gt = np.argwhere(it.y.numpy() > 0)
+            counts += (int(metrics.correct_flags(m.pairs, gt).sum()), len(m.pairs), len(gt))
+    model.train(was)
+    p, r, f = metrics.prf(*counts)
+    return {"precision": float(p), "recall": float(r), "f1": float(f)}
+
+
+def _rng_state() -> dict:
+    st = np.random.get_state()
+    return {"torch": torch.get_rng_state(), "numpy": [st[1].tolist(), int(st[2])],
+            "python": [list(v) if isinstance(v, tuple) else v for v in random.getstate()]}
+
+
+def _set_rng_state(s: dict) -> None:
+    torch.set_rng_state(s["torch"])
+    np.random.set_state(("MT19937", np.array(s["numpy"][0], np.uint32), s["numpy"][1]))
+    version, inner, gauss = s["python"]
+    random.setstate((version, tuple(inner), gauss))
+
+
+def _seed(seed: int) -> None:
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    random.seed(seed)
+
+
+def _writer(cfg, rank):
+    if not cfg["tensorboard"] or rank:
+        return None
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # tensorboard is the optional 'train' extra
+        return None
+    return SummaryWriter(str(Path(cfg["out"]) / "tb"))
+
+
+def train(config: dict | None = None, data=None, stop_after: int | None = None) -> dict:
+    """Train; returns {"checkpoint": path, "history": [...], "seconds": ...}.
+
+    ``data`` may be a PairSet that overrides ``config["data"]``; ``stop_after`` ends the run after
+    that many epochs of this call (to test resuming, as a kill would).
+    """
+    cfg = merge_config(config)
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    if cfg["threads"]:
+        torch.set_num_threads(int(cfg["threads"]))
+    mcfg = DmgmConfig.from_dict(cfg["model"])
+    src = data if data is not None else cfg["data"]
+    train_items = load_items(src, cfg["train_runs"], mcfg, cfg["max_pairs"])
+    dev_items = load_items(src, cfg["dev_runs"], mcfg, cfg["max_pairs"]) if cfg["dev_runs"] \
+        else []
+
+    _seed(cfg["seed"])
+    model = DMGM(mcfg)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
+    out = Path(cfg["out"])
+    ck_path = out / "last.pt"
+    start, history, spent = 0, [], 0.0
+    if cfg["resume"] and ck_path.exists():
+        ck = load_checkpoint(ck_path)
+        if ck["model"] != cfg["model"]:
+            raise ValueError(f"{ck_path} was trained with another model config; use a new 'out'")
+        model.load_state_dict(ck["state_dict"])
+        opt.load_state_dict(ck["optimizer"])
+        _set_rng_state(ck["rng"])
+        start, history, spent = ck["epoch"], ck["history"], ck["seconds"]
+    net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
+    loss_fn = LOSSES[cfg["loss"]]
+    writer = _writer(cfg, rank)
+    bs = int(cfg["batch_size"])
+    bar = tqdm(range(start, cfg["epochs"]), initial=start, total=cfg["epochs"], desc="train",
+               disable=not cfg["progress"] or rank > 0, dynamic_ncols=True)
+    done = 0
+    for epoch in bar:
+        t0 = time.perf_counter()
+        model.train()
+        # the order depends on (seed, epoch) only, so a resumed run sees the same batches
+        perm = np.random.default_rng([cfg["seed"], epoch]).permutation(len(train_items))
+        losses = []
+        for i in range(0, len(perm), bs):
+            idx = perm[i:i + bs][rank::world]
+            if len(idx) == 0:
+                continue
+            b = collate([train_items[k] for k in idx])
+            loss = loss_fn(net(b)["Y"], b)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses.append(float(loss))
+        row = {"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan")}
+        if dev_items and rank == 0 and ((epoch + 1) % cfg["dev_every"] == 0
+                                        or epoch + 1 == cfg["epochs"]):
+            row.update({f"dev_{k}": v for k, v in dev_f1(model, dev_items, mcfg.theta).items()})
+        spent += time.perf_counter() - t0
+        row["seconds"] = spent
+        history.append(row)
+        if rank == 0:
+            save_atomic({"format": FORMAT, "model": cfg["model"], "train": cfg,
+                         "state_dict": model.state_dict(), "optimizer": opt.state_dict(),
+                         "epoch": epoch + 1, "rng": _rng_state(), "history": history,
+                         "seconds": spent, "metrics": row, "code_version": code_version()},
+                        ck_path)
+            with open(out / "history.jsonl", "a") as f:
+                f.write(json.dumps(row) + "\n")
+            if writer:
+                for k, v in row.items():
+                    if k != "epoch":
+                        writer.add_scalar(k, v, epoch + 1)
+                writer.flush()
+        bar.set_postfix(loss=f"{row['loss']:.4f}",
+                        dev_f1=f"{history[-1].get('dev_f1', float('nan')):.3f}")
+        done += 1
+        if stop_after is not None and done >= stop_after:
+            break
+    bar.close()
+    if writer:
+        writer.close()
+    return {"checkpoint": str(ck_path), "history": history, "seconds": spent}
