@@ -7,6 +7,7 @@ Keys: ``format`` ("coid-dmgm"), ``model`` (the DmgmConfig dict: plane, edge attr
 
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 from pathlib import Path
@@ -20,6 +21,7 @@ FORMAT = "coid-dmgm"
 PACKAGED = Path(coid.__file__).parent / "checkpoints"
 
 
+@functools.lru_cache(maxsize=1)  # asked once per process, not once per epoch
 def code_version() -> str:
     """The coid version, plus the git commit (and '+dirty') when run from a checkout."""
     here = Path(__file__).resolve().parent

@@ -29,7 +29,7 @@ from torch import nn
 from torch_geometric.nn import TransformerConv
 from torch_geometric.utils import to_dense_batch
 
-from coid.data.types import FEATURE_DIM, Matches, Pair
+from coid.data.types import FEATURE_DIM, DataError, Matches, Pair
 from coid.graph import build_graph
 
 INDICATOR_CHUNK = 32  # eval-mode indicator rows come in fixed chunks so padding never changes U
@@ -94,7 +94,12 @@ def pair_item(pair: Pair, cfg: DmgmConfig, need_world: bool | None = None) -> Pa
                 torch.as_tensor(ei), torch.as_tensor(ea))
 
     def world(obs):
-        return torch.as_tensor(np.asarray(obs.pos_world, np.float32)) if need_world else None
+        if not need_world:
+            return None
+        if obs.pos_world is None:
+            raise DataError("DMGM with its GNSS term needs world positions (a GNSS pose) on both "
+                            "sides; use dmgm-nognss without them")
+        return torch.as_tensor(np.asarray(obs.pos_world, np.float32))
 
     y = None
     if pair.a.object_id is not None and pair.b.object_id is not None:

@@ -73,7 +73,7 @@ def dev_f1(model: DMGM, items: list, theta: float, batch: int = 256) -> dict:
     counts = np.zeros(3, np.int64)
     for i in range(0, len(items), batch):
         b = collate(items[i:i + batch])
-        for Y, it in zip(unpad(model(b)["Y"], b), items[i:i + batch]):
+        for Y, it in zip(unpad(model(b)["Y"], b), items[i:i + batch], strict=True):
             m = decide(Y, theta)
             gt = np.argwhere(it.y.numpy() > 0)
             counts += (int(metrics.correct_flags(m.pairs, gt).sum()), len(m.pairs), len(gt))
@@ -166,7 +166,7 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            losses.append(float(loss))
+            losses.append(loss.item())
         row = {"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan")}
         if dev_items and rank == 0 and ((epoch + 1) % cfg["dev_every"] == 0
                                         or epoch + 1 == cfg["epochs"]):

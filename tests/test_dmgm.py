@@ -1,0 +1,104 @@
+"""DMGM network properties: equivariance, padding invariance, consensus at identity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torch_geometric")
+
+from coid.data.types import Pair  # noqa: E402
+from coid.models.dmgm import DMGM, DmgmConfig, collate, decide, pair_item, row_std  # noqa: E402
+from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
+
+
+def permuted(obs, perm):
+    """The observation with its objects relabelled: new object k is old object perm[k]."""
+    from dataclasses import replace
+
+    return replace(obs, features=obs.features[perm], pos=obs.pos[perm],
+                   pos_world=obs.pos_world[perm], label=obs.label[perm],
+                   object_id=obs.object_id[perm])
+
+
+def model(**over) -> DMGM:
+    torch.manual_seed(0)
+    cfg = DmgmConfig(**{**TINY_MODEL, "dropout": 0.5, "phi_dropout": 0.2, **over})
+    return DMGM(cfg).eval()  # eval: dropout off, fixed indicators
+
+
+def run(net, pairs):
+    b = collate([pair_item(p, net.cfg) for p in pairs])
+    with torch.no_grad():
+        out = net(b)
+    return {k: [v[i, :n, :m].numpy() for i, (n, m) in enumerate(b.sizes)] for k, v in out.items()}
+
+
+def test_relabelling_permutes_s():
+    net = model()
+    pair = tiny_pair(1)
+    pa = np.random.default_rng(0).permutation(len(pair.a))
+    pb = np.random.default_rng(1).permutation(len(pair.b))
+    base = run(net, [pair])
+    rel_b = run(net, [Pair(pair.a, permuted(pair.b, pb))])
+    rel_a = run(net, [Pair(permuted(pair.a, pa), pair.b)])
+    # S = H H'ᵀ permutes with either graph's labels
+    np.testing.assert_allclose(rel_b["S0"][0], base["S0"][0][:, pb], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(rel_a["S0"][0], base["S0"][0][pa], rtol=1e-4, atol=1e-4)
+    # the indicators live on G, so relabelling G' permutes the whole output, consensus included
+    np.testing.assert_allclose(rel_b["S"][0], base["S"][0][:, pb], rtol=1e-4, atol=1e-4)
+    # relabelling G permutes the output exactly without consensus (U would be relabelled too)
+    net0 = model(steps=0)
+    b0, a0 = run(net0, [pair]), run(net0, [Pair(permuted(pair.a, pa), pair.b)])
+    np.testing.assert_allclose(a0["Y"][0], b0["Y"][0][pa], rtol=1e-4, atol=1e-5)
+
+
+def test_padding_never_changes_a_pairs_result():
+    net = model()
+    small = tiny_pair(2, n_common=3, extra_a=0, extra_b=1)
+    big = [tiny_pair(3, n_common=9, extra_a=4, extra_b=3), tiny_pair(4, n_common=6, extra_b=5)]
+    alone = run(net, [small])
+    batched = run(net, [big[0], small, big[1]])
+    for key in ("S0", "S", "Y"):
+        np.testing.assert_allclose(batched[key][1], alone[key][0], rtol=1e-5, atol=1e-6)
+    m1, m2 = decide(alone["Y"][0], 0.05), decide(batched["Y"][1], 0.05)
+    np.testing.assert_array_equal(m1.pairs, m2.pairs)
+
+
+def test_consensus_difference_is_zero_at_identity():
+    net = model()
+    pair = tiny_pair(5)
+    same = Pair(pair.a, pair.a)
+    b = collate([pair_item(same, net.cfg)])
+    n = len(pair.a)
+    with torch.no_grad():
+        D = net.consensus_difference(torch.eye(n)[None], b)
+    diag = D[0, torch.arange(n), torch.arange(n)]
+    assert torch.allclose(diag, torch.zeros_like(diag), atol=1e-5)
+    off = D[0][~torch.eye(n, dtype=torch.bool)]
+    assert off.abs().max() > 1e-3  # and the difference is not trivially zero elsewhere
+
+
+def test_softmax_rows_and_decision():
+    net = model()
+    Y = run(net, [tiny_pair(6)])["Y"][0]
+    np.testing.assert_allclose(Y.sum(1), 1.0, rtol=1e-5)
+    std = row_std(Y)
+    np.testing.assert_allclose(std, Y.std(1))  # population std (ddof 0)
+    m = decide(Y, float(np.median(std)))
+    assert set(m.pairs[:, 0]) <= set(np.flatnonzero(std >= np.median(std)))
+    assert len(set(m.pairs[:, 1])) == len(m.pairs)  # one-to-one
+    np.testing.assert_allclose(m.confidence, Y[m.pairs[:, 0], m.pairs[:, 1]])
+    assert len(decide(Y, 1.0).pairs) == 0
+
+
+def test_gnss_switch_and_refusal():
+    pair = tiny_pair(7)
+    from dataclasses import replace
+
+    no_world = Pair(replace(pair.a, pos_world=None), replace(pair.b, pos_world=None))
+    net = model(gnss=False)
+    assert run(net, [no_world])["Y"][0].shape == (len(pair.a), len(pair.b))
+    with pytest.raises(ValueError, match="world positions"):
+        run(model(gnss=True), [Pair(pair.a, pair.b), no_world])

@@ -1,0 +1,90 @@
+"""DMGM training: overfitting a tiny set, resuming after a kill, export and the matcher."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torch_geometric")
+
+from coid.data.npz import from_pairs, save  # noqa: E402
+from coid.eval.protocol import evaluate  # noqa: E402
+from coid.models.checkpoint import load_checkpoint  # noqa: E402
+from coid.models.dmgm_matcher import DmgmMatcher, DmgmNoGnssMatcher  # noqa: E402
+from coid.train.cli import load_config  # noqa: E402
+from coid.train.export import export  # noqa: E402
+from coid.train.loop import train  # noqa: E402
+from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tiny_npz(tmp_path_factory):
+    pairs = [tiny_pair(s, run="001") for s in range(4)] + [tiny_pair(10 + s, run="002")
+                                                            for s in range(2)]
+    path = tmp_path_factory.mktemp("data") / "tiny.npz"
+    save(path, from_pairs(pairs))
+    return path
+
+
+def config(data, out, **over):
+    cfg = {"data": str(data), "train_runs": "001", "dev_runs": "002", "epochs": 3,
+           "batch_size": 2, "lr": 1e-2, "out": str(out), "threads": 1, "progress": False,
+           "tensorboard": False, "model": dict(TINY_MODEL)}
+    cfg.update(over)
+    return cfg
+
+
+def test_overfits_a_tiny_training_set(tiny_npz, tmp_path):
+    out = tmp_path / "fit"
+    train(config(tiny_npz, out, epochs=300, dev_runs="", batch_size=4, lr=1e-3))
+    export(out / "last.pt", tmp_path / "fit.pt", show=False)
+    m = DmgmMatcher(checkpoint=tmp_path / "fit.pt")
+    from coid.data.npz import load
+
+    summary, _ = evaluate(m, load(tiny_npz).select("001"), threshold=m.threshold, n_boot=0,
+                          show=False)
+    assert summary["f1"] == 1.0, summary
+
+
+def test_killed_then_resumed_equals_uninterrupted(tiny_npz, tmp_path):
+    over = {"model": {**TINY_MODEL, "dropout": 0.5, "phi_dropout": 0.2}}
+    full = train(config(tiny_npz, tmp_path / "full", **over))
+    train(config(tiny_npz, tmp_path / "cut", **over), stop_after=1)  # the "kill"
+    resumed = train(config(tiny_npz, tmp_path / "cut", **over))
+    a = load_checkpoint(full["checkpoint"])["state_dict"]
+    b = load_checkpoint(resumed["checkpoint"])["state_dict"]
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    strip = lambda h: [{k: v for k, v in r.items() if k != "seconds"} for r in h]  # noqa: E731
+    assert strip(full["history"]) == strip(resumed["history"])
+
+
+def test_export_and_matchers(tiny_npz, tmp_path):
+    train(config(tiny_npz, tmp_path / "g", epochs=1))
+    ck = export(tmp_path / "g" / "last.pt", tmp_path / "g.pt", show=False)
+    stored = load_checkpoint(tmp_path / "g.pt")
+    assert stored["model"]["theta"] == ck["theta"]
+    assert all(v.dtype == torch.float16 for v in stored["state_dict"].values()
+               if v.is_floating_point())
+    m = DmgmMatcher(checkpoint=tmp_path / "g.pt")
+    assert m.threshold == ck["theta"] and m.needs_world
+    pair = tiny_pair(3)
+    res = m.match(pair)
+    assert res.scores.shape == (len(pair.a), len(pair.b))
+    assert np.all((res.confidence >= 0) & (res.confidence <= 1))
+    # a nognss checkpoint needs no world positions
+    cfg = config(tiny_npz, tmp_path / "n", epochs=1, model={**TINY_MODEL, "gnss": False})
+    train(cfg)
+    export(tmp_path / "n" / "last.pt", tmp_path / "n.pt", show=False)
+    assert not DmgmNoGnssMatcher(checkpoint=tmp_path / "n.pt").needs_world
+
+
+def test_set_overrides(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("epochs: 5\nmodel:\n  steps: 3\n")
+    cfg = load_config(str(path), ["model.steps=0", "train_runs=069-071", "lr=1e-4"])
+    assert cfg["epochs"] == 5 and cfg["model"]["steps"] == 0 and cfg["lr"] == 1e-4
+    assert cfg["train_runs"] == "069-071"
+    with pytest.raises(ValueError, match="unknown"):
+        load_config(None, ["epochz=3"])
