@@ -15,8 +15,12 @@ from coid.match.geometric import (
 LEARNING_FREE = {m.name: m for m in (GnssMatcher, HogMatcher, GnssConsensusMatcher,
                                      GeometricNoGnssMatcher)}
 # name -> "module:attribute", so that torch is imported only for the networks
-LEARNED: dict[str, str] = {"coid": "coid.match.coid:CoidMatcher",
-                           "coid-nognss": "coid.match.coid:CoidNoGnssMatcher"}
+LEARNED: dict[str, str] = {
+    "coid": "coid.match.coid:CoidMatcher",
+    "coid-nognss": "coid.match.coid:CoidNoGnssMatcher",
+    "dmgm": "coid.models.dmgm_matcher:DmgmMatcher",
+    "dmgm-nognss": "coid.models.dmgm_matcher:DmgmNoGnssMatcher",
+}
 
 
 def method_names() -> list[str]:

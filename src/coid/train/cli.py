@@ -24,6 +24,11 @@ def apply_sets(cfg: dict, sets: list[str]) -> dict:
         for p in parents:
             node = node.setdefault(p, {})
         parsed = yaml.safe_load(value)
+        if isinstance(parsed, str):  # YAML 1.1 reads 1e-4 (no dot) as a string
+            try:
+                parsed = float(parsed)
+            except ValueError:
+                pass
         # run specs such as 069-083 must stay strings
         node[leaf] = value if leaf.endswith("runs") else parsed
     return cfg
