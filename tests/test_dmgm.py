@@ -8,9 +8,10 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("torch_geometric")
 
+from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
+
 from coid.data.types import Pair  # noqa: E402
 from coid.models.dmgm import DMGM, DmgmConfig, collate, decide, pair_item, row_std  # noqa: E402
-from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
 
 
 def permuted(obs, perm):

@@ -8,6 +8,8 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("torch_geometric")
 
+from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
+
 from coid.data.npz import from_pairs, save  # noqa: E402
 from coid.eval.protocol import evaluate  # noqa: E402
 from coid.models.checkpoint import load_checkpoint  # noqa: E402
@@ -15,7 +17,6 @@ from coid.models.dmgm_matcher import DmgmMatcher, DmgmNoGnssMatcher  # noqa: E40
 from coid.train.cli import load_config  # noqa: E402
 from coid.train.export import export  # noqa: E402
 from coid.train.loop import train  # noqa: E402
-from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -176,6 +176,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="also keep the generated data here (.npz)")
     p.set_defaults(func=cmd_demo)
+
+    # train, bench and match keep their logic in the library; each imports only when chosen
+    from coid import api, bench
+    from coid.train import cli as train_cli
+
+    train_cli.add_parser(sub)
+    bench.add_parser(sub)
+    api.add_parser(sub)
     return ap
 
 

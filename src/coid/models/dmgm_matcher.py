@@ -57,6 +57,11 @@ class DmgmMatcher(Matcher):
             torch.set_num_threads(threads)
         super().__init__(self.cfg.theta if threshold is None else threshold, **options)
 
+    @classmethod
+    def available(cls) -> bool:
+        """Whether the shipped checkpoint of this method is installed."""
+        return packaged(cls.name).exists()
+
     def prepare(self, pair: Pair) -> np.ndarray:
         return self.prepare_many([pair])[0]
 

@@ -9,12 +9,10 @@ from __future__ import annotations
 import argparse
 import json
 
-import yaml
-
-from coid.train.loop import merge_config, train
-
 
 def apply_sets(cfg: dict, sets: list[str]) -> dict:
+    import yaml  # the 'train' extra; imported only when training
+
     for item in sets or []:
         key, sep, value = item.partition("=")
         if not sep or not key:
@@ -35,6 +33,10 @@ def apply_sets(cfg: dict, sets: list[str]) -> dict:
 
 
 def load_config(path: str | None, sets: list[str] | None = None) -> dict:
+    import yaml
+
+    from coid.train.loop import merge_config
+
     cfg = {}
     if path:
         with open(path) as f:
@@ -54,6 +56,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    from coid.train.loop import train
+
     cfg = load_config(args.config, args.set)
     result = train(cfg)
     print(json.dumps({"checkpoint": result["checkpoint"], "seconds": result["seconds"],

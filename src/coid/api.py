@@ -1,0 +1,137 @@
+"""The integrator's call: ``coid.match(obs_a, obs_b)`` and the JSON it reads and writes.
+
+An observation in JSON (one vehicle, n objects)::
+
+    {"features": [[...], ...],   # n x 900 HOG rows (needed by hog, dmgm, dmgm-nognss)
+     "pos": [[x, y, z], ...],    # n x 3 camera frame, metres: x right, y down, z forward
+     "pos_world": [[x, y, z], ...],  # optional: n x 3 world frame through the GNSS pose
+     "label": [2, 0, ...],       # optional: COCO class ids
+     "pix": [[u, v], ...]}       # optional: image centres, pixels
+
+The answer::
+
+    {"method": "gnss-consensus", "threshold": 3.0,
+     "matches": [{"a": 0, "b": 3, "confidence": 0.93}, ...],
+     "non_covisible_a": [4, 5], "non_covisible_b": [0]}
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from coid.data.types import FEATURE_DIM, DataError, Observation, Pair
+
+DEFAULT_METHOD = "gnss-consensus"  # the best shipped method on the CAD dev runs (see README)
+DEFAULT_NO_WORLD = "geometric-nognss"  # the best one that needs no world positions
+_MATCHERS: dict = {}
+
+
+def _array(d: dict, key: str, width: int | None, where: str, dtype=np.float32, rows=None):
+    try:
+        a = np.asarray(d[key], dtype=dtype)
+    except (ValueError, TypeError) as e:
+        raise DataError(f"{where}: '{key}' is not a numeric array ({e})") from None
+    if width is not None and (a.ndim != 2 or a.shape[1] != width) and not (a.size == 0):
+        raise DataError(f"{where}: '{key}' has shape {list(a.shape)}, expected [n, {width}]")
+    if width is not None and a.size == 0:
+        a = a.reshape(0, width)
+    if width is None and a.ndim != 1:
+        raise DataError(f"{where}: '{key}' has shape {list(a.shape)}, expected [n]")
+    if rows is not None and len(a) != rows:
+        raise DataError(f"{where}: '{key}' has {len(a)} rows, 'pos' has {rows}")
+    if a.dtype.kind == "f" and not np.isfinite(a).all():
+        raise DataError(f"{where}: '{key}' holds NaN or infinite values")
+    return a
+
+
+def observation_from_dict(d: dict, where: str = "observation") -> Observation:
+    """An Observation from the JSON schema above; malformed input raises DataError."""
+    if not isinstance(d, dict):
+        raise DataError(f"{where}: expected a JSON object with 'pos' (and 'features', ...)")
+    unknown = set(d) - {"features", "pos", "pos_world", "label", "pix", "object_id"}
+    if unknown:
+        raise DataError(f"{where}: unknown keys {sorted(unknown)}")
+    if "pos" not in d:
+        raise DataError(f"{where}: missing 'pos' (n x 3 camera-frame positions)")
+    pos = _array(d, "pos", 3, where)
+    n = len(pos)
+    feats = (_array(d, "features", FEATURE_DIM, where, rows=n) if "features" in d
+             else np.zeros((n, 0), np.float32))
+    opt = {}
+    if "pos_world" in d:
+        opt["pos_world"] = _array(d, "pos_world", 3, where, rows=n)
+    if "pix" in d:
+        opt["pix"] = _array(d, "pix", 2, where, rows=n)
+    if "label" in d:
+        opt["label"] = _array(d, "label", None, where, np.int16, rows=n)
+    if "object_id" in d:
+        opt["object_id"] = _array(d, "object_id", None, where, np.int64, rows=n)
+    return Observation(features=feats, pos=pos, **opt)
+
+
+def _matcher(method: str, checkpoint=None):
+    from coid.match.registry import get_matcher
+
+    key = (method, str(checkpoint))
+    if key not in _MATCHERS:
+        kwargs = {"checkpoint": checkpoint} if checkpoint else {}
+        try:
+            _MATCHERS[key] = get_matcher(method, **kwargs)
+        except KeyError as e:
+            raise DataError(str(e.args[0])) from None
+    return _MATCHERS[key]
+
+
+def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | None = None,
+          threshold: float | None = None, checkpoint=None) -> dict:
+    """Correspondences between two observations, each with a confidence, and the objects of
+    each side found non-covisible. ``method`` None takes the best shipped method, or the best one
+    needing no world positions when either side has none."""
+    a = obs_a if isinstance(obs_a, Observation) else observation_from_dict(obs_a, "observation a")
+    b = obs_b if isinstance(obs_b, Observation) else observation_from_dict(obs_b, "observation b")
+    if method is None:
+        method = DEFAULT_METHOD if a.pos_world is not None and b.pos_world is not None \
+            else DEFAULT_NO_WORLD
+    m = _matcher(method, checkpoint)
+    pair = Pair(a, b)
+    m.check(pair)
+    if m.needs_features and (a.features.shape[1] == 0 or b.features.shape[1] == 0):
+        raise DataError(f"method '{method}' needs 'features' on both sides")
+    res = m.match(pair, threshold)
+    return {"method": method, "threshold": float(m.threshold if threshold is None else threshold),
+            "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
+                        for (i, j), c in zip(res.pairs, res.confidence, strict=True)],
+            "non_covisible_a": sorted(set(range(len(a))) - {int(i) for i in res.pairs[:, 0]}),
+            "non_covisible_b": sorted(set(range(len(b))) - {int(j) for j in res.pairs[:, 1]})}
+
+
+def read_observation(path: str) -> Observation:
+    try:
+        with open(path) as f:
+            d = json.load(f)
+    except OSError as e:
+        raise DataError(f"{path}: cannot be read ({e.strerror})") from None
+    except ValueError as e:
+        raise DataError(f"{path}: not JSON ({e})") from None
+    return observation_from_dict(d, path)
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("match", help="match two observations given as JSON files")
+    p.add_argument("a", help="observation of vehicle a (JSON, see README)")
+    p.add_argument("b", help="observation of vehicle b")
+    p.add_argument("--method", help=f"default: {DEFAULT_METHOD}, or {DEFAULT_NO_WORLD} "
+                   "without world positions")
+    p.add_argument("--threshold", type=float)
+    p.add_argument("--checkpoint")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    out = match(read_observation(args.a), read_observation(args.b), args.method, args.threshold,
+                args.checkpoint)
+    print(json.dumps(out))
+    return 0

@@ -1,0 +1,127 @@
+"""``coid bench --method NAME [--json]``: single-pair latency and batched throughput on this CPU.
+
+Pairs are CAD-sized synthetic ones (9 objects each, 900-d features) unless ``--data`` gives real
+ones. The floor is the network's dense matrix products alone, at the same shapes, timed in the
+same run: what the batched figure could reach if everything but the matmuls were free.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from coid.data.types import Observation, Pair
+
+
+def synthetic_pairs(n_pairs: int, n: int = 9, seed: int = 0) -> list[Pair]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n_pairs):
+        obs = []
+        for _ in range(2):
+            pos = np.stack([rng.uniform(-20, 20, n), rng.uniform(1, 2, n),
+                            rng.uniform(5, 50, n)], 1).astype(np.float32)
+            obs.append(Observation(features=rng.random((n, 900)).astype(np.float16), pos=pos,
+                                   pos_world=pos + 100, label=np.full(n, 2, np.int16)))
+        out.append(Pair(obs[0], obs[1], k))
+    return out
+
+
+def _best(fn, repeat: int) -> float:
+    """Median seconds of ``fn`` over ``repeat`` calls, after one warm-up."""
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def matmul_floor(model, pairs: list[Pair]) -> float:
+    """Seconds for the dense matrix products of one forward pass over ``pairs``."""
+    import torch
+
+    cfg = model.cfg
+    N = sum(len(p.a) + len(p.b) for p in pairs)
+    B = len(pairs)
+    n = max(len(p.a) for p in pairs)
+    m = max(len(p.b) for p in pairs)
+    c = cfg.hidden * cfg.heads
+    x = torch.randn(N, cfg.in_dim)
+    w1 = torch.randn(cfg.in_dim, 4 * c)  # q, k, v and the root weight of layer 1
+    h1 = torch.randn(N, c)
+    w2 = torch.randn(c, 3 * c + cfg.hidden)
+    H, Hp = torch.randn(B, n, cfg.hidden), torch.randn(B, m, cfg.hidden)
+    D = torch.randn(B * n * m, cfg.r)
+    wphi = torch.randn(cfg.r, cfg.r)
+    u = torch.randn(N, cfg.r)
+    wpsi2 = torch.randn(cfg.r, 4 * cfg.r)
+
+    def run():
+        x @ w1
+        h1 @ w2
+        H @ Hp.transpose(1, 2)
+        for _ in range(cfg.steps):
+            D @ wphi
+            for _ in range(cfg.psi2_layers):
+                u @ wpsi2
+
+    with torch.no_grad():
+        return _best(run, 5)
+
+
+def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoint=None,
+          threads: int | None = None) -> dict:
+    from coid.match.registry import get_matcher
+
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+    kwargs = {"checkpoint": checkpoint} if checkpoint else {}
+    matcher = get_matcher(method, **kwargs)
+    if data is not None:
+        from coid.data.npz import load
+
+        ps = load(data)
+        pairs = [p for _, p in zip(range(n_batch), ps.pairs(), strict=False)]
+    else:
+        pairs = synthetic_pairs(n_batch)
+    one = pairs[0]
+    single = _best(lambda: matcher.decide(matcher.prepare(one), matcher.threshold), repeat)
+    batched = _best(lambda: [matcher.decide(p, matcher.threshold)
+                             for p in matcher.prepare_many(pairs)], 3)
+    out = {"method": method, "single_pair_ms": 1000 * single,
+           "batched_pairs_per_s": len(pairs) / batched, "floor_pairs_per_s": None,
+           "batch": len(pairs)}
+    if hasattr(matcher, "model"):
+        out["floor_pairs_per_s"] = len(pairs) / matmul_floor(matcher.model, pairs)
+    return out
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("bench", help="single-pair latency and batched pairs/s")
+    p.add_argument("--method", required=True)
+    p.add_argument("--checkpoint")
+    p.add_argument("--data", help="time real pairs from this file (default: synthetic 9-object)")
+    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--threads", type=int, help="torch CPU threads")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    r = bench(args.method, args.batch, data=args.data, checkpoint=args.checkpoint,
+              threads=args.threads)
+    if args.json:
+        print(json.dumps({k: r[k] for k in ("method", "single_pair_ms", "batched_pairs_per_s",
+                                             "floor_pairs_per_s")}))
+    else:
+        floor = "n/a" if r["floor_pairs_per_s"] is None else f"{r['floor_pairs_per_s']:.0f}"
+        print(f"{r['method']}: one pair {r['single_pair_ms']:.2f} ms; batches of {r['batch']}: "
+              f"{r['batched_pairs_per_s']:.0f} pairs/s (matmul floor {floor} pairs/s)")
+    return 0
