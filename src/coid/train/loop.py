@@ -158,9 +158,9 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
         perm = np.random.default_rng([cfg["seed"], epoch]).permutation(len(train_items))
         losses = []
         for i in range(0, len(perm), bs):
-            idx = perm[i:i + bs][rank::world]
-            if len(idx) == 0:
+            if len(perm[i:i + bs]) < world:  # every process must take the same steps
                 continue
+            idx = perm[i:i + bs][rank::world]
             b = collate([train_items[k] for k in idx])
             loss = loss_fn(net(b)["Y"], b)
             opt.zero_grad(set_to_none=True)
