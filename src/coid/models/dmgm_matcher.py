@@ -79,7 +79,8 @@ class DmgmMatcher(Matcher):
         return decide(prepared, threshold)
 
     def grid(self) -> np.ndarray:
-        return np.round(np.arange(0.0, 0.3001, 0.005), 4)
+        # a one-hot row of m columns has std sqrt(m - 1) / m: 0.4 at m = 5
+        return np.round(np.arange(0.0, 0.4501, 0.005), 4)
 
 
 class DmgmNoGnssMatcher(DmgmMatcher):
