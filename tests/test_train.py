@@ -89,3 +89,24 @@ def test_set_overrides(tmp_path):
     assert cfg["train_runs"] == "069-071"
     with pytest.raises(ValueError, match="unknown"):
         load_config(None, ["epochz=3"])
+
+
+def test_train_and_bench_commands(tiny_npz, tmp_path, capsys):
+    import json
+
+    import yaml
+
+    from coid.cli import main
+
+    cfg = config(tiny_npz, tmp_path / "cli", epochs=1)
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    assert main(["train", str(path), "--set", "epochs=2",
+                 "--export", str(tmp_path / "cli.pt")]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert json.loads(lines[0])["last"]["epoch"] == 2
+    assert main(["bench", "--method", "dmgm", "--checkpoint", str(tmp_path / "cli.pt"),
+                 "--batch", "8", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"method", "single_pair_ms", "batched_pairs_per_s", "floor_pairs_per_s"}
+    assert out["single_pair_ms"] > 0 and out["floor_pairs_per_s"] > 0
