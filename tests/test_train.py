@@ -110,3 +110,18 @@ def test_train_and_bench_commands(tiny_npz, tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert set(out) == {"method", "single_pair_ms", "batched_pairs_per_s", "floor_pairs_per_s"}
     assert out["single_pair_ms"] > 0 and out["floor_pairs_per_s"] > 0
+
+
+def test_shipped_checkpoints_load_and_record_their_config():
+    from coid.models.checkpoint import packaged
+
+    for cls, world in ((DmgmMatcher, True), (DmgmNoGnssMatcher, False)):
+        if not packaged(cls.name).exists():
+            pytest.skip(f"no shipped checkpoint at {packaged(cls.name)}")
+        stored = load_checkpoint(packaged(cls.name))
+        for key in ("plane", "edge_attr", "theta", "steps", "gnss"):
+            assert key in stored["model"]
+        m = cls()
+        assert m.needs_world is world and m.threshold == stored["model"]["theta"]
+        pair = tiny_pair(4)
+        assert m.match(pair).scores.shape == (len(pair.a), len(pair.b))
