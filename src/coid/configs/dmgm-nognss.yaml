@@ -1,6 +1,6 @@
 # DMGM as shipped (coid train src/coid/configs/dmgm-nognss.yaml --export src/coid/checkpoints/dmgm-nognss.pt).
 # The paper's hyperparameters except where noted.
-data: /work/shared/data/cad/cad-val.npz
+data: ../shared/data/cad/cad-val.npz
 train_runs: "069-083"
 dev_runs: "084-087"   # reported, never used to select anything
 epochs: 60
