@@ -126,7 +126,6 @@ def evaluate(matcher: Matcher, data: PairSet, calib: PairSet | None = None,
     matcher.threshold = threshold
 
     pairs, prepared, spent = prepare_all(matcher, data, f"evaluate {matcher.name}", show)
-    outcomes = []
     t0 = time.perf_counter()
     decided = [matcher.decide(p, threshold) for p in prepared]
     spent += time.perf_counter() - t0

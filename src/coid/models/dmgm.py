@@ -310,14 +310,15 @@ def row_std(Y: np.ndarray) -> np.ndarray:
     return Y.std(axis=1) if Y.shape[1] else np.zeros(len(Y))
 
 
-def decide(Y: np.ndarray, theta: float, S: np.ndarray | None = None) -> Matches:
+def decide(Y: np.ndarray, theta: float) -> Matches:
     """Non-covisible removal (row std ≥ θ keeps the row), then Hungarian on the kept rows.
 
     Y is one pair's [n, m] SoftMax correspondence; confidence is Y_ij of each match.
     """
     n, m = Y.shape
-    keep = np.flatnonzero(row_std(Y) >= theta) if m else np.zeros(0, np.int64)
-    extra = {"row_std": row_std(Y), "kept_rows": keep}
+    s = row_std(Y)
+    keep = np.flatnonzero(s >= theta) if m else np.zeros(0, np.int64)
+    extra = {"row_std": s, "kept_rows": keep}
     if len(keep) == 0:
         return Matches(np.zeros((0, 2), np.int64), np.zeros(0), Y, extra)
     r, c = linear_sum_assignment(-Y[keep].astype(np.float64))

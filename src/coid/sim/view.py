@@ -24,11 +24,11 @@ def _image_path(ps, data: Path, g: int) -> Path | None:
         return None
     ref = str(ps.array("image_ref")[g])
     # image_ref is relative to the shard file; the shard of a directory is named in graph order
-    base = data if data.is_file() else _shard_of(data, ps, g)
+    base = data if data.is_file() else _shard_of(data, g)
     return (base.parent / ref).resolve()
 
 
-def _shard_of(directory: Path, ps, g: int) -> Path:
+def _shard_of(directory: Path, g: int) -> Path:
     import json
 
     shards = json.loads((directory / npz.MANIFEST).read_text())["shards"]
