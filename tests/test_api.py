@@ -62,3 +62,17 @@ def test_match_command(tmp_path, capsys):
     b.write_text("{not json")
     assert main(["match", str(a), str(b)]) == 2
     assert "not JSON" in capsys.readouterr().err
+
+
+def test_relative_pose_is_returned_and_a_prior_pose_is_taken():
+    from conftest import make_pair
+
+    pair = make_pair(seed=2, yaw_b=30.0, t_b=(3.0, 4.0))
+    a, b = as_json(pair.a), as_json(pair.b)
+    out = coid.match(a, b, method="coid-nognss")
+    pose = out["relative_pose"]
+    assert ((pose["yaw_deg"] + 30) + 180) % 360 - 180 == pytest.approx(0, abs=2)
+    again = coid.match(a, b, method="coid-nognss", prior_pose=pose)
+    assert again["relative_pose"]["yaw_deg"] == pytest.approx(pose["yaw_deg"], abs=0.5)
+    with pytest.raises(DataError, match="prior_pose"):
+        coid.match(a, b, method="gnss", prior_pose=pose)

@@ -59,3 +59,41 @@ def test_never_two_matches_for_one_object():
         for name in ("coid", "coid-nognss"):
             m = get_matcher(name).match(pair)
             assert one_to_one(m), (name, seed)
+
+
+def test_a_prior_pose_settles_a_symmetric_tie_and_yields_to_clear_support():
+    from coid.match.registration import rigid_two_point
+
+    a = np.array([[-4.0, 20.0], [4.0, 20.0]])
+    b = a.copy()  # identity, or the half-turn about (0, 20) that swaps the two: a tie
+    allowed = np.ones((2, 2), bool)
+    flip = (-np.eye(2), np.array([0.0, 40.0]))
+    for prior in ((np.eye(2), np.zeros(2)), flip):
+        r, t, _ = rigid_two_point(a, b, allowed, 3.0, prior=prior)
+        np.testing.assert_allclose(a @ r.T + t, a @ prior[0].T + prior[1], atol=1e-6)
+    # five objects in general position: the true pose has far more support than the prior's
+    rng = np.random.default_rng(3)
+    a5 = rng.uniform([-20, 5], [20, 45], (5, 2))
+    r, t, n_in = rigid_two_point(a5, a5, np.ones((5, 5), bool), 3.0, prior=flip)
+    assert n_in == 5 and np.allclose(r, np.eye(2), atol=1e-6)
+
+
+def sequence_pair(frame, seed=5, run="007"):
+    """One frame of a run: a fixed relative pose, look-alike objects, no GNSS."""
+    pair = lookalike_pair(seed, yaw_b=90.0, t_b=(5.0, 15.0))
+    pair.a.pos_world = pair.b.pos_world = None
+    pair.run, pair.frame = run, f"{frame:04d}"
+    return pair
+
+
+def test_tracking_carries_the_pose_of_earlier_frames_within_a_run_only():
+    m = get_matcher("coid-nognss-track")
+    first = m.prepare(sequence_pair(10))[1]["relative_pose"]
+    assert ((first["yaw_deg"] + 90) + 180) % 360 - 180 == pytest.approx(0, abs=4)
+    r, t = m.prior(sequence_pair(12))  # gap 2 frames: the last estimate
+    assert np.degrees(np.arctan2(r[1, 0], r[0, 0])) == pytest.approx(first["yaw_deg"])
+    assert m.prior(sequence_pair(30)) is None  # gap too long
+    assert m.prior(sequence_pair(11, run="008")) is None  # another run
+    plain = get_matcher("coid-nognss")  # the untracked matcher never carries anything
+    plain.prepare(sequence_pair(10))
+    assert plain.prior(sequence_pair(11)) is None

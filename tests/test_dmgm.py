@@ -103,3 +103,25 @@ def test_gnss_switch_and_refusal():
     assert run(net, [no_world])["Y"][0].shape == (len(pair.a), len(pair.b))
     with pytest.raises(ValueError, match="world positions"):
         run(model(gnss=True), [Pair(pair.a, pair.b), no_world])
+
+
+def test_dense_attention_equals_pyg_message_passing():
+    """The dense evaluation of the TransformerConv layers gives PyG's numbers and gradients."""
+    pairs = [tiny_pair(s, n_common=3 + s, extra_a=s % 2, extra_b=1) for s in range(3)]
+    sparse = model(dropout=0.0, phi_dropout=0.0)
+    sparse.dense = False
+    dense = model(dropout=0.0, phi_dropout=0.0)
+    np.testing.assert_allclose(run(dense, pairs)["S"][2], run(sparse, pairs)["S"][2],
+                               rtol=1e-4, atol=1e-5)
+    # training mode: same loss and gradients (indicators seeded alike)
+    from coid.models.dmgm import loss_mse
+
+    grads = []
+    for net in (sparse, dense):
+        net.train()
+        torch.manual_seed(1)
+        b = collate([pair_item(p, net.cfg) for p in pairs])
+        net.zero_grad()
+        loss_mse(net(b)["Y"], b).backward()
+        grads.append(torch.cat([p.grad.flatten() for p in net.parameters()]))
+    torch.testing.assert_close(grads[1], grads[0], rtol=1e-3, atol=1e-6)

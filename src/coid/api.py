@@ -17,6 +17,7 @@ The answer::
 
 from __future__ import annotations
 
+import copy
 import json
 
 import numpy as np
@@ -85,10 +86,15 @@ def _matcher(method: str, checkpoint=None):
 
 
 def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | None = None,
-          threshold: float | None = None, checkpoint=None) -> dict:
+          threshold: float | None = None, checkpoint=None, prior_pose: dict | None = None) -> dict:
     """Correspondences between two observations, each with a confidence, and the objects of
     each side found non-covisible. ``method`` None takes the best shipped method, or the best one
-    needing no world positions when either side has none."""
+    needing no world positions when either side has none.
+
+    Methods that estimate the relative pose (coid, coid-nognss) return it as ``relative_pose``
+    with its uncertainty; ``prior_pose`` (coid-nognss) starts from an earlier answer's
+    ``relative_pose`` — in a live stack, the previous frame's — which settles near-ties when
+    few objects are covisible."""
     a = obs_a if isinstance(obs_a, Observation) else observation_from_dict(obs_a, "observation a")
     b = obs_b if isinstance(obs_b, Observation) else observation_from_dict(obs_b, "observation b")
     if method is None:
@@ -99,12 +105,22 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
     m.check(pair)
     if m.needs_features and (a.features.shape[1] == 0 or b.features.shape[1] == 0):
         raise DataError(f"method '{method}' needs 'features' on both sides")
+    if prior_pose is not None:
+        if "prior_pose" not in getattr(m, "cfg", {}) or m.variant == "gnss":
+            raise DataError(f"method '{method}' takes no prior_pose; coid-nognss does")
+        if not isinstance(prior_pose, dict) or not {"yaw_deg", "t"} <= set(prior_pose):
+            raise DataError("prior_pose must be an object with 'yaw_deg' and 't' [x, z]")
+        m = copy.copy(m)
+        m.cfg = {**m.cfg, "prior_pose": prior_pose}
     res = m.match(pair, threshold)
-    return {"method": method, "threshold": float(m.threshold if threshold is None else threshold),
-            "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
-                        for (i, j), c in zip(res.pairs, res.confidence, strict=True)],
-            "non_covisible_a": sorted(set(range(len(a))) - {int(i) for i in res.pairs[:, 0]}),
-            "non_covisible_b": sorted(set(range(len(b))) - {int(j) for j in res.pairs[:, 1]})}
+    out = {"method": method, "threshold": float(m.threshold if threshold is None else threshold),
+           "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
+                       for (i, j), c in zip(res.pairs, res.confidence, strict=True)],
+           "non_covisible_a": sorted(set(range(len(a))) - {int(i) for i in res.pairs[:, 0]}),
+           "non_covisible_b": sorted(set(range(len(b))) - {int(j) for j in res.pairs[:, 1]})}
+    if "relative_pose" in res.extra:
+        out["relative_pose"] = res.extra["relative_pose"]
+    return out
 
 
 def read_observation(path: str) -> Observation:
@@ -126,12 +142,15 @@ def add_parser(subparsers):
                    "without world positions")
     p.add_argument("--threshold", type=float)
     p.add_argument("--checkpoint")
+    p.add_argument("--prior-pose", type=json.loads, metavar="JSON",
+                   help="coid-nognss: an earlier answer's relative_pose, "
+                   """e.g. '{"yaw_deg": 90, "t": [3, 20]}'""")
     p.set_defaults(func=run)
     return p
 
 
 def run(args) -> int:
     out = match(read_observation(args.a), read_observation(args.b), args.method, args.threshold,
-                args.checkpoint)
+                args.checkpoint, args.prior_pose)
     print(json.dumps(out))
     return 0

@@ -31,6 +31,13 @@ DEFAULTS = {
     "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1)); 0 won on
     # held-out training runs (0.853 against 0.840 for 1 and 0.639 for 3)
     "refine": 1,  # weighted-Procrustes refinement rounds
+    # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track); the values
+    # were chosen on runs 069-083 (F1 0.965 there against 0.900 without the prior)
+    "track": False,
+    "track_max_gap": 5,  # frames; a longer gap starts the track afresh
+    "pose_prior_weight": 2.0,  # bonus, in inlier counts, of a hypothesis agreeing with the prior
+    "pose_prior_sigma": 3.0,  # metres of displacement over which the bonus fades
+    "prior_pose": None,  # a given prior {"yaw_deg", "t"} (a live stack passes the last answer)
 }
 
 
@@ -44,12 +51,18 @@ class CoidMatcher(Matcher):
     variant = "gnss"
     threshold_name = "p_min"
     needs_world = True
+    default_options: dict = {}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
         self.scorer = PairScorer(self.variant, checkpoint)
         self.default_threshold = self.scorer.p_min
         super().__init__(threshold, **options)
-        self.cfg = {**DEFAULTS, **options}
+        unknown = set(options) - set(DEFAULTS)
+        if unknown:
+            raise ValueError(f"unknown {self.name} options {sorted(unknown)}; "
+                             f"known: {', '.join(DEFAULTS)}")
+        self.cfg = {**DEFAULTS, **self.default_options, **options}
+        self._track: dict[str, tuple] = {}  # run -> (frame, (R, t)) of its last estimate
 
     @classmethod
     def available(cls) -> bool:
@@ -67,13 +80,32 @@ class CoidMatcher(Matcher):
             return pair.a.world_xy.astype(np.float64), pair.b.world_xy.astype(np.float64)
         return pair.a.bev.astype(np.float64), pair.b.bev.astype(np.float64)
 
-    def initial_pose(self, a, b, allowed, s_app):
+    def initial_pose(self, a, b, allowed, s_app, prior=None):
         c = self.cfg
         if self.variant == "gnss":
             return translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
                                          c["prior_sigma"])
         weight = np.exp(c["appearance_weight"] * (s_app - 1.0))
-        return rigid_two_point(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight)
+        return rigid_two_point(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight,
+                               prior=prior, prior_weight=c["pose_prior_weight"],
+                               prior_sigma=c["pose_prior_sigma"])
+
+    def prior(self, pair: Pair):
+        """(R0, t0) to start from: a given prior pose, or this run's last estimate when tracking
+        and the frame gap is short; else None."""
+        if self.variant == "gnss":  # GNSS errors are drawn afresh each frame: nothing to carry
+            return None
+        if self.cfg["prior_pose"] is not None:
+            return pose_matrix(self.cfg["prior_pose"])
+        if not self.cfg["track"] or not str(pair.frame).isdigit():
+            return None
+        last = self._track.get(pair.run)
+        gap = int(pair.frame) - last[0] if last else None
+        return last[1] if gap is not None and 0 < gap <= self.cfg["track_max_gap"] else None
+
+    def remember(self, pair: Pair, r, t, n_matches: int) -> None:
+        if self.cfg["track"] and str(pair.frame).isdigit() and n_matches >= 2:
+            self._track[pair.run] = (int(pair.frame), (r, t))
 
     def probabilities(self, pair, a, b, r, t, n_in, s_app, hog):
         feats = candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
@@ -90,7 +122,7 @@ class CoidMatcher(Matcher):
         w, bias = self.scorer.embedding
         s_app = embed(pair.a.features, w, bias) @ embed(pair.b.features, w, bias).T
         hog = cosine(pair.a.features, pair.b.features)
-        r, t, n_in = self.initial_pose(a, b, allowed, s_app)
+        r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair))
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog)
         for _ in range(int(self.cfg["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
@@ -98,7 +130,9 @@ class CoidMatcher(Matcher):
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
             p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog)
-        return p, {"relative_pose": pose_estimate(a, b, p, r, t, self.variant)}
+        pose = pose_estimate(a, b, p, r, t, self.variant)
+        self.remember(pair, r, t, pose["n_matches"])
+        return p, {"relative_pose": pose}
 
     def refit(self, a, b, w, r):
         if self.variant == "gnss":  # GNSS yaw is good to 0.2 deg: correct the translation only
@@ -117,6 +151,21 @@ class CoidNoGnssMatcher(CoidMatcher):
     name = "coid-nognss"
     variant = "nognss"
     needs_world = False
+
+
+class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
+    """coid-nognss over sequences: pairs of one run, fed in frame order, each start from the
+    previous frame's own estimate (causal: never a later frame, never the ground truth)."""
+
+    name = "coid-nognss-track"
+    default_options = {"track": True}
+
+
+def pose_matrix(pose: dict):
+    """(R, t) of a relative pose given as {"yaw_deg": .., "t": [x, z]}."""
+    y = np.radians(float(pose["yaw_deg"]))
+    return (np.array([[np.cos(y), -np.sin(y)], [np.sin(y), np.cos(y)]]),
+            np.asarray(pose["t"], np.float64).reshape(2))
 
 
 def pose_estimate(a, b, p, r, t, variant: str) -> dict:

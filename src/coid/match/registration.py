@@ -120,13 +120,26 @@ def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
 
 
 def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0, weight=None,
+                    prior=None, prior_weight: float = 2.0, prior_sigma: float = 3.0,
                     **hypothesis_options):
     """Relative pose (R, t), any rotation, from 2-point hypotheses; returns R, t, n_inliers.
 
     a, b: [n, 2], [m, 2] positions in each vehicle's own frame (bird's-eye camera x-z).
+    prior: an earlier estimate (R0, t0), e.g. the previous frame's: it joins the hypotheses, and
+        each hypothesis gains prior_weight * exp(-d² / 2 prior_sigma²), d the largest distance
+        between a's objects moved by it and by the prior, so that near-ties (few covisible
+        objects) go to the pose the sequence already had, while clearly better support still wins.
     """
     rs, ts = two_point_hypotheses(a, b, allowed, length_tol, **hypothesis_options)
+    if prior is not None:
+        rs = np.concatenate([rs, np.asarray(prior[0], np.float64)[None]])
+        ts = np.concatenate([ts, np.asarray(prior[1], np.float64)[None]])
     if len(rs) == 0:
         return np.eye(2), np.zeros(2), 0
-    h = int(np.argmax(score_poses(a, b, allowed, rs, ts, inlier, weight)))
+    score = score_poses(a, b, allowed, rs, ts, inlier, weight)
+    if prior is not None and prior_weight:
+        moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]
+        d = np.linalg.norm(moved - moved[-1:], axis=2).max(1) if len(a) else np.zeros(len(rs))
+        score = score + prior_weight * np.exp(-0.5 * (d / prior_sigma) ** 2)
+    h = int(np.argmax(score))
     return refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)

@@ -18,6 +18,7 @@ LEARNING_FREE = {m.name: m for m in (GnssMatcher, HogMatcher, GnssConsensusMatch
 LEARNED: dict[str, str] = {
     "coid": "coid.match.coid:CoidMatcher",
     "coid-nognss": "coid.match.coid:CoidNoGnssMatcher",
+    "coid-nognss-track": "coid.match.coid:CoidNoGnssTrackMatcher",
     "dmgm": "coid.models.dmgm_matcher:DmgmMatcher",
     "dmgm-nognss": "coid.models.dmgm_matcher:DmgmNoGnssMatcher",
 }

@@ -31,6 +31,7 @@ from torch_geometric.utils import to_dense_batch
 
 from coid.data.types import FEATURE_DIM, DataError, Matches, Pair
 from coid.graph import build_graph
+from coid.models.dense import DenseGraphs, dense_conv, dense_graphs
 
 INDICATOR_CHUNK = 32  # eval-mode indicator rows come in fixed chunks so padding never changes U
 
@@ -122,6 +123,7 @@ class Batch:
     p_b: torch.Tensor | None  # [B, m_max, 3]
     y: torch.Tensor | None  # [B, n_max, m_max]
     sizes: list[tuple[int, int]]
+    dense: DenseGraphs | None = None  # all graphs dense, built on first use
 
     @property
     def size(self) -> int:
@@ -185,6 +187,15 @@ class AttentionalGNN(nn.Module):
             x = F.dropout(x, self.dropout, self.training)  # "each layer followed by dropout"
         return x
 
+    def forward_dense(self, x: torch.Tensor, g: DenseGraphs) -> torch.Tensor:
+        """The same, attention evaluated on dense blocks: [N, d] -> [N, hidden]."""
+        for l, conv in enumerate(self.convs):  # noqa: E741
+            x = dense_conv(conv, x, g)
+            if l < len(self.convs) - 1:
+                x = F.relu(x)
+            x = F.dropout(x, self.dropout, self.training)
+        return x
+
 
 def masked_softmax(s: torch.Tensor, mask_b: torch.Tensor) -> torch.Tensor:
     """Row SoftMax of [B, n, m] over the valid columns; invalid columns get exactly 0."""
@@ -194,11 +205,17 @@ def masked_softmax(s: torch.Tensor, mask_b: torch.Tensor) -> torch.Tensor:
 
 
 class DMGM(nn.Module):
-    """The network: embeddings, similarity, consensus, GNSS term, SoftMax correspondence."""
+    """The network: embeddings, similarity, consensus, GNSS term, SoftMax correspondence.
 
-    def __init__(self, cfg: DmgmConfig | None = None):
+    ``dense`` evaluates the same TransformerConv layers on dense per-graph blocks
+    (``coid.models.dense``), equal up to float rounding and several times faster on CoID-sized
+    graphs; False runs PyG's message passing.
+    """
+
+    def __init__(self, cfg: DmgmConfig | None = None, dense: bool = True):
         super().__init__()
         self.cfg = cfg = cfg or DmgmConfig()
+        self.dense = dense
         self.psi = AttentionalGNN(cfg.in_dim, cfg.hidden, cfg.heads, cfg.layers, cfg.dropout)
         if cfg.steps > 0:
             self.psi2 = AttentionalGNN(cfg.r, cfg.r, 1, cfg.psi2_layers, 0.0)
@@ -207,9 +224,21 @@ class DMGM(nn.Module):
         self._u_table: dict[int, torch.Tensor] = {}
 
     # S = H H'ᵀ (Eq. 5)
+    def dense_graphs(self, b: Batch) -> DenseGraphs:
+        """All 2B graphs of the batch (a's, then b's) as dense blocks, built once per batch."""
+        if b.dense is None:
+            b.dense = dense_graphs(b.edge_index, b.edge_attr, b.batch, 2 * b.size)
+        return b.dense
+
+    def gnn(self, net: AttentionalGNN, x: torch.Tensor, b: Batch) -> torch.Tensor:
+        """Ψ or Ψ₂ on the flat nodes of the batch, [N, d] -> [N, c]."""
+        if self.dense:
+            return net.forward_dense(x, self.dense_graphs(b))
+        return net(x, b.edge_index, b.edge_attr)
+
     def embed(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
         """(H [B, n_max, c], H' [B, m_max, c]) from the flat batch."""
-        h = self.psi(b.x, b.edge_index, b.edge_attr)
+        h = self.gnn(self.psi, b.x, b)
         B = b.size
         H, _ = to_dense_batch(h[:b.n_a], b.batch[:b.n_a], max_num_nodes=b.mask_a.shape[1],
                               batch_size=B)
@@ -249,24 +278,16 @@ class DMGM(nn.Module):
             rows.append(self._u_table[key])
         return torch.cat(rows)[:n].to(device).expand(B, n, r)
 
-    def psi2_dense(self, u: torch.Tensor, mask: torch.Tensor, b: Batch, side: str):
-        """Ψ₂ of dense [B, k, r] node features on side 'a' or 'b'; returns dense [B, k, r]."""
-        B = b.size
-        sl = slice(0, b.n_a) if side == "a" else slice(b.n_a, None)
-        lo, hi = (0, b.n_a) if side == "a" else (b.n_a, len(b.x))
-        keep = (b.edge_index[0] >= lo) & (b.edge_index[0] < hi)
-        o = self.psi2(u[mask], b.edge_index[:, keep] - lo, b.edge_attr[keep])
-        batch = b.batch[sl] - (0 if side == "a" else B)
-        out, _ = to_dense_batch(o, batch, max_num_nodes=mask.shape[1], batch_size=B)
-        return out
-
     def consensus_difference(self, Y: torch.Tensor, b: Batch, step: int = 0) -> torch.Tensor:
         """D [B, n, m, r]: d_ij = o_i - o'_j, o = Ψ₂(U, A), o' = Ψ₂(Yᵀ U, A')."""
         B, n, _ = Y.shape
         U = self.indicators(step, B, n, Y.device) * b.mask_a[:, :, None]
         Ut = Y.transpose(1, 2) @ U
-        o = self.psi2_dense(U, b.mask_a, b, "a")
-        op = self.psi2_dense(Ut, b.mask_b, b, "b")
+        # both sides in one pass over the flat batch (graphs never exchange messages)
+        o_flat = self.gnn(self.psi2, torch.cat([U[b.mask_a], Ut[b.mask_b]]), b)
+        o, _ = to_dense_batch(o_flat[:b.n_a], b.batch[:b.n_a], max_num_nodes=n, batch_size=B)
+        op, _ = to_dense_batch(o_flat[b.n_a:], b.batch[b.n_a:] - B,
+                               max_num_nodes=b.mask_b.shape[1], batch_size=B)
         return o[:, :, None, :] - op[:, None, :, :]
 
     def forward(self, b: Batch, steps: int | None = None) -> dict[str, torch.Tensor]:
