@@ -22,7 +22,7 @@ from coid.match.assign import assign
 from coid.match.base import Matcher
 from coid.match.geometric import class_mask
 from coid.match.registration import kabsch_2d, residuals, rigid_two_point, translation_consensus
-from coid.models.pair_scorer import PairScorer, candidate_features, cosine, embed
+from coid.models.pair_scorer import PairScorer, candidate_features, embed
 
 DEFAULTS = {
     "inlier": 3.0,  # soft-support radius of pose hypotheses (m)
@@ -113,15 +113,30 @@ class CoidMatcher(Matcher):
                                    np.linalg.norm(pair.b.bev, axis=1), n_in)
         return self.scorer.probability(feats)
 
+    def appearance(self, pairs: list[Pair]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(s_app, hog cosine) [n, m] of each pair; the HOG of all pairs is converted and
+        embedded in one pass (float16 -> float32 and small matrix products dominate otherwise)."""
+        obs = [o for p in pairs for o in (p.a, p.b)]
+        f = np.concatenate([o.features for o in obs]).astype(np.float32)
+        e = embed(f, *self.scorer.embedding)
+        f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
+        ends = np.cumsum([len(o) for o in obs])
+        e_parts, f_parts = np.split(e, ends[:-1]), np.split(f, ends[:-1])
+        return [(e_parts[2 * k] @ e_parts[2 * k + 1].T, f_parts[2 * k] @ f_parts[2 * k + 1].T)
+                for k in range(len(pairs))]
+
     def prepare(self, pair: Pair):
+        return self.prepare_many([pair])[0]
+
+    def prepare_many(self, pairs: list[Pair]) -> list:
+        return [self.prepare_one(p, *app) for p, app in zip(pairs, self.appearance(pairs))]
+
+    def prepare_one(self, pair: Pair, s_app: np.ndarray, hog: np.ndarray):
         n, m = len(pair.a), len(pair.b)
         if n == 0 or m == 0:
             return np.zeros((n, m)), {}
         a, b = self.planes(pair)
         allowed = class_mask(pair)
-        w, bias = self.scorer.embedding
-        s_app = embed(pair.a.features, w, bias) @ embed(pair.b.features, w, bias).T
-        hog = cosine(pair.a.features, pair.b.features)
         r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair))
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog)
         for _ in range(int(self.cfg["refine"])):

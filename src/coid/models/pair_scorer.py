@@ -23,13 +23,13 @@ LARGE = (5, 7)  # bus, truck: their visible centres move most between viewpoints
 
 def embed(features: np.ndarray, w: np.ndarray, b: np.ndarray) -> np.ndarray:
     """[n, d] HOG -> [n, k] unit-norm embeddings."""
-    e = features.astype(np.float32) @ w + b
+    e = features.astype(np.float32, copy=False) @ w + b
     return e / np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-9)
 
 
 def cosine(fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
-    fa = fa.astype(np.float32)
-    fb = fb.astype(np.float32)
+    fa = fa.astype(np.float32, copy=False)
+    fb = fb.astype(np.float32, copy=False)
     fa = fa / np.maximum(np.linalg.norm(fa, axis=1, keepdims=True), 1e-9)
     fb = fb / np.maximum(np.linalg.norm(fb, axis=1, keepdims=True), 1e-9)
     return fa @ fb.T
@@ -54,7 +54,8 @@ def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, 
     ones = np.ones((n, m), np.float32)
     feats = [r, r / sigma, np.minimum(second_row - r, 20.0), np.minimum(second_col - r, 20.0),
              s_app, hog_cos, (label_a[:, None] == label_b[None, :]) * ones,
-             (label_a == 0)[:, None] * ones, np.isin(label_a, LARGE)[:, None] * ones,
+             (label_a == 0)[:, None] * ones,
+             ((label_a == LARGE[0]) | (label_a == LARGE[1]))[:, None] * ones,
              range_a[:, None] / 50 * ones, range_b[None, :] / 50 * ones,
              n_inliers / 10 * ones, n / 10 * ones, m / 10 * ones]
     return np.stack(feats, axis=2).astype(np.float32)
