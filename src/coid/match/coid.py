@@ -38,6 +38,9 @@ DEFAULTS = {
     "pose_prior_weight": 2.0,  # bonus, in inlier counts, of a hypothesis agreeing with the prior
     "pose_prior_sigma": 3.0,  # metres of displacement over which the bonus fades
     "prior_pose": None,  # a given prior {"yaw_deg", "t"} (a live stack passes the last answer)
+    # "truth": the pose fit on the ground-truth correspondences instead of estimated — a
+    # diagnostic bound (what the scorer reaches when the pose is right), never a result
+    "pose": "estimate",
 }
 
 
@@ -138,6 +141,8 @@ class CoidMatcher(Matcher):
         a, b = self.planes(pair)
         allowed = class_mask(pair)
         r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair))
+        if self.cfg["pose"] == "truth":
+            r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog)
         for _ in range(int(self.cfg["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
@@ -148,6 +153,15 @@ class CoidMatcher(Matcher):
         pose = pose_estimate(a, b, p, r, t, self.variant)
         self.remember(pair, r, t, pose["n_matches"])
         return p, {"relative_pose": pose}
+
+    def true_pose(self, pair: Pair, a, b, r, t, n_in):
+        """The pose fit on the ground truth (diagnostics only); the estimate where it has too
+        few true pairs to define one."""
+        gt = pair.ground_truth()
+        if len(gt) < (1 if self.variant == "gnss" else 2):
+            return r, t, n_in
+        r, t = self.refit(a[gt[:, 0]], b[gt[:, 1]], np.ones(len(gt)), r)
+        return r, t, len(gt)
 
     def refit(self, a, b, w, r):
         if self.variant == "gnss":  # GNSS yaw is good to 0.2 deg: correct the translation only

@@ -278,8 +278,8 @@ class DMGM(nn.Module):
             rows.append(self._u_table[key])
         return torch.cat(rows)[:n].to(device).expand(B, n, r)
 
-    def consensus_difference(self, Y: torch.Tensor, b: Batch, step: int = 0) -> torch.Tensor:
-        """D [B, n, m, r]: d_ij = o_i - o'_j, o = Ψ₂(U, A), o' = Ψ₂(Yᵀ U, A')."""
+    def consensus_embeddings(self, Y: torch.Tensor, b: Batch, step: int = 0):
+        """(o [B, n, r], o' [B, m, r]): o = Ψ₂(U, A), o' = Ψ₂(Yᵀ U, A')."""
         B, n, _ = Y.shape
         U = self.indicators(step, B, n, Y.device) * b.mask_a[:, :, None]
         Ut = Y.transpose(1, 2) @ U
@@ -288,7 +288,20 @@ class DMGM(nn.Module):
         o, _ = to_dense_batch(o_flat[:b.n_a], b.batch[:b.n_a], max_num_nodes=n, batch_size=B)
         op, _ = to_dense_batch(o_flat[b.n_a:], b.batch[b.n_a:] - B,
                                max_num_nodes=b.mask_b.shape[1], batch_size=B)
+        return o, op
+
+    def consensus_difference(self, Y: torch.Tensor, b: Batch, step: int = 0) -> torch.Tensor:
+        """D [B, n, m, r]: d_ij = o_i - o'_j."""
+        o, op = self.consensus_embeddings(Y, b, step)
         return o[:, :, None, :] - op[:, None, :, :]
+
+    def phi_of_difference(self, o: torch.Tensor, op: torch.Tensor) -> torch.Tensor:
+        """φ(d_ij) [B, n, m] without the [B·n·m, r] x [r, r] product: φ's first layer is linear,
+        so W₁ d_ij + b₁ = W₁ o_i - W₁ o'_j + b₁ (the same numbers, r times fewer flops)."""
+        lin1, relu, drop, lin2 = self.phi
+        h = relu(F.linear(o, lin1.weight, lin1.bias)[:, :, None, :]
+                 - F.linear(op, lin1.weight)[:, None, :, :])
+        return lin2(drop(h)).squeeze(-1)
 
     def forward(self, b: Batch, steps: int | None = None) -> dict[str, torch.Tensor]:
         """{"S0": H H'ᵀ, "S": final scores, "Y": row SoftMax} each [B, n_max, m_max]."""
@@ -301,8 +314,8 @@ class DMGM(nn.Module):
         if G is not None and cfg.gnss_in_consensus:
             S = S + G
         for k in range(K):
-            D = self.consensus_difference(masked_softmax(S, b.mask_b), b, k)
-            S = S + self.phi(D).squeeze(-1) * valid
+            o, op = self.consensus_embeddings(masked_softmax(S, b.mask_b), b, k)
+            S = S + self.phi_of_difference(o, op) * valid
         if G is not None and not cfg.gnss_in_consensus:
             S = S + G
         return {"S0": S0, "S": S, "Y": masked_softmax(S, b.mask_b) * b.mask_a[:, :, None]}
