@@ -30,7 +30,9 @@ DEFAULTS = {
     "prior_sigma": 6.0,  # GNSS: weak prior on the correction's size (m)
     "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1)); 0 won on
     # held-out training runs (0.853 against 0.840 for 1 and 0.639 for 3)
-    "refine": 1,  # weighted-Procrustes refinement rounds
+    # weighted-Procrustes refinement rounds; 0 won on runs 078-083 with weights fit on 069-077
+    # (F1 0.928 / 0.814 / 0.875 for coid / coid-nognss / -track against 0.919 / 0.786 / 0.824)
+    "refine": 0,
     # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track); the values
     # were chosen on runs 069-083 (F1 0.965 there against 0.900 without the prior)
     "track": False,

@@ -4,7 +4,7 @@
    pair's true correspondences (other objects of the same pair are the negatives).
 2. For each variant (gnss, nognss): candidate features after the matcher's own pose stage, and an
    MLP trained with binary cross-entropy on ground truth; then a second round on the features
-   after the matcher's refinement (which uses the first round's MLP).
+   after one round of the matcher's refinement (which uses the first round's MLP).
 3. The decision threshold p_min, fit by pooled F1 on the same training runs.
 Needs torch (the ``nn`` extra); the result is a small ``.npz`` read by numpy alone.
 """
@@ -137,7 +137,9 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True) -> dict:
             for k in range(2):
                 w, b = (e.astype(np.float32) for e in fold_emb[k])
                 write(out, {**weights, "emb_w": w, "emb_b": b})
-                x, y = collect(cls(checkpoint=out), fold_pairs[k], use_scorer, show)
+                # round 2 sees the poses after one refinement round: more varied residuals than
+                # inference (refine 0) gives, which fit held-out runs better (see match/coid.py)
+                x, y = collect(cls(checkpoint=out, refine=1), fold_pairs[k], use_scorer, show)
                 xs.append(x)
                 ys.append(y)
             x, y = np.concatenate(xs), np.concatenate(ys)
