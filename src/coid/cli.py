@@ -104,6 +104,37 @@ def cmd_table(args):
         print(markdown_table(summaries))
 
 
+def _levels(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated metres, got {text!r}") from None
+    if any(v < 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"noise levels must be >= 0, got {text!r}")
+    return vals
+
+
+def cmd_report(args):
+    try:
+        from coid.eval.plots import require_matplotlib
+
+        require_matplotlib()
+    except ImportError as e:
+        raise DataError(str(e)) from None
+    from coid.eval.report import ReportOptions, build_report
+
+    data, calib = _open(args)
+    levels = {k: v for k, v in (("depth_levels", args.depth_levels),
+                                ("gnss_levels", args.gnss_levels)) if v is not None}
+    opts = ReportOptions(methods=args.method, seed=args.seed, yaw_deg_per_m=args.yaw_per_m,
+                         sweep_methods=args.sweep_method, sweep_max_pairs=args.sweep_max_pairs,
+                         qualitative=args.qualitative, qualitative_methods=args.qualitative_method,
+                         n_boot=args.n_boot, threads=args.threads, show=not args.no_progress,
+                         **levels)
+    path = build_report(data, calib, args.out, opts)
+    print(f"wrote {path} and {path.with_suffix('.html')}")
+
+
 def cmd_import_dmgm(args):
     from coid.data.dmgm_format import import_dmgm
     from coid.data.npz import save
@@ -153,6 +184,38 @@ def build_parser() -> argparse.ArgumentParser:
     _add_method_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
     p.set_defaults(func=cmd_table)
+
+    p = sub.add_parser("report", help="the paper's experiments as one Markdown and HTML report",
+                       description="Table II, PR curves, depth- and GNSS-noise studies, threshold "
+                       "study, qualitative figures, runtime and reliability diagrams, written to "
+                       "OUT/report.md and OUT/report.html (needs the plot extra: matplotlib).")
+    _add_data_args(p)
+    p.add_argument("--method", action="append", help="methods to include (repeatable; default: "
+                   "every available method)")
+    p.add_argument("--out", required=True, help="directory to write the report into")
+    p.add_argument("--seed", type=int, default=0, help="noise draws and the qualitative pairs")
+    p.add_argument("--depth-levels", type=_levels, metavar="M,M,...",
+                   help="depth noise σ along the camera rays, metres (default: 0,0.1,0.25,0.5,"
+                   "0.75,1)")
+    p.add_argument("--gnss-levels", type=_levels, metavar="M,M,...",
+                   help="GNSS noise σ per vehicle and axis, metres (default: 0,0.6,1.2,1.8,2.4,3)")
+    p.add_argument("--yaw-per-m", type=float, default=0.2 / 1.2, metavar="DEG",
+                   help="yaw noise σ per metre of GNSS σ, degrees (default: the paper's 0.2 deg "
+                   "at 1.2 m)")
+    p.add_argument("--sweep-method", action="append", metavar="NAME",
+                   help="run the noise studies for these methods only (repeatable; default: all; "
+                   "leave slow networks out here on a small machine)")
+    p.add_argument("--sweep-max-pairs", type=int, default=400, metavar="N",
+                   help="pairs of the report data the noise studies use, evenly spaced "
+                   "(default: %(default)s; 0: all)")
+    p.add_argument("--qualitative", type=int, default=3, metavar="N",
+                   help="pairs to draw (default: %(default)s)")
+    p.add_argument("--qualitative-method", action="append", metavar="NAME",
+                   help="methods to draw them for (default: the best F1, and dmgm)")
+    p.add_argument("--n-boot", type=int, default=1000, help="bootstrap draws over runs")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("import-dmgm", help="convert the authors' proc_s/proc_t folders")
     p.add_argument("src", help="folder holding proc_s/ and proc_t/")

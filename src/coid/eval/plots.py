@@ -1,0 +1,263 @@
+"""The report's figures, drawn with matplotlib (the ``plot`` extra) on the Agg backend.
+
+Each function takes plain numbers (see ``coid.eval.studies``) and writes one PNG.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from coid.data.types import CLASS_NAMES
+
+DPI = 110
+PAPER = "#555555"
+
+
+def require_matplotlib():
+    """matplotlib.pyplot on the Agg backend, or an ImportError that says how to get it."""
+    try:
+        import matplotlib
+    except ImportError as e:
+        raise ImportError("coid report draws its figures with matplotlib, which is not "
+                          "installed: install the plot extra (pip install 'coid[plot]')") from e
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _colours(names: list[str]) -> dict[str, tuple]:
+    plt = require_matplotlib()
+    cmap = plt.get_cmap("tab10")
+    return {n: cmap(i % 10) for i, n in enumerate(names)}
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    require_matplotlib().close(fig)
+    return path
+
+
+def _grid(n: int, ncols: int = 4, w: float = 4.0, h: float = 3.2):
+    plt = require_matplotlib()
+    ncols = min(ncols, max(n, 1))
+    nrows = int(np.ceil(n / ncols)) if n else 1
+    fig, axes = plt.subplots(nrows, ncols, figsize=(w * ncols, h * nrows), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    return fig, axes.ravel()
+
+
+def pr_curves(curves: dict[str, dict], path: Path) -> Path:
+    """``curves``: name -> {precision, recall, auc, auc_ci, op (recall, precision)}."""
+    plt = require_matplotlib()
+    col = _colours(list(curves))
+    fig, ax = plt.subplots(figsize=(6.4, 5.2))
+    for name, c in curves.items():
+        lo, hi = c["auc_ci"]
+        ax.plot(c["recall"], c["precision"], color=col[name], lw=1.6,
+                label=f"{name}  AUC {c['auc']:.3f} [{lo:.3f}, {hi:.3f}]")
+        ax.plot(*c["op"], "o", color=col[name], ms=5)
+    ax.set_xlabel("recall (fraction of true correspondences)")
+    ax.set_ylabel("precision (fraction of retrieved matches)")
+    ax.set_xlim(0, 1.01)
+    ax.set_ylim(0, 1.01)
+    ax.grid(alpha=0.3)
+    ax.set_title("Precision-recall, matches ranked by confidence\n"
+                 "(dot: operating point; AUC with 95 % interval over runs)", fontsize=10)
+    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    return _save(fig, path)
+
+
+def threshold_study(curves: dict[str, dict], path: Path, paper_theta: float = 0.13) -> Path:
+    """``curves``: name -> {label, fitted, report: threshold_curve, calib: threshold_curve or
+    None}; F1, P, R on the report data (F1 with its band) and F1 on the calibration data."""
+    fig, axes = _grid(len(curves))
+    for ax, (name, c) in zip(axes, curves.items()):
+        r = c["report"]
+        x = r["grid"]
+        ax.fill_between(x, r["lo"][:, 2], r["hi"][:, 2], color="C0", alpha=0.2, lw=0)
+        ax.plot(x, r["prf"][:, 2], color="C0", lw=1.8, label="F1 (report runs)")
+        ax.plot(x, r["prf"][:, 0], color="C2", lw=1.1, label="precision")
+        ax.plot(x, r["prf"][:, 1], color="C3", lw=1.1, label="recall")
+        if c.get("calib") is not None:
+            ax.plot(x, c["calib"]["prf"][:, 2], color="C0", ls="--", lw=1.1,
+                    label="F1 (calibration runs)")
+        ax.axvline(c["fitted"], color="k", lw=1.0, ls=":")
+        ax.annotate(f"fitted {c['fitted']:.3g}", (c["fitted"], 0.03), xytext=(4, 0),
+                    textcoords="offset points", fontsize=7)
+        if c.get("theta_like"):
+            ax.axvline(paper_theta, color=PAPER, lw=0.8, ls="-.")
+            ax.annotate(f"paper {paper_theta}", (paper_theta, 0.12), xytext=(4, 0),
+                        textcoords="offset points", fontsize=7, color=PAPER)
+        ax.set_ylim(0, 1.02)
+        ax.set_xlabel(c["label"])
+        ax.set_ylabel("rate")
+        ax.set_title(name, fontsize=10)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Threshold study: F1 (band: 95 % over runs), precision and recall against each "
+                 "method's threshold", fontsize=10)
+    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=4,
+               fontsize=8, frameon=False)
+    return _save(fig, path)
+
+
+def noise_study(sweeps: dict[str, dict], path: Path, xlabel: str, title: str,
+                mark: tuple[float, str] | None = None, top_axis=None,
+                reference: dict[str, float] | None = None) -> Path:
+    """``sweeps``: name -> {levels, f1, lo, hi}; F1 against the noise level, 95 % bands;
+    ``reference``: name -> F1 of the unmodified subset, drawn as a short tick on the right."""
+    plt = require_matplotlib()
+    col = _colours(list(sweeps))
+    fig, ax = plt.subplots(figsize=(6.8, 4.8))
+    for name, s in sweeps.items():
+        x = np.asarray(s["levels"])
+        ax.fill_between(x, s["lo"], s["hi"], color=col[name], alpha=0.15, lw=0)
+        style = "--" if s.get("flat") else "-"
+        ax.plot(x, s["f1"], style, marker="o", ms=3.5, color=col[name], lw=1.5,
+                label=name + (" (no GNSS input)" if s.get("flat") else ""))
+        if reference and name in reference:
+            ax.plot([x[-1] * 1.03], [reference[name]], "<", color=col[name], ms=6, clip_on=False)
+    if mark is not None:
+        ax.axvline(mark[0], color=PAPER, lw=0.9, ls="-.")
+        ax.annotate(mark[1], (mark[0], 0.02), xytext=(4, 0), textcoords="offset points",
+                    fontsize=8, color=PAPER)
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("F1 (pooled over pairs)")
+    ax.grid(alpha=0.3)
+    ax.set_title(title, fontsize=10, pad=30 if top_axis is not None else 6)
+    ax.legend(fontsize=7, loc="lower left", framealpha=0.9)
+    if top_axis is not None:
+        top = ax.secondary_xaxis("top", functions=top_axis[0])
+        top.set_xlabel(top_axis[1], fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def reliability(diagrams: dict[str, dict], path: Path) -> Path:
+    """``diagrams``: name -> studies.reliability(...)."""
+    fig, axes = _grid(len(diagrams), w=3.6, h=3.4)
+    for ax, (name, d) in zip(axes, diagrams.items()):
+        edges = d["edges"]
+        centres = (edges[:-1] + edges[1:]) / 2
+        share = d["count"] / max(d["count"].sum(), 1)
+        ax.bar(centres, share, width=np.diff(edges) * 0.9, color="0.85",
+               label="share of matches")
+        ax.plot([0, 1], [0, 1], color="0.4", lw=0.8, ls="--", label="perfect calibration")
+        ok = d["count"] > 0
+        x, y = d["confidence"][ok], d["precision"][ok]
+        err = np.stack([y - d["lo"][ok], d["hi"][ok] - y])
+        ax.errorbar(x, y, yerr=np.clip(err, 0, None), fmt="o-", ms=3.5, color="C0", lw=1.2,
+                    capsize=2, label="observed precision")
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1.02)
+        ax.set_xlabel("confidence of the match")
+        ax.set_ylabel("precision / share")
+        ax.set_title(f"{name}  (ECE {d['ece']:.3f})", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=6.5, loc="upper left")
+    fig.suptitle("Reliability: retrieved matches binned by confidence (bars: 95 % over runs)",
+                 fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
+                centres=None, size=(1920, 1080)) -> Path:
+    """Two views side by side (rendered frames, else the pixel positions on a blank canvas of
+    the camera's size) and a bird's-eye plot of both vehicles' objects in the world frame.
+
+    Green: correct match; red: wrong match; orange dashed: a true correspondence the method
+    missed; hollow grey: unmatched (non-covisible objects correctly left alone among them).
+    """
+    plt = require_matplotlib()
+    from matplotlib.patches import ConnectionPatch
+
+    fig = plt.figure(figsize=(17, 4.6))
+    gs = fig.add_gridspec(1, 3, width_ratios=[16, 16, 8.5], wspace=0.16)
+    views = [fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])]
+    bev = fig.add_subplot(gs[0, 2])
+    truth = {(int(i), int(j)) for i, j in outcome.gt}
+    pred = [(int(i), int(j)) for i, j in outcome.pred]
+    matched_a = {i for i, _ in pred}
+    matched_b = {j for _, j in pred}
+    found = set(pred)
+    missed = [p for p in sorted(truth) if p not in found]
+    for ax, obs, img, side, matched in ((views[0], pair.a, images[0], "a", matched_a),
+                                        (views[1], pair.b, images[1], "b", matched_b)):
+        w, h = size
+        if img is not None:
+            frame = plt.imread(img)
+            ax.imshow(frame)
+            h, w = frame.shape[:2]
+        else:
+            ax.set_facecolor("0.93")
+            ax.set_aspect("equal")
+        ax.set_xlim(0, w)
+        ax.set_ylim(h, 0)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        pix = obs.pix if obs.pix is not None else _fallback_pix(obs, w, h)
+        for k, (u, v) in enumerate(pix):
+            hit = k in matched
+            ax.plot(u, v, "o", ms=7, mfc="C0" if hit else "none", mec="C0" if hit else "0.5",
+                    mew=1.5)
+            ax.text(u + 14, v - 14, f"{k}:{CLASS_NAMES.get(int(obs.labels_or_zeros()[k]), '?')}",
+                    fontsize=6.5, color="0.15")
+        ax.set_title(f"vehicle {side}: {len(obs)} objects (pixel positions, "
+                     f"{'rendered frame' if img is not None else f'{w}x{h} canvas'})",
+                     fontsize=9)
+    pix_a = pair.a.pix if pair.a.pix is not None else _fallback_pix(pair.a, *size)
+    pix_b = pair.b.pix if pair.b.pix is not None else _fallback_pix(pair.b, *size)
+    lines = [(i, j, "#1a9e1a" if (i, j) in truth else "#d62728", "-") for i, j in pred]
+    lines += [(i, j, "#ff9f1c", "--") for i, j in missed]
+    for i, j, colour, ls in lines:
+        fig.add_artist(ConnectionPatch(xyA=tuple(pix_a[i]), xyB=tuple(pix_b[j]), coordsA="data",
+                                       coordsB="data", axesA=views[0], axesB=views[1],
+                                       color=colour, lw=1.3, ls=ls))
+    _bev(bev, pair, pred, truth, missed, centres)
+    ok = sum((i, j) in truth for i, j in pred)
+    fig.suptitle(f"{method} on pair {pair.pair_id} (run {pair.run}, frame {pair.frame}): "
+                 f"{ok} correct (green), {len(pred) - ok} wrong (red), {len(missed)} missed "
+                 f"(orange, dashed) of {len(truth)} true; hollow grey: unmatched", fontsize=10)
+    return _save(fig, path)
+
+
+def _fallback_pix(obs, w, h):
+    """Pixel positions from the camera-frame positions (120 deg FOV pinhole) when none stored."""
+    f = (w / 2) / np.tan(np.radians(60))
+    z = np.maximum(obs.pos[:, 2], 0.1)
+    return np.stack([w / 2 + f * obs.pos[:, 0] / z, h / 2 + f * obs.pos[:, 1] / z], 1)
+
+
+def _bev(ax, pair, pred, truth, missed, centres):
+    if pair.a.pos_world is None or pair.b.pos_world is None:
+        a, b = pair.a.bev, pair.b.bev
+        ax.set_title("bird's-eye, camera frames (no world positions)", fontsize=9)
+        unit = "camera"
+    else:
+        a, b = pair.a.world_xy, pair.b.world_xy
+        ax.set_title("bird's-eye, world frame (through each GNSS pose)", fontsize=9)
+        unit = "world"
+    for i, j in pred:
+        ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "-", lw=1.4,
+                color="#1a9e1a" if (i, j) in truth else "#d62728")
+    for i, j in missed:
+        ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "--", lw=1.2, color="#ff9f1c")
+    ax.plot(a[:, 0], a[:, 1], "o", ms=6, mfc="none", mec="C0", mew=1.4, label="vehicle a")
+    ax.plot(b[:, 0], b[:, 1], "^", ms=6, mfc="none", mec="C1", mew=1.4, label="vehicle b")
+    if centres is not None and unit == "world":
+        for c, colour, name in zip(centres, ("C0", "C1"), ("a", "b")):
+            ax.plot(c[0], c[1], "s", color=colour, ms=8)
+            ax.annotate(f"camera {name}", (c[0], c[1]), xytext=(4, 4),
+                        textcoords="offset points", fontsize=7, color=colour)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(f"{unit} x (m)")
+    ax.set_ylabel(f"{unit} y (m)" if unit == "world" else "camera z, forward (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
