@@ -90,7 +90,7 @@ def threshold_study(curves: dict[str, dict], path: Path, paper_theta: float = 0.
                     textcoords="offset points", fontsize=7)
         if c.get("theta_like"):
             ax.axvline(paper_theta, color=PAPER, lw=0.8, ls="-.")
-            ax.annotate(f"paper {paper_theta}", (paper_theta, 0.12), xytext=(4, 0),
+            ax.annotate(f"paper {paper_theta}", (paper_theta, 0.93), xytext=(4, 0),
                         textcoords="offset points", fontsize=7, color=PAPER)
         ax.set_ylim(0, 1.02)
         ax.set_xlabel(c["label"])
@@ -113,15 +113,18 @@ def noise_study(sweeps: dict[str, dict], path: Path, xlabel: str, title: str,
     ``reference``: name -> F1 of the unmodified subset, drawn as a short tick on the right."""
     plt = require_matplotlib()
     col = _colours(list(sweeps))
-    fig, ax = plt.subplots(figsize=(6.8, 4.8))
+    fig, ax = plt.subplots(figsize=(8.6, 4.8))
     for name, s in sweeps.items():
         x = np.asarray(s["levels"])
-        ax.fill_between(x, s["lo"], s["hi"], color=col[name], alpha=0.15, lw=0)
+        if not s.get("flat"):  # a flat line's band is the one of the other study
+            ax.fill_between(x, s["lo"], s["hi"], color=col[name], alpha=0.10, lw=0)
         style = "--" if s.get("flat") else "-"
         ax.plot(x, s["f1"], style, marker="o", ms=3.5, color=col[name], lw=1.5,
                 label=name + (" (no GNSS input)" if s.get("flat") else ""))
         if reference and name in reference:
             ax.plot([x[-1] * 1.03], [reference[name]], "<", color=col[name], ms=6, clip_on=False)
+    if reference:
+        ax.plot([], [], "<", color="0.4", ms=6, label="the same pairs as recorded")
     if mark is not None:
         ax.axvline(mark[0], color=PAPER, lw=0.9, ls="-.")
         ax.annotate(mark[1], (mark[0], 0.02), xytext=(4, 0), textcoords="offset points",
@@ -131,7 +134,7 @@ def noise_study(sweeps: dict[str, dict], path: Path, xlabel: str, title: str,
     ax.set_ylabel("F1 (pooled over pairs)")
     ax.grid(alpha=0.3)
     ax.set_title(title, fontsize=10, pad=30 if top_axis is not None else 6)
-    ax.legend(fontsize=7, loc="lower left", framealpha=0.9)
+    ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.04, 1.0), frameon=False)
     if top_axis is not None:
         top = ax.secondary_xaxis("top", functions=top_axis[0])
         top.set_xlabel(top_axis[1], fontsize=8)
@@ -169,8 +172,9 @@ def reliability(diagrams: dict[str, dict], path: Path) -> Path:
 
 def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
                 centres=None, size=(1920, 1080)) -> Path:
-    """Two views side by side (rendered frames, else the pixel positions on a blank canvas of
-    the camera's size) and a bird's-eye plot of both vehicles' objects in the world frame.
+    """The two views one above the other (rendered frames, else the pixel positions on a blank
+    canvas of the camera's size) and a bird's-eye plot of both vehicles' objects in the world
+    frame beside them.
 
     Green: correct match; red: wrong match; orange dashed: a true correspondence the method
     missed; hollow grey: unmatched (non-covisible objects correctly left alone among them).
@@ -178,10 +182,10 @@ def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
     plt = require_matplotlib()
     from matplotlib.patches import ConnectionPatch
 
-    fig = plt.figure(figsize=(17, 4.6))
-    gs = fig.add_gridspec(1, 3, width_ratios=[16, 16, 8.5], wspace=0.16)
-    views = [fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])]
-    bev = fig.add_subplot(gs[0, 2])
+    fig = plt.figure(figsize=(15, 8.4))
+    gs = fig.add_gridspec(2, 2, width_ratios=[1.55, 1], wspace=0.12, hspace=0.12)
+    views = [fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[1, 0])]
+    bev = fig.add_subplot(gs[:, 1])
     truth = {(int(i), int(j)) for i, j in outcome.gt}
     pred = [(int(i), int(j)) for i, j in outcome.pred]
     matched_a = {i for i, _ in pred}
@@ -207,10 +211,11 @@ def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
             hit = k in matched
             ax.plot(u, v, "o", ms=7, mfc="C0" if hit else "none", mec="C0" if hit else "0.5",
                     mew=1.5)
-            ax.text(u + 14, v - 14, f"{k}:{CLASS_NAMES.get(int(obs.labels_or_zeros()[k]), '?')}",
-                    fontsize=6.5, color="0.15")
-        ax.set_title(f"vehicle {side}: {len(obs)} objects (pixel positions, "
-                     f"{'rendered frame' if img is not None else f'{w}x{h} canvas'})",
+            ax.text(u + 12, v - 12, str(k), fontsize=7, color="0.15")
+        classes = ", ".join(f"{n} {CLASS_NAMES.get(int(c), '?')}" for c, n in
+                            zip(*np.unique(obs.labels_or_zeros(), return_counts=True)))
+        ax.set_title(f"vehicle {side}: {len(obs)} objects ({classes}) at their pixel positions, "
+                     f"{'rendered frame' if img is not None else f'{w}x{h} canvas'}",
                      fontsize=9)
     pix_a = pair.a.pix if pair.a.pix is not None else _fallback_pix(pair.a, *size)
     pix_b = pair.b.pix if pair.b.pix is not None else _fallback_pix(pair.b, *size)
@@ -219,7 +224,7 @@ def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
     for i, j, colour, ls in lines:
         fig.add_artist(ConnectionPatch(xyA=tuple(pix_a[i]), xyB=tuple(pix_b[j]), coordsA="data",
                                        coordsB="data", axesA=views[0], axesB=views[1],
-                                       color=colour, lw=1.3, ls=ls))
+                                       color=colour, lw=1.4, ls=ls, alpha=0.9))
     _bev(bev, pair, pred, truth, missed, centres)
     ok = sum((i, j) in truth for i, j in pred)
     fig.suptitle(f"{method} on pair {pair.pair_id} (run {pair.run}, frame {pair.frame}): "
@@ -245,10 +250,10 @@ def _bev(ax, pair, pred, truth, missed, centres):
         ax.set_title("bird's-eye, world frame (through each GNSS pose)", fontsize=9)
         unit = "world"
     for i, j in pred:
-        ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "-", lw=1.4,
+        ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "-", lw=2.4, zorder=3,
                 color="#1a9e1a" if (i, j) in truth else "#d62728")
     for i, j in missed:
-        ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "--", lw=1.2, color="#ff9f1c")
+        ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "--", lw=2.0, zorder=3, color="#ff9f1c")
     ax.plot(a[:, 0], a[:, 1], "o", ms=6, mfc="none", mec="C0", mew=1.4, label="vehicle a")
     ax.plot(b[:, 0], b[:, 1], "^", ms=6, mfc="none", mec="C1", mew=1.4, label="vehicle b")
     if centres is not None and unit == "world":
@@ -256,6 +261,12 @@ def _bev(ax, pair, pred, truth, missed, centres):
             ax.plot(c[0], c[1], "s", color=colour, ms=8)
             ax.annotate(f"camera {name}", (c[0], c[1]), xytext=(4, 4),
                         textcoords="offset points", fontsize=7, color=colour)
+    for k, (x, y) in enumerate(a):
+        ax.annotate(str(k), (x, y), xytext=(-9, 3), textcoords="offset points", fontsize=6.5,
+                    color="C0")
+    for k, (x, y) in enumerate(b):
+        ax.annotate(str(k), (x, y), xytext=(4, -8), textcoords="offset points", fontsize=6.5,
+                    color="C1")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(f"{unit} x (m)")
     ax.set_ylabel(f"{unit} y (m)" if unit == "world" else "camera z, forward (m)")
