@@ -152,3 +152,26 @@ def test_gnss_reference_takes_the_clean_poses_of_simulated_data():
     np.testing.assert_array_equal(ref["pos_world"], arrays["pos_world_clean"])
     np.testing.assert_array_equal(ref["gnss_pose"], arrays["clean_pose"])
     assert "clean" in how
+
+
+def test_cad_camera_poses_are_exact_and_left_handed():
+    from coid.data.npz import load, to_arrays
+    from coid.data.types import common_ids
+    from coid.eval.report import subset
+    from conftest import need_cad
+
+    arrays = to_arrays(subset(load(need_cad()).select("084-087"), 60))
+    rot, _, resid = perturb.camera_poses(arrays)
+    assert resid.max() < 1e-4  # pos_world = R pos + t within every graph
+    np.testing.assert_allclose(np.linalg.det(rot), -1.0, atol=1e-6)
+    ref, _ = perturb.gnss_reference(arrays)
+    ptr, ids = arrays["graph_ptr"], arrays["actor_id"]
+    gaps_before, gaps_after = [], []
+    for k in range(len(ptr) // 2):
+        sa, sb = slice(ptr[2 * k], ptr[2 * k + 1]), slice(ptr[2 * k + 1], ptr[2 * k + 2])
+        gt = common_ids(ids[sa], ids[sb])
+        for w, gaps in ((arrays["pos_world"], gaps_before), (ref["pos_world"], gaps_after)):
+            gaps.append(np.linalg.norm(w[sa][gt[:, 0], :2] - w[sb][gt[:, 1], :2], axis=1).mean())
+    # true pairs 2.6 m apart as recorded, 0.6 m once the relative GNSS error is removed (the
+    # rest: depth noise and the two views' different visible surfaces)
+    assert np.mean(gaps_after) < 0.5 * np.mean(gaps_before)
