@@ -6,7 +6,8 @@
    bird's-eye plane, each candidate's support weighted by its appearance similarity.
 3. Match probability: an MLP on every candidate's residual after alignment, its ambiguity (margin
    to the next-best partner), appearance, classes and ranges.
-4. Refinement: the pose refit by weighted Procrustes on the probable matches, and 3. again.
+4. Refinement (off by default, see ``DEFAULTS``): the pose refit by weighted Procrustes on the
+   probable matches, and 3. again.
 5. Decision: Hungarian on -logit(p) clipped at -logit(p_min), i.e. the one-to-one assignment with
    dustbins that maximises the summed log-odds; confidence = p.
 
@@ -30,8 +31,10 @@ DEFAULTS = {
     "prior_sigma": 6.0,  # GNSS: weak prior on the correction's size (m)
     "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1)); 0 won on
     # held-out training runs (0.853 against 0.840 for 1 and 0.639 for 3)
-    # weighted-Procrustes refinement rounds; 0 won on runs 078-083 with weights fit on 069-077
-    # (F1 0.928 / 0.814 / 0.875 for coid / coid-nognss / -track against 0.919 / 0.786 / 0.824)
+    # weighted-Procrustes refinement rounds. 0 won both halves of a two-fold split of runs
+    # 069-083 (weights fit on one half, evaluated on the other): F1 0.928 / 0.986 (coid),
+    # 0.814 / 0.892 (coid-nognss), 0.875 / 0.964 (-track) against 0.919 / 0.986,
+    # 0.786 / 0.890 and 0.824 / 0.955 with one round
     "refine": 0,
     # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track); the values
     # were chosen on runs 069-083 (F1 0.965 there against 0.900 without the prior)
