@@ -97,7 +97,8 @@ def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoi
     out = {"method": method, "single_pair_ms": 1000 * single,
            "batched_pairs_per_s": len(pairs) / batched, "floor_pairs_per_s": None,
            "batch": len(pairs)}
-    if hasattr(matcher, "model"):
+    if hasattr(matcher, "model") and getattr(matcher, "arch", None) == "dmgm":
+        # the floor models DMGM's products; the baselines report none
         out["floor_pairs_per_s"] = len(pairs) / matmul_floor(matcher.model, pairs)
     return out
 

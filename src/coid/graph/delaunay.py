@@ -3,7 +3,9 @@
 Planes: ``bev`` (camera x-z, the bird's-eye view; the default), ``image`` (pixel centres) and
 ``xy`` (camera x-y, as the authors' code did; nearly degenerate, since every object sits near the
 camera's height). Edge attributes: ``sqdist`` (the paper's A_ij = |v_i - v_j|^2, from the 3D
-camera-frame positions) or ``dist_norm`` (distance over the graph's largest edge).
+camera-frame positions), ``dist_norm`` (distance over the graph's largest edge) or ``cartesian``
+(the spline networks' pseudo-coordinates: the in-plane offset v_i - v_j of each edge, scaled by the
+graph's largest offset component into [0, 1]², as PyG's ``Cartesian(norm=True)``).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from scipy.spatial import Delaunay, QhullError
 from coid.data.types import Observation
 
 PLANES = ("bev", "image", "xy")
-EDGE_ATTRS = ("sqdist", "dist_norm")
+EDGE_ATTRS = ("sqdist", "dist_norm", "cartesian")
 
 
 def plane_points(obs: Observation, plane: str = "bev") -> np.ndarray:
@@ -82,7 +84,27 @@ def edge_attributes(pos: np.ndarray, edge_index: np.ndarray, kind: str = "sqdist
     raise ValueError(f"unknown edge attribute {kind!r}, expected one of {EDGE_ATTRS}")
 
 
+def cartesian_pseudo(points: np.ndarray, edge_index: np.ndarray) -> np.ndarray:
+    """[E, 2] pseudo-coordinates in [0, 1]² of edges over [n, 2] plane points.
+
+    u_ij = (v_i - v_j) / (2 max |v_k - v_l|) + 1/2 over the graph's edges (PyG's ``Cartesian``,
+    row i = edge_index[0]): a B-spline kernel is defined on [0, 1] only, and one scale per graph
+    keeps the offsets' directions and relative lengths.
+    """
+    if edge_index.shape[1] == 0:
+        return np.zeros((0, points.shape[1]), np.float32)
+    cart = points[edge_index[0]] - points[edge_index[1]]
+    scale = max(float(np.abs(cart).max()), 1e-9)
+    return (cart / (2 * scale) + 0.5).astype(np.float32)
+
+
 def build_graph(obs: Observation, plane: str = "bev", edge_attr: str = "sqdist"):
-    """(edge_index [2, E] int64, edge_attr [E, 1] float32) of one observation."""
-    ei = delaunay_edges(plane_points(obs, plane))
+    """(edge_index [2, E] int64, edge_attr float32) of one observation.
+
+    edge_attr is [E, 1], or [E, 2] for ``cartesian`` (offsets in the graph's plane).
+    """
+    pts = plane_points(obs, plane)
+    ei = delaunay_edges(pts)
+    if edge_attr == "cartesian":
+        return ei, cartesian_pseudo(pts, ei)
     return ei, edge_attributes(obs.pos.astype(np.float64), ei, edge_attr)

@@ -20,6 +20,10 @@ LEARNED: dict[str, str] = {
     "coid-nognss": "coid.match.coid:CoidNoGnssMatcher",
     "dmgm": "coid.models.dmgm_matcher:DmgmMatcher",
     "dmgm-nognss": "coid.models.dmgm_matcher:DmgmNoGnssMatcher",
+    # the paper's baselines (no GNSS): spline GNN + SoftMax, + consensus, + MC-dropout uncertainty
+    "gcn-gm": "coid.models.baseline_matchers:GcnGmMatcher",
+    "dgmc": "coid.models.baseline_matchers:DgmcMatcher",
+    "bdgm": "coid.models.baseline_matchers:BdgmMatcher",
 }
 
 

@@ -1,6 +1,8 @@
-"""DMGM checkpoints: one ``torch.save`` of plain types (loadable with ``weights_only=True``).
+"""Network checkpoints: one ``torch.save`` of plain types (loadable with ``weights_only=True``).
 
-Keys: ``format`` ("coid-dmgm"), ``model`` (the DmgmConfig dict: plane, edge attribute, θ, K, ...),
+Keys: ``format`` ("coid-dmgm", for every network), ``arch`` (dmgm, gcn-gm, dgmc, bdgm; absent in
+DMGM checkpoints written before the baselines, which ``coid.models.archs`` reads as dmgm),
+``model`` (the arch's config dict: plane, edge attribute, threshold, ...),
 ``state_dict``, ``metrics``, ``code_version``; training checkpoints add ``optimizer``, ``epoch``,
 ``rng`` and ``history`` so a killed run resumes where it stopped.
 """
@@ -60,5 +62,5 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
 
 
 def packaged(name: str) -> Path:
-    """The shipped checkpoint of a method name ('dmgm', 'dmgm-nognss')."""
+    """The shipped checkpoint of a method name ('dmgm', 'dmgm-nognss', 'gcn-gm', ...)."""
     return PACKAGED / f"{name}.pt"

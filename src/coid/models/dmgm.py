@@ -13,30 +13,47 @@ Symbols follow the paper. For a pair of graphs G (n objects) and G' (n' objects)
 - non-covisible removal: row i is kept iff the population std of Y_i,: is ≥ θ; then Hungarian on
   the kept rows (``decide``).
 
-Pairs are batched: both graphs of every pair run through Ψ as one flat PyG batch, then S, U, D, Y
-are dense [B, n_max, n'_max] tensors with masks, so a pair's result never depends on its batch.
+Pairs are batched (``common.py``): both graphs of every pair run through Ψ as one flat PyG
+batch, then S, U, D, Y are dense [B, n_max, n'_max] tensors with masks, so a pair's result never
+depends on its batch. The consensus steps are DGMC's (``consensus.py``).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
-from scipy.optimize import linear_sum_assignment
 from torch import nn
 from torch_geometric.nn import TransformerConv
-from torch_geometric.utils import to_dense_batch
 
-from coid.data.types import FEATURE_DIM, DataError, Matches, Pair
-from coid.graph import build_graph
+from coid.data.types import FEATURE_DIM, Matches
+from coid.models.common import (
+    LOSSES,
+    Batch,
+    ModelConfig,
+    PairItem,
+    collate,
+    correspondence,
+    hungarian,
+    loss_mse,
+    loss_nll,
+    masked_softmax,
+    pair_item,
+    unpad,
+)
+from coid.models.consensus import INDICATOR_CHUNK, ConsensusMixin
 
-INDICATOR_CHUNK = 32  # eval-mode indicator rows come in fixed chunks so padding never changes U
+# batching, losses and the indicator chunk moved to common.py / consensus.py (shared with the
+# baselines); they stay importable from here
+__all__ = ["DMGM", "DmgmConfig", "AttentionalGNN", "decide", "row_std", "Batch", "PairItem",
+           "pair_item", "collate", "unpad", "masked_softmax", "LOSSES", "loss_mse", "loss_nll",
+           "INDICATOR_CHUNK"]
 
 
 @dataclass
-class DmgmConfig:
+class DmgmConfig(ModelConfig):
     """Everything that changes DMGM's output; stored in every checkpoint."""
 
     in_dim: int = FEATURE_DIM
@@ -55,111 +72,6 @@ class DmgmConfig:
     edge_attr: str = "sqdist"  # A_ij = |v_i - v_j|^2
     theta: float = 0.11  # row-std threshold (authors' code); refit on calibration data
     indicator_seed: int = 0  # eval-mode U, so inference is deterministic
-
-    @classmethod
-    def from_dict(cls, d: dict) -> DmgmConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown DMGM config keys {sorted(unknown)}")
-        return cls(**d)
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-
-# --- data -----------------------------------------------------------------------------------
-@dataclass
-class PairItem:
-    """One pair as tensors: graph a (n nodes) and graph b (m nodes)."""
-
-    x_a: torch.Tensor  # [n, d]
-    ei_a: torch.Tensor  # [2, E]
-    ea_a: torch.Tensor  # [E, 1]
-    x_b: torch.Tensor
-    ei_b: torch.Tensor
-    ea_b: torch.Tensor
-    p_a: torch.Tensor | None  # [n, 3] world positions
-    p_b: torch.Tensor | None
-    y: torch.Tensor | None  # [n, m] ground truth Y*
-
-
-def pair_item(pair: Pair, cfg: DmgmConfig, need_world: bool | None = None) -> PairItem:
-    """Tensors of one pair: features, Delaunay graphs, world positions, ground truth if known."""
-    need_world = cfg.gnss if need_world is None else need_world
-
-    def graph(obs):
-        ei, ea = build_graph(obs, cfg.plane, cfg.edge_attr)
-        return (torch.as_tensor(np.asarray(obs.features, np.float32)),
-                torch.as_tensor(ei), torch.as_tensor(ea))
-
-    def world(obs):
-        if not need_world:
-            return None
-        if obs.pos_world is None:
-            raise DataError("DMGM with its GNSS term needs world positions (a GNSS pose) on both "
-                            "sides; use dmgm-nognss without them")
-        return torch.as_tensor(np.asarray(obs.pos_world, np.float32))
-
-    y = None
-    if pair.a.object_id is not None and pair.b.object_id is not None:
-        y = torch.as_tensor(pair.gt_matrix())
-    return PairItem(*graph(pair.a), *graph(pair.b), world(pair.a), world(pair.b), y)
-
-
-@dataclass
-class Batch:
-    """B pairs: flat PyG graphs (all a's, then all b's) and the dense masks of S."""
-
-    x: torch.Tensor  # [N_a + N_b, d]
-    edge_index: torch.Tensor  # [2, E]
-    edge_attr: torch.Tensor  # [E, 1]
-    batch: torch.Tensor  # [N_a + N_b] graph index: pair k's a is k, its b is B + k
-    n_a: int  # N_a, flat nodes of the a side
-    mask_a: torch.Tensor  # [B, n_max] valid rows
-    mask_b: torch.Tensor  # [B, m_max] valid columns
-    p_a: torch.Tensor | None  # [B, n_max, 3]
-    p_b: torch.Tensor | None  # [B, m_max, 3]
-    y: torch.Tensor | None  # [B, n_max, m_max]
-    sizes: list[tuple[int, int]]
-
-    @property
-    def size(self) -> int:
-        return len(self.sizes)
-
-
-def collate(items: list[PairItem]) -> Batch:
-    """One padded batch of pairs of unequal sizes."""
-    B = len(items)
-    graphs = [(it.x_a, it.ei_a, it.ea_a) for it in items] + [(it.x_b, it.ei_b, it.ea_b)
-                                                             for it in items]
-    xs, eis, eas, bs, off = [], [], [], [], 0
-    for g, (x, ei, ea) in enumerate(graphs):
-        xs.append(x)
-        eis.append(ei + off)
-        eas.append(ea)
-        bs.append(torch.full((len(x),), g, dtype=torch.long))
-        off += len(x)
-    sizes = [(len(it.x_a), len(it.x_b)) for it in items]
-    n_max = max([s[0] for s in sizes] + [1])
-    m_max = max([s[1] for s in sizes] + [1])
-    mask_a = torch.arange(n_max)[None] < torch.tensor([s[0] for s in sizes])[:, None]
-    mask_b = torch.arange(m_max)[None] < torch.tensor([s[1] for s in sizes])[:, None]
-
-    def pad(ts, rows, cols=None):
-        shape = (B, rows) + ((cols,) if cols is not None else tuple(ts[0].shape[1:]))
-        out = torch.zeros(shape)
-        for k, t in enumerate(ts):
-            out[k, :t.shape[0], :t.shape[1]] = t
-        return out
-
-    p_a = p_b = y = None
-    if all(it.p_a is not None and it.p_b is not None for it in items):
-        p_a, p_b = pad([it.p_a for it in items], n_max), pad([it.p_b for it in items], m_max)
-    if all(it.y is not None for it in items):
-        y = pad([it.y for it in items], n_max, m_max)
-    return Batch(torch.cat(xs), torch.cat(eis, 1), torch.cat(eas), torch.cat(bs),
-                 sum(s[0] for s in sizes), mask_a, mask_b, p_a, p_b, y, sizes)
 
 
 # --- network --------------------------------------------------------------------------------
@@ -186,15 +98,11 @@ class AttentionalGNN(nn.Module):
         return x
 
 
-def masked_softmax(s: torch.Tensor, mask_b: torch.Tensor) -> torch.Tensor:
-    """Row SoftMax of [B, n, m] over the valid columns; invalid columns get exactly 0."""
-    m = mask_b[:, None, :]
-    s = s.masked_fill(~m, torch.finfo(s.dtype).min)
-    return torch.softmax(s, dim=-1) * m
-
-
-class DMGM(nn.Module):
+class DMGM(ConsensusMixin, nn.Module):
     """The network: embeddings, similarity, consensus, GNSS term, SoftMax correspondence."""
+
+    Config = DmgmConfig
+    loss_keys = ("Y",)  # outputs the training loss is taken on
 
     def __init__(self, cfg: DmgmConfig | None = None):
         super().__init__()
@@ -209,99 +117,36 @@ class DMGM(nn.Module):
     # S = H H'ᵀ (Eq. 5)
     def embed(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
         """(H [B, n_max, c], H' [B, m_max, c]) from the flat batch."""
-        h = self.psi(b.x, b.edge_index, b.edge_attr)
-        B = b.size
-        H, _ = to_dense_batch(h[:b.n_a], b.batch[:b.n_a], max_num_nodes=b.mask_a.shape[1],
-                              batch_size=B)
-        Hp, _ = to_dense_batch(h[b.n_a:], b.batch[b.n_a:] - B, max_num_nodes=b.mask_b.shape[1],
-                               batch_size=B)
-        return H, Hp
+        return b.dense_sides(self.psi(b.x, b.edge_index, b.edge_attr))
 
     def similarity(self, b: Batch) -> torch.Tensor:
         H, Hp = self.embed(b)
-        return (H @ Hp.transpose(1, 2)) * self.valid(b)
+        return (H @ Hp.transpose(1, 2)) * b.valid()
 
     @staticmethod
     def valid(b: Batch) -> torch.Tensor:
-        return (b.mask_a[:, :, None] & b.mask_b[:, None, :]).to(torch.float32)
+        return b.valid()
 
     def gnss_term(self, b: Batch) -> torch.Tensor:
         """G [B, n, m] = 1 / max(|p_i - p'_j|, eps) (Eq. 9), 0 outside the valid block."""
         if b.p_a is None or b.p_b is None:
             raise ValueError("the GNSS term needs world positions on both sides")
         d = torch.cdist(b.p_a, b.p_b)
-        return self.valid(b) / d.clamp_min(self.cfg.gnss_eps)
-
-    # consensus (Eq. 6-7), DGMC's reading
-    def indicators(self, step: int, B: int, n: int, device=None) -> torch.Tensor:
-        """U [B, n, r]: fresh noise in training; in eval a fixed table whose row i never depends
-        on n or B, so that padding and batching leave a pair's result unchanged."""
-        r = self.cfg.r
-        if self.training:
-            return torch.randn(B, n, r, device=device)
-        chunks = -(-n // INDICATOR_CHUNK)
-        rows = []
-        for c in range(chunks):
-            key = step * 100_003 + c
-            if key not in self._u_table:
-                g = torch.Generator().manual_seed(self.cfg.indicator_seed * 1_000_003 + key)
-                self._u_table[key] = torch.randn(INDICATOR_CHUNK, r, generator=g)
-            rows.append(self._u_table[key])
-        return torch.cat(rows)[:n].to(device).expand(B, n, r)
-
-    def psi2_dense(self, u: torch.Tensor, mask: torch.Tensor, b: Batch, side: str):
-        """Ψ₂ of dense [B, k, r] node features on side 'a' or 'b'; returns dense [B, k, r]."""
-        B = b.size
-        sl = slice(0, b.n_a) if side == "a" else slice(b.n_a, None)
-        lo, hi = (0, b.n_a) if side == "a" else (b.n_a, len(b.x))
-        keep = (b.edge_index[0] >= lo) & (b.edge_index[0] < hi)
-        o = self.psi2(u[mask], b.edge_index[:, keep] - lo, b.edge_attr[keep])
-        batch = b.batch[sl] - (0 if side == "a" else B)
-        out, _ = to_dense_batch(o, batch, max_num_nodes=mask.shape[1], batch_size=B)
-        return out
-
-    def consensus_difference(self, Y: torch.Tensor, b: Batch, step: int = 0) -> torch.Tensor:
-        """D [B, n, m, r]: d_ij = o_i - o'_j, o = Ψ₂(U, A), o' = Ψ₂(Yᵀ U, A')."""
-        B, n, _ = Y.shape
-        U = self.indicators(step, B, n, Y.device) * b.mask_a[:, :, None]
-        Ut = Y.transpose(1, 2) @ U
-        o = self.psi2_dense(U, b.mask_a, b, "a")
-        op = self.psi2_dense(Ut, b.mask_b, b, "b")
-        return o[:, :, None, :] - op[:, None, :, :]
+        return b.valid() / d.clamp_min(self.cfg.gnss_eps)
 
     def forward(self, b: Batch, steps: int | None = None) -> dict[str, torch.Tensor]:
         """{"S0": H H'ᵀ, "S": final scores, "Y": row SoftMax} each [B, n_max, m_max]."""
         cfg = self.cfg
         K = cfg.steps if steps is None else steps
-        valid = self.valid(b)
         S0 = self.similarity(b)
         S = S0
         G = self.gnss_term(b) if cfg.gnss else None
         if G is not None and cfg.gnss_in_consensus:
             S = S + G
-        for k in range(K):
-            D = self.consensus_difference(masked_softmax(S, b.mask_b), b, k)
-            S = S + self.phi(D).squeeze(-1) * valid
+        S = self.refine(S, b, K)  # consensus (Eq. 6-7), DGMC's reading
         if G is not None and not cfg.gnss_in_consensus:
             S = S + G
-        return {"S0": S0, "S": S, "Y": masked_softmax(S, b.mask_b) * b.mask_a[:, :, None]}
-
-
-# --- loss -----------------------------------------------------------------------------------
-def loss_mse(Y: torch.Tensor, b: Batch) -> torch.Tensor:
-    """Eq. 11: mean over each pair's n·n' entries of (Y - Y*)², averaged over pairs."""
-    valid = DMGM.valid(b)
-    per_pair = (((Y - b.y) ** 2) * valid).sum((1, 2)) / valid.sum((1, 2)).clamp_min(1)
-    return per_pair.mean()
-
-
-def loss_nll(Y: torch.Tensor, b: Batch) -> torch.Tensor:
-    """DGMC's loss: -log Y_ij over the ground-truth pairs."""
-    n = b.y.sum().clamp_min(1)
-    return -(torch.log(Y.clamp_min(1e-12)) * b.y).sum() / n
-
-
-LOSSES = {"mse": loss_mse, "nll": loss_nll}
+        return {"S0": S0, "S": S, "Y": correspondence(S, b)}
 
 
 # --- decision -------------------------------------------------------------------------------
@@ -315,18 +160,6 @@ def decide(Y: np.ndarray, theta: float) -> Matches:
 
     Y is one pair's [n, m] SoftMax correspondence; confidence is Y_ij of each match.
     """
-    n, m = Y.shape
     s = row_std(Y)
-    keep = np.flatnonzero(s >= theta) if m else np.zeros(0, np.int64)
-    extra = {"row_std": s, "kept_rows": keep}
-    if len(keep) == 0:
-        return Matches(np.zeros((0, 2), np.int64), np.zeros(0), Y, extra)
-    r, c = linear_sum_assignment(-Y[keep].astype(np.float64))
-    pairs = np.stack([keep[r], c], 1).astype(np.int64)
-    return Matches(pairs, Y[pairs[:, 0], pairs[:, 1]].astype(np.float64), Y, extra)
-
-
-def unpad(out: torch.Tensor, b: Batch) -> list[np.ndarray]:
-    """Per-pair [n, m] numpy blocks of a dense [B, n_max, m_max] output."""
-    arr = out.detach().float().cpu().numpy()
-    return [arr[k, :n, :m] for k, (n, m) in enumerate(b.sizes)]
+    keep = np.flatnonzero(s >= theta) if Y.shape[1] else np.zeros(0, np.int64)
+    return hungarian(Y, keep, {"row_std": s, "kept_rows": keep})

@@ -7,23 +7,13 @@ Hungarian assignment, so the protocol can fit θ without rerunning the network.
 from __future__ import annotations
 
 import numpy as np
-import torch
 
-from coid.data.types import Matches, Pair
-from coid.match.base import Matcher
-from coid.models.checkpoint import load_checkpoint, packaged
-from coid.models.dmgm import DMGM, DmgmConfig, collate, decide, pair_item, unpad
+from coid.models.common import Batch, unpad
+from coid.models.dmgm import decide
+from coid.models.net_matcher import NetworkMatcher
 
 
-def load_model(path) -> tuple[DMGM, dict]:
-    """(model in eval mode, fp32, the checkpoint dict) of a DMGM checkpoint file."""
-    ck = load_checkpoint(path)
-    model = DMGM(DmgmConfig.from_dict(ck["model"]))
-    model.load_state_dict({k: v.float() for k, v in ck["state_dict"].items()})
-    return model.eval(), ck
-
-
-class DmgmMatcher(Matcher):
+class DmgmMatcher(NetworkMatcher):
     """DMGM with its GNSS term (as the checkpoint's config says).
 
     Args:
@@ -35,47 +25,21 @@ class DmgmMatcher(Matcher):
     """
 
     name = "dmgm"
+    arch = "dmgm"
     threshold_name = "theta"
     default_threshold = 0.11
     needs_world = True
-    needs_features = True
 
     def __init__(self, checkpoint=None, threshold: float | None = None, steps: int | None = None,
-                 batch_size: int = 256, threads: int | None = None, model: DMGM | None = None,
-                 **options):
-        if model is None:
-            model, ck = load_model(checkpoint or packaged(self.name))
-            self.checkpoint_info = {k: ck.get(k) for k in ("metrics", "code_version")}
-        else:
-            model, self.checkpoint_info = model.eval(), {}
-        self.model = model
-        self.cfg = model.cfg
-        self.needs_world = self.cfg.gnss
+                 batch_size: int = 256, threads: int | None = None, model=None, **options):
         self.steps = steps
-        self.batch_size = batch_size
-        if threads:
-            torch.set_num_threads(threads)
-        super().__init__(self.cfg.theta if threshold is None else threshold, **options)
+        super().__init__(checkpoint, threshold, batch_size, threads, model, **options)
 
-    @classmethod
-    def available(cls) -> bool:
-        """Whether the shipped checkpoint of this method is installed."""
-        return packaged(cls.name).exists()
-
-    def prepare(self, pair: Pair) -> np.ndarray:
-        return self.prepare_many([pair])[0]
-
-    @torch.no_grad()
-    def prepare_many(self, pairs: list[Pair]) -> list[np.ndarray]:
+    def outputs(self, b: Batch) -> list[np.ndarray]:
         """[n, m] SoftMax correspondence Y of every pair."""
-        out: list[np.ndarray] = []
-        for i in range(0, len(pairs), self.batch_size):
-            block = pairs[i:i + self.batch_size]
-            b = collate([pair_item(p, self.cfg) for p in block])
-            out.extend(unpad(self.model(b, steps=self.steps)["Y"], b))
-        return out
+        return unpad(self.model(b, steps=self.steps)["Y"], b)
 
-    def decide(self, prepared: np.ndarray, threshold: float) -> Matches:
+    def decide(self, prepared: np.ndarray, threshold: float):
         return decide(prepared, threshold)
 
     def grid(self) -> np.ndarray:

@@ -45,12 +45,14 @@ def load_config(path: str | None, sets: list[str] | None = None) -> dict:
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("train", help="train DMGM from a YAML config")
-    p.add_argument("config", help="YAML config (see src/coid/configs/dmgm.yaml)")
+    p = subparsers.add_parser("train", help="train DMGM or a baseline (the config's arch: dmgm, "
+                              "gcn-gm, dgmc, bdgm) from a YAML config")
+    p.add_argument("config", help="YAML config (see src/coid/configs/*.yaml)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key (dotted for model keys: model.steps=0)")
     p.add_argument("--export", metavar="PATH",
-                   help="after training, write a shipped checkpoint (fp16, θ fit on train runs)")
+                   help="after training, write a shipped checkpoint (fp16, threshold fit on the "
+                   "training runs)")
     p.set_defaults(func=run)
     return p
 

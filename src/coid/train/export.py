@@ -1,6 +1,7 @@
-"""From a training checkpoint to a shipped one: fp16 weights, θ fit on the training runs.
+"""From a training checkpoint to a shipped one: fp16 weights, the threshold fit on training runs.
 
-θ is the argmax of pooled F1 on the *training* runs (the protocol's ``calibrate``), never on dev.
+The threshold (DMGM's θ, the baselines' τ or u_max) is the argmax of pooled F1 on the *training*
+runs (the protocol's ``calibrate``), never on dev.
 """
 
 from __future__ import annotations
@@ -9,27 +10,28 @@ import torch
 
 from coid.data.npz import load
 from coid.eval.protocol import calibrate
+from coid.models.archs import arch_of, build, matcher_class
 from coid.models.checkpoint import FORMAT, load_checkpoint, save_atomic
-from coid.models.dmgm import DMGM, DmgmConfig
-from coid.models.dmgm_matcher import DmgmMatcher
 
 
 def export(train_ckpt, dest, data=None, calib_runs: str | None = None, show: bool = True) -> dict:
     """Write the shipped checkpoint ``dest``; returns its metrics."""
     ck = load_checkpoint(train_ckpt)
     cfg = ck["train"]
-    model = DMGM(DmgmConfig.from_dict(ck["model"]))
+    arch = arch_of(ck)
+    model = build(arch, ck["model"])
     model.load_state_dict(ck["state_dict"])
-    # fit θ with the fp16-rounded weights, the ones that ship
+    # fit the threshold with the fp16-rounded weights, the ones that ship
     half = {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()}
-    model.load_state_dict({k: v.float() for k, v in half.items()})
+    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in half.items()})
     ps = load(data or cfg["data"])
     runs = calib_runs or cfg["train_runs"]
-    fit = calibrate(DmgmMatcher(model=model), ps.select(runs), show)
-    mcfg = dict(ck["model"], theta=fit["threshold"])
-    metrics = {"theta": fit["threshold"], "theta_fit_runs": runs, "theta_fit_f1": fit["f1"],
+    fit = calibrate(matcher_class(arch)(model=model), ps.select(runs), show)
+    key = model.cfg.threshold_key
+    mcfg = dict(ck["model"], **{key: fit["threshold"]})
+    metrics = {key: fit["threshold"], f"{key}_fit_runs": runs, f"{key}_fit_f1": fit["f1"],
                "epochs": ck["epoch"], "train_seconds": ck["seconds"], "last_epoch": ck["metrics"]}
-    save_atomic({"format": FORMAT, "model": mcfg, "train": cfg, "state_dict": half,
+    save_atomic({"format": FORMAT, "arch": arch, "model": mcfg, "train": cfg, "state_dict": half,
                  "metrics": metrics, "code_version": ck["code_version"]}, dest)
     return metrics
 

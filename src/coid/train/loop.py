@@ -1,6 +1,7 @@
-"""Training DMGM: ``train(config)`` with the paper's defaults, resumable and deterministic.
+"""Training the networks: ``train(config)``, resumable and deterministic.
 
-A config is a dict (from YAML) of the ``TRAIN_DEFAULTS`` keys plus ``model:`` (DmgmConfig fields).
+A config is a dict (from YAML) of the ``TRAIN_DEFAULTS`` keys plus ``model:``, the fields of the
+config of ``arch`` (dmgm: DmgmConfig, the default; gcn-gm, dgmc, bdgm: see ``coid.models.archs``).
 Each epoch ends with ``<out>/last.pt`` written atomically (weights, optimizer, RNG states, history,
 config, code version), so a killed run restarted with the same command continues exactly where
 the last complete epoch left it. Under ``torchrun`` (WORLD_SIZE > 1) each process takes its share
@@ -23,10 +24,12 @@ from tqdm import tqdm
 
 from coid.data.npz import load
 from coid.eval import metrics
+from coid.models.archs import arch_of, check_arch, matcher_class, model_class
 from coid.models.checkpoint import FORMAT, code_version, load_checkpoint, save_atomic
-from coid.models.dmgm import DMGM, LOSSES, DmgmConfig, collate, decide, pair_item, unpad
+from coid.models.common import LOSSES, collate, pair_item
 
 TRAIN_DEFAULTS = {
+    "arch": "dmgm",
     "data": "cad-val.npz",
     "train_runs": "069-083",
     "dev_runs": "084-087",
@@ -53,11 +56,11 @@ def merge_config(cfg: dict | None) -> dict:
     if unknown:
         raise ValueError(f"unknown training config keys {sorted(unknown)}")
     out = {**TRAIN_DEFAULTS, **cfg}
-    out["model"] = DmgmConfig.from_dict(model).to_dict()
+    out["model"] = model_class(check_arch(out["arch"])).Config.from_dict(model).to_dict()
     return out
 
 
-def load_items(data, runs: str, model_cfg: DmgmConfig, max_pairs: int = 0):
+def load_items(data, runs: str, model_cfg, max_pairs: int = 0):
     ps = (load(data) if isinstance(data, (str, os.PathLike)) else data).select(runs)
     pairs = list(ps.pairs())
     if max_pairs:
@@ -66,15 +69,16 @@ def load_items(data, runs: str, model_cfg: DmgmConfig, max_pairs: int = 0):
 
 
 @torch.no_grad()
-def dev_f1(model: DMGM, items: list, theta: float, batch: int = 256) -> dict:
-    """Pooled precision, recall, F1 on items at a fixed θ (monitoring, not the protocol)."""
+def dev_f1(model, arch: str, items: list, threshold: float, batch: int = 256) -> dict:
+    """Pooled precision, recall, F1 on items at a fixed threshold, decided by the arch's matcher
+    (monitoring, not the protocol)."""
     was = model.training
-    model.eval()
+    matcher = matcher_class(arch)(model=model)  # puts the model in eval mode
     counts = np.zeros(3, np.int64)
     for i in range(0, len(items), batch):
         b = collate(items[i:i + batch])
-        for Y, it in zip(unpad(model(b)["Y"], b), items[i:i + batch], strict=True):
-            m = decide(Y, theta)
+        for prep, it in zip(matcher.outputs(b), items[i:i + batch], strict=True):
+            m = matcher.decide(prep, threshold)
             gt = np.argwhere(it.y.numpy() > 0)
             counts += (int(metrics.correct_flags(m.pairs, gt).sum()), len(m.pairs), len(gt))
     model.train(was)
@@ -124,21 +128,22 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
         dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
     if cfg["threads"]:
         torch.set_num_threads(int(cfg["threads"]))
-    mcfg = DmgmConfig.from_dict(cfg["model"])
+    arch = cfg["arch"]
+    mcfg = model_class(arch).Config.from_dict(cfg["model"])
     src = data if data is not None else cfg["data"]
     train_items = load_items(src, cfg["train_runs"], mcfg, cfg["max_pairs"])
     dev_items = load_items(src, cfg["dev_runs"], mcfg, cfg["max_pairs"]) if cfg["dev_runs"] \
         else []
 
     _seed(cfg["seed"])
-    model = DMGM(mcfg)
+    model = model_class(arch)(mcfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
     out = Path(cfg["out"])
     ck_path = out / "last.pt"
     start, history, spent = 0, [], 0.0
     if cfg["resume"] and ck_path.exists():
         ck = load_checkpoint(ck_path)
-        if ck["model"] != cfg["model"]:
+        if ck["model"] != cfg["model"] or arch_of(ck) != arch:
             raise ValueError(f"{ck_path} was trained with another model config; use a new 'out'")
         model.load_state_dict(ck["state_dict"])
         opt.load_state_dict(ck["optimizer"])
@@ -162,7 +167,8 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
                 continue
             idx = perm[i:i + bs][rank::world]
             b = collate([train_items[k] for k in idx])
-            loss = loss_fn(net(b)["Y"], b)
+            out_b = net(b)
+            loss = sum(loss_fn(out_b[k], b) for k in model.loss_keys)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -170,12 +176,13 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
         row = {"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan")}
         if dev_items and rank == 0 and ((epoch + 1) % cfg["dev_every"] == 0
                                         or epoch + 1 == cfg["epochs"]):
-            row.update({f"dev_{k}": v for k, v in dev_f1(model, dev_items, mcfg.theta).items()})
+            thr = getattr(mcfg, mcfg.threshold_key)
+            row.update({f"dev_{k}": v for k, v in dev_f1(model, arch, dev_items, thr).items()})
         spent += time.perf_counter() - t0
         row["seconds"] = spent
         history.append(row)
         if rank == 0:
-            save_atomic({"format": FORMAT, "model": cfg["model"], "train": cfg,
+            save_atomic({"format": FORMAT, "arch": arch, "model": cfg["model"], "train": cfg,
                          "state_dict": model.state_dict(), "optimizer": opt.state_dict(),
                          "epoch": epoch + 1, "rng": _rng_state(), "history": history,
                          "seconds": spent, "metrics": row, "code_version": code_version()},

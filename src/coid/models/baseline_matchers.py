@@ -1,0 +1,69 @@
+"""The paper's baselines behind the common Matcher interface: ``gcn-gm``, ``dgmc``, ``bdgm``.
+
+GCN-GM and DGMC have no covisibility handling: Hungarian on every row, with a confidence τ on
+the assigned Y_ij as their one threshold (τ = 0, in the grid, keeps every assignment). BDGM
+removes rows whose Monte-Carlo uncertainty exceeds u_max.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coid.models import bdgm
+from coid.models.common import Batch, confident_hungarian, unpad
+from coid.models.net_matcher import NetworkMatcher
+
+
+class GcnGmMatcher(NetworkMatcher):
+    name = "gcn-gm"
+    arch = "gcn-gm"
+    threshold_name = "tau"
+    default_threshold = 0.0
+
+    def decide(self, prepared: np.ndarray, threshold: float):
+        return confident_hungarian(prepared, threshold)
+
+    def grid(self) -> np.ndarray:
+        return np.round(np.arange(0.0, 0.951, 0.01), 3)
+
+
+class DgmcMatcher(GcnGmMatcher):
+    """DGMC; ``steps`` overrides K at inference."""
+
+    name = "dgmc"
+    arch = "dgmc"
+
+    def __init__(self, checkpoint=None, threshold: float | None = None, steps: int | None = None,
+                 **kwargs):
+        self.steps = steps
+        super().__init__(checkpoint, threshold, **kwargs)
+
+    def outputs(self, b: Batch) -> list[np.ndarray]:
+        return unpad(self.model(b, steps=self.steps)["Y"], b)
+
+
+class BdgmMatcher(NetworkMatcher):
+    """BDGM; ``samples`` overrides T at inference."""
+
+    name = "bdgm"
+    arch = "bdgm"
+    threshold_name = "u_max"
+    default_threshold = 1.0
+
+    def __init__(self, checkpoint=None, threshold: float | None = None,
+                 samples: int | None = None, **kwargs):
+        self.samples = samples
+        super().__init__(checkpoint, threshold, **kwargs)
+
+    def outputs(self, b: Batch) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per pair (Ȳ [n, m], row uncertainty [n])."""
+        out = self.model(b, samples=self.samples)
+        U = out["U"].detach().float().numpy()
+        return [(Y, U[k, :n]) for k, (Y, (n, _)) in enumerate(zip(unpad(out["Y"], b), b.sizes))]
+
+    def decide(self, prepared, threshold: float):
+        Y, U = prepared
+        return bdgm.decide(Y, U, threshold)
+
+    def grid(self) -> np.ndarray:
+        return np.round(np.arange(0.0, 1.0001, 0.01), 3)
