@@ -21,6 +21,10 @@ LEARNED: dict[str, str] = {
     "coid-nognss-track": "coid.match.coid:CoidNoGnssTrackMatcher",
     "dmgm": "coid.models.dmgm_matcher:DmgmMatcher",
     "dmgm-nognss": "coid.models.dmgm_matcher:DmgmNoGnssMatcher",
+    # the paper's baselines (no GNSS): spline GNN + SoftMax, + consensus, + MC-dropout uncertainty
+    "gcn-gm": "coid.models.baseline_matchers:GcnGmMatcher",
+    "dgmc": "coid.models.baseline_matchers:DgmcMatcher",
+    "bdgm": "coid.models.baseline_matchers:BdgmMatcher",
 }
 
 
