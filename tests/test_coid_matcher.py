@@ -97,3 +97,12 @@ def test_tracking_carries_the_pose_of_earlier_frames_within_a_run_only():
     plain = get_matcher("coid-nognss")  # the untracked matcher never carries anything
     plain.prepare(sequence_pair(10))
     assert plain.prior(sequence_pair(11)) is None
+
+
+def test_float16_conversion_is_exact():
+    from coid.models.pair_scorer import as_float32
+
+    every = np.arange(65536, dtype=np.uint16).view(np.float16).reshape(256, 256)
+    got, want = as_float32(every), every.astype(np.float32)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, want)  # NaNs compare equal here, subnormals included

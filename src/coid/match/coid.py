@@ -23,7 +23,7 @@ from coid.match.assign import assign
 from coid.match.base import Matcher
 from coid.match.geometric import class_mask
 from coid.match.registration import kabsch_2d, residuals, rigid_two_point, translation_consensus
-from coid.models.pair_scorer import PairScorer, candidate_features, embed
+from coid.models.pair_scorer import PairScorer, as_float32, candidate_features, embed
 
 DEFAULTS = {
     "inlier": 3.0,  # soft-support radius of pose hypotheses (m)
@@ -125,7 +125,7 @@ class CoidMatcher(Matcher):
         """(s_app, hog cosine) [n, m] of each pair; the HOG of all pairs is converted and
         embedded in one pass (float16 -> float32 and small matrix products dominate otherwise)."""
         obs = [o for p in pairs for o in (p.a, p.b)]
-        f = np.concatenate([o.features for o in obs]).astype(np.float32)
+        f = as_float32(np.concatenate([o.features for o in obs]))
         e = embed(f, *self.scorer.embedding)
         f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
         ends = np.cumsum([len(o) for o in obs])

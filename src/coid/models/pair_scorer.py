@@ -21,6 +21,18 @@ FEATURES = ("residual", "residual_norm", "row_margin", "col_margin", "s_app", "h
 LARGE = (5, 7)  # bus, truck: their visible centres move most between viewpoints
 
 
+# every float16 bit pattern's float32 value: a table look-up converts about twice as fast as
+# numpy's astype, exactly (the HOG features arrive as float16)
+_HALF_TO_SINGLE = np.arange(65536, dtype=np.uint16).view(np.float16).astype(np.float32)
+
+
+def as_float32(features: np.ndarray) -> np.ndarray:
+    """float16 (or any) [n, d] -> float32, exactly."""
+    if features.dtype == np.float16:
+        return np.take(_HALF_TO_SINGLE, features.view(np.uint16))
+    return features.astype(np.float32, copy=False)
+
+
 def embed(features: np.ndarray, w: np.ndarray, b: np.ndarray) -> np.ndarray:
     """[n, d] HOG -> [n, k] unit-norm embeddings."""
     e = features.astype(np.float32, copy=False) @ w + b
