@@ -48,10 +48,14 @@ def progress(it, total: int, desc: str, enabled: bool = True):
 
 
 def prepare_all(matcher: Matcher, data: PairSet, desc: str, show: bool = True,
-                chunk: int = 256):
-    """(pairs, prepared outputs, seconds spent preparing), in chunks of ``chunk`` pairs."""
+                chunk: int = 256, bar=None):
+    """(pairs, prepared outputs, seconds spent preparing), in chunks of ``chunk`` pairs.
+
+    ``bar``: a progress bar of the caller's to advance (and leave open) instead of a new one.
+    """
     pairs, prepared, spent = [], [], 0.0
-    bar = progress(None, len(data), desc, show)
+    own_bar = bar is None
+    bar = progress(None, len(data), desc, show) if own_bar else bar
     it = data.pairs()
     while True:
         block = [p for _, p in zip(range(chunk), it)]
@@ -64,7 +68,8 @@ def prepare_all(matcher: Matcher, data: PairSet, desc: str, show: bool = True,
         spent += time.perf_counter() - t0
         pairs.extend(block)
         bar.update(len(block))
-    bar.close()
+    if own_bar:
+        bar.close()
     return pairs, prepared, spent
 
 

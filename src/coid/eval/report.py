@@ -30,7 +30,7 @@ from coid.data.npz import PairSet, to_arrays
 from coid.data.types import DataError
 from coid.eval import metrics, plots, studies
 from coid.eval.document import Document
-from coid.eval.protocol import _runs_text, check_disjoint, outcome, summarize
+from coid.eval.protocol import _runs_text, check_disjoint, outcome, prepare_all, summarize
 from coid.match.base import Matcher
 from coid.match.registry import available_methods, get_matcher
 
@@ -98,20 +98,7 @@ def _set_threads(threads):
 def _prepare(m: Matcher, data: PairSet, bar, what: str, chunk: int = 256):
     """(pairs, prepared, seconds preparing), as ``protocol.prepare_all``, feeding ``bar``."""
     bar.set_postfix_str(f"{what} {m.name}", refresh=True)
-    pairs, prepared, spent = [], [], 0.0
-    it = data.pairs()
-    while True:
-        block = [p for _, p in zip(range(chunk), it)]
-        if not block:
-            break
-        for p in block:
-            m.check(p)
-        t0 = time.perf_counter()
-        prepared.extend(m.prepare_many(block))
-        spent += time.perf_counter() - t0
-        pairs.extend(block)
-        bar.update(len(block))
-    return pairs, prepared, spent
+    return prepare_all(m, data, what, chunk=chunk, bar=bar)
 
 
 def _counts(m: Matcher, data: PairSet, threshold: float, bar, what: str):
