@@ -37,7 +37,7 @@ DEFAULTS = {
     # 0.786 / 0.890 and 0.824 / 0.955 with one round
     "refine": 0,
     # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track); the values
-    # were chosen on runs 069-083 (F1 0.965 there against 0.900 without the prior)
+    # were chosen on runs 069-083 (weight 1-4, width 1-6 m and gap 3-10 frames tried there)
     "track": False,
     "track_max_gap": 5,  # frames; a longer gap starts the track afresh
     "pose_prior_weight": 2.0,  # bonus, in inlier counts, of a hypothesis agreeing with the prior
