@@ -17,6 +17,7 @@ generating the shards that are missing. Splits are by whole run, never by frame.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import multiprocessing as mp
@@ -284,6 +285,22 @@ def _done(out: Path, spec: ShardSpec) -> bool:
         return False
 
 
+@contextlib.contextmanager
+def _single_threaded_children():
+    """Spawned processes inherit the environment: one thread per worker for the numeric
+    libraries, unless the caller set them."""
+    keys = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    old = {k: os.environ.get(k) for k in keys}
+    for k in keys:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+
+
 def _worker(args):
     spec, cfg, out, queue = args
     return run_shard(spec, cfg, out, queue)
@@ -322,10 +339,13 @@ def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] |
             for s in todo:
                 stats.append(run_shard(s, cfg, out, None if not progress else _BarQueue(bar)))
         else:
-            ctx = mp.get_context("spawn")  # libsumo holds one simulation per process
-            with ctx.Manager() as mgr:
+            # libsumo holds one simulation per process: each worker runs its shards one after
+            # another (Traffic closes the last one first), and pays the imports (Open3D, SUMO,
+            # ~2.5 s) once, not once a shard; one BLAS/OpenMP thread each, as W workers use W cores
+            ctx = mp.get_context("spawn")
+            with ctx.Manager() as mgr, _single_threaded_children():
                 q = mgr.Queue()
-                with ctx.Pool(workers, maxtasksperchild=1) as pool:
+                with ctx.Pool(workers) as pool:
                     res = pool.imap_unordered(_worker, [(s, cfg, out, q) for s in todo])
                     pending = len(todo)
                     while pending:

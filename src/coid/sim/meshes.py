@@ -94,7 +94,51 @@ def prism(poly: np.ndarray, z0: float, z1: float, colour) -> Mesh:
 
 
 def strip(shape: np.ndarray, width: float, z0: float, z1: float, colour) -> Mesh:
-    """A polyline swept to a band of ``width`` (each segment a box), for lanes and kerbs."""
+    """A polyline swept to a band of ``width`` (each segment a box), for lanes and kerbs.
+
+    All segments at once: the same vertices and triangles, in the same order, as concatenating
+    ``prism`` of each segment's quad (``_strip_loop``, tested), without a Python loop over them."""
+    shape = np.asarray(shape, np.float64)
+    p, q = shape[:-1], shape[1:]
+    d = q - p
+    n = np.hypot(d[:, 0], d[:, 1])
+    keep = n >= 1e-6
+    p, q, d, n = p[keep], q[keep], d[keep], n[keep]
+    if not len(p):
+        return Mesh.concat([])
+    u = d / n[:, None]
+    w = np.stack([-u[:, 1], u[:, 0]], 1) * width / 2
+    ext = u * min(0.25, width / 4)
+    poly = np.stack([p - ext - w, q + ext - w, q + ext + w, p - ext + w], 1)  # [s, 4, 2]
+    closed = np.isclose(poly[:, 0], poly[:, -1]).all(1)
+    if closed.any():  # a degenerate (zero-width) quad: prism drops its repeated corner
+        return _strip_loop(shape, width, z0, z1, colour)
+    area = 0.5 * np.sum(poly[..., 0] * np.roll(poly[..., 1], -1, 1)
+                        - np.roll(poly[..., 0], -1, 1) * poly[..., 1], 1)
+    poly[area < 0] = poly[area < 0][:, ::-1]
+    s = len(poly)
+    col = np.asarray(colour, np.float32)
+    if z1 - z0 < 0.05:  # paint on the road: two triangles a segment (prism's quad case)
+        v = np.concatenate([poly, np.full((s, 4, 1), z1)], 2).reshape(-1, 3)
+        f = (np.array([[0, 1, 2], [0, 2, 3]])[None] + 4 * np.arange(s)[:, None, None])
+        return Mesh(v.astype(np.float32), f.reshape(-1, 3).astype(np.int32),
+                    np.tile(col, (2 * s, 1)))
+    cen = poly.mean(1)
+    v = np.concatenate([np.concatenate([poly, np.full((s, 4, 1), z1)], 2),
+                        np.c_[cen, np.full(s, z1)][:, None],
+                        np.concatenate([poly, np.full((s, 4, 1), z0)], 2)], 1).reshape(-1, 3)
+    i = np.arange(4)
+    k = 4
+    one = np.concatenate([np.c_[np.full(k, k), i, (i + 1) % k],
+                          np.c_[i, k + 1 + i, k + 1 + (i + 1) % k],
+                          np.c_[i, k + 1 + (i + 1) % k, (i + 1) % k]])
+    f = one[None] + 9 * np.arange(s)[:, None, None]
+    return Mesh(v.astype(np.float32), f.reshape(-1, 3).astype(np.int32),
+                np.tile(col, (12 * s, 1)))
+
+
+def _strip_loop(shape: np.ndarray, width: float, z0: float, z1: float, colour) -> Mesh:
+    """``strip`` one segment at a time (the reference the vectorised one is tested against)."""
     parts = []
     for p, q in zip(shape[:-1], shape[1:], strict=False):
         d = q - p

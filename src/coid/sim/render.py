@@ -62,10 +62,22 @@ class Frame:
         self.rays_cast = 0
         self._instance = np.append(self.instance, 0)
         self._colour = np.concatenate([self.colour, SKY[None]]).astype(np.float32)
+        self._grey = None  # per-triangle luma, made on the first grey cast
 
-    def cast(self, pose: np.ndarray, K: np.ndarray, uv: np.ndarray, shade: bool = True) -> dict:
+    def grey_of(self, luma: np.ndarray) -> np.ndarray:
+        """Per-triangle grey level (sky last) for the luma weights ``luma`` [3]."""
+        if self._grey is None:
+            c = self._colour
+            self._grey = (c[:, 0] * luma[0] + c[:, 1] * luma[1] + c[:, 2] * luma[2]).astype(
+                np.float32)
+        return self._grey
+
+    def cast(self, pose: np.ndarray, K: np.ndarray, uv: np.ndarray, shade: bool = True,
+             luma: np.ndarray | None = None) -> dict:
         """Cast rays through continuous pixel coordinates uv [k, 2]; returns z-depth [k] (inf on a
-        miss), instance [k] and, with ``shade``, the shaded colour [k, 3] in [0, 1]."""
+        miss), instance [k] and, with ``shade``, the shaded colour [k, 3] in [0, 1] or, with
+        ``luma`` weights [3] too, only its grey level [k] (the same Lambert-and-fog shading on
+        one channel instead of three: what the HOG crops need)."""
         import open3d as o3d
 
         R = pose[:3, :3].astype(np.float32)
@@ -85,7 +97,14 @@ class Frame:
             # Lambert with ambient; |n.l| as the fan-triangulated caps are not all wound outward
             lam = 0.45 + 0.55 * np.abs(n[:, 0] * SUN[0] + n[:, 1] * SUN[1] + n[:, 2] * SUN[2])
             # fog: distant surfaces fade towards the sky, as they do in CARLA's renders
-            fog = np.clip((np.nan_to_num(t, posinf=1e4) - 60.0) / 300.0, 0, 0.5)[:, None]
+            fog = np.clip((np.nan_to_num(t, posinf=1e4) - 60.0) / 300.0, 0, 0.5)
+            if luma is not None:  # linear in the colour: grey of the shaded colour, one channel
+                g = self.grey_of(luma)
+                sky = g[-1]
+                out["grey"] = np.where(np.isfinite(t), g[prim] * lam * (1 - fog) + sky * fog,
+                                       sky).astype(np.float32)
+                return out
+            fog = fog[:, None]
             col = self._colour[prim] * lam[:, None]
             col = np.where(np.isfinite(t)[:, None], col * (1 - fog) + SKY * fog, SKY)
             out["colour"] = col.astype(np.float32)
@@ -103,8 +122,10 @@ def pixel_grid(x0: float, y0: float, x1: float, y1: float, nx: int, ny: int) -> 
     [ny * nx, 2]."""
     xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
     ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
-    gx, gy = np.meshgrid(xs, ys)
-    return np.c_[gx.ravel(), gy.ravel()]
+    out = np.empty((ny, nx, 2))
+    out[:, :, 0] = xs[None, :]
+    out[:, :, 1] = ys[:, None]
+    return out.reshape(-1, 2)
 
 
 def render_full(frame: Frame, pose: np.ndarray, cam: Camera, rng=None,

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from coid.data.types import Observation
 from coid.sim import gnss
@@ -75,6 +74,22 @@ class Detection:
     area: float  # visible pixels
 
 
+def _bounds(inst: np.ndarray) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """The ids > 0 of an instance map [h, w] in increasing order, each one's bounding slice as
+    (row start, column start, row stop, column stop) [n, 4] (scipy's ``find_objects``) and its
+    pixel count [n]."""
+    r, c = np.nonzero(inst)
+    ids = inst[r, c]
+    order = np.argsort(ids, kind="stable")
+    ids, r, c = ids[order], r[order], c[order]
+    uniq, first, n = np.unique(ids, return_index=True, return_counts=True)
+    if not len(uniq):
+        return [], np.zeros((0, 4), int), np.zeros(0, int)
+    b = np.stack([np.minimum.reduceat(r, first), np.minimum.reduceat(c, first),
+                  np.maximum.reduceat(r, first) + 1, np.maximum.reduceat(c, first) + 1], 1)
+    return [int(u) for u in uniq], b, n
+
+
 def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: SensorConfig,
            rng: np.random.Generator) -> list[Detection]:
     """The objects a detector reports: visible enough, near enough, not missed; boxes jittered.
@@ -91,15 +106,12 @@ def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: 
     inst = coarse["instance"].reshape(ny, nx)
     scale = (W * H) / (1920 * 1080)
     min_area = cfg.min_area * scale
-    counts = np.bincount(inst.ravel())
     cands = []
-    for k, sl in enumerate(ndimage.find_objects(inst.astype(np.int32))):
-        oid = k + 1
+    for oid, (r0, c0, r1, c1), n in zip(*_bounds(inst), strict=True):
         # the coarse count is noisy: keep those within half of the limit for the fine look
-        if sl is None or oid not in objects or counts[oid] * cw * ch < 0.5 * min_area:
+        if oid not in objects or n * cw * ch < 0.5 * min_area:
             continue
-        box = np.array([(sl[1].start - 1) * cw, (sl[0].start - 1) * ch, (sl[1].stop + 1) * cw,
-                        (sl[0].stop + 1) * ch])
+        box = np.array([(c0 - 1) * cw, (r0 - 1) * ch, (c1 + 1) * cw, (r1 + 1) * ch])
         cands.append((oid, np.clip(box, 0, [W, H, W, H])))
     # half the stride (4 px at 1920: finer than the box jitter), at most 48 x 48 rays a candidate
     step, cap = max(1, s // 2), 48
@@ -152,10 +164,9 @@ def observe_detections(frame: Frame, clean_pose: np.ndarray, dets: list[Detectio
     shapes = [crop_shape(d.box, CROP * cfg.supersample) for d in dets]
     if dets:
         grids = [pixel_grid(*d.box, *sh) for d, sh in zip(dets, shapes, strict=True)]
-        hit = frame.cast(clean_pose, K, np.concatenate(grids))
+        hit = frame.cast(clean_pose, K, np.concatenate(grids), luma=LUMA)
         off = np.cumsum([0] + [len(g) for g in grids])
-        c = hit["colour"]
-        g = c[:, 0] * LUMA[0] + c[:, 1] * LUMA[1] + c[:, 2] * LUMA[2]
+        g = hit["grey"]
         g = np.clip(g + rng.normal(0, cfg.image_noise, g.shape).astype(np.float32), 0, 1)
         crops = np.empty((len(dets), CROP, CROP))
         for i, (d, (nx, ny)) in enumerate(zip(dets, shapes, strict=True)):
