@@ -135,6 +135,7 @@ class Episode:
         self.render_s = 0.0
         self.rays = 0
         self.rejected = 0
+        self.early_rejected = 0  # of those, rejected on the coarse candidates alone
         self.reasons: list[tuple] = []
 
     def _frame(self):
@@ -162,6 +163,11 @@ class Episode:
         return camera_pose(x + 0.1 * math.cos(yaw), y + 0.1 * math.sin(yaw), yaw,
                            self.sensor.mount_height)
 
+    def _fails(self, ids: list[set]) -> bool:
+        """Whether a pair with these object ids per view fails the dataset's filter."""
+        return (min(len(ids[0]), len(ids[1])) < self.cfg.min_objects
+                or len(ids[0] & ids[1]) < self.cfg.min_covisible)
+
     def _meeting(self, vid: str) -> bool:
         x, y, yaw = self.traffic.front(vid)
         d = np.array(self.layout.centre) - (x, y)
@@ -169,7 +175,7 @@ class Episode:
         return bool(np.hypot(*d) < self.cfg.record_radius and along > -5.0)
 
     def pairs(self, out_dir: Path | None = None, on_pair=None) -> list[Pair]:
-        from coid.sim.sensor import detect, observe_detections
+        from coid.sim.sensor import candidates, detect, observe_detections
         from coid.sim.traffic import Demand, Traffic
 
         cfg, tr = self.cfg, self.traffic
@@ -213,10 +219,21 @@ class Episode:
                 pid = self.spec.index * cfg.pairs_per_run + len(out)
                 name = f"{int(round(tr.t.simulation.getTime() * 10)):05d}"
                 poses = [self._pose(v) for v in (a, b)]
-                dets = [detect(frame, p, objects, self.sensor, self.rng) for p in poses]
+                # the coarse candidates bound the detections: a frame they already fail is
+                # skipped before the finer rays and the detector's random draws
+                cands = [candidates(frame, p, objects, self.sensor) for p in poses]
+                ids = [{oid for oid, _ in cs} for cs in cands]
+                if self._fails(ids):
+                    self.render_s += time.perf_counter() - t0
+                    self.rays += frame.rays_cast
+                    self.rejected += 1
+                    self.early_rejected += 1
+                    self.reasons.append((len(ids[0]), len(ids[1]), len(ids[0] & ids[1])))
+                    continue
+                dets = [detect(frame, p, objects, self.sensor, self.rng, cs)
+                        for p, cs in zip(poses, cands, strict=True)]
                 ids = [{d.oid for d in ds} for ds in dets]
-                if (min(len(ids[0]), len(ids[1])) < cfg.min_objects
-                        or len(ids[0] & ids[1]) < cfg.min_covisible):
+                if self._fails(ids):
                     self.render_s += time.perf_counter() - t0
                     self.rays += frame.rays_cast
                     self.rejected += 1
@@ -271,7 +288,7 @@ def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
     return {"run": spec.run, "pairs": len(pairs), "seconds": time.perf_counter() - t0,
             "cpu_s": time.process_time() - c0,
             "render_s": ep.render_s, "rays": ep.rays,
-            "rejected_frames": ep.rejected}
+            "rejected_frames": ep.rejected, "rejected_coarse": ep.early_rejected}
 
 
 def _done(out: Path, spec: ShardSpec) -> bool:

@@ -90,13 +90,12 @@ def _bounds(inst: np.ndarray) -> tuple[list[int], np.ndarray, np.ndarray]:
     return [int(u) for u in uniq], b, n
 
 
-def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: SensorConfig,
-           rng: np.random.Generator) -> list[Detection]:
-    """The objects a detector reports: visible enough, near enough, not missed; boxes jittered.
-
-    A coarse grid (``stride``) finds candidates; each candidate's box, grown by one coarse cell,
-    is cast again at half the stride, which gives its visible area and tight box.
-    """
+def candidates(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo],
+               cfg: SensorConfig) -> list[tuple[int, np.ndarray]]:
+    """The objects the coarse grid (``stride``) sees enough of to look at closer, with their
+    boxes grown by one coarse cell: (id, box) in increasing id. Every detection ``detect`` can
+    report is among them, so a frame whose candidates already fail the dataset's filter can be
+    skipped before any finer ray (or random number) is spent on it."""
     cam = cfg.camera
     K = cam.intrinsics
     W, H, s = cam.width, cam.height, cfg.stride
@@ -104,8 +103,7 @@ def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: 
     cw, ch = W / nx, H / ny
     coarse = frame.cast(pose, K, pixel_grid(0, 0, W, H, nx, ny), shade=False)
     inst = coarse["instance"].reshape(ny, nx)
-    scale = (W * H) / (1920 * 1080)
-    min_area = cfg.min_area * scale
+    min_area = cfg.min_area * (W * H) / (1920 * 1080)
     cands = []
     for oid, (r0, c0, r1, c1), n in zip(*_bounds(inst), strict=True):
         # the coarse count is noisy: keep those within half of the limit for the fine look
@@ -113,6 +111,24 @@ def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: 
             continue
         box = np.array([(c0 - 1) * cw, (r0 - 1) * ch, (c1 + 1) * cw, (r1 + 1) * ch])
         cands.append((oid, np.clip(box, 0, [W, H, W, H])))
+    return cands
+
+
+def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: SensorConfig,
+           rng: np.random.Generator,
+           cands: list[tuple[int, np.ndarray]] | None = None) -> list[Detection]:
+    """The objects a detector reports: visible enough, near enough, not missed; boxes jittered.
+
+    A coarse grid (``stride``) finds candidates (``candidates``, or ``cands`` when given); each
+    candidate's box, grown by one coarse cell, is cast again at half the stride, which gives its
+    visible area and tight box.
+    """
+    cam = cfg.camera
+    K = cam.intrinsics
+    W, H, s = cam.width, cam.height, cfg.stride
+    min_area = cfg.min_area * (W * H) / (1920 * 1080)
+    if cands is None:
+        cands = candidates(frame, pose, objects, cfg)
     # half the stride (4 px at 1920: finer than the box jitter), at most 48 x 48 rays a candidate
     step, cap = max(1, s // 2), 48
     shapes = [(max(1, min(cap, round((b[2] - b[0]) / step))),
