@@ -91,3 +91,34 @@ def test_sparse_observation_matches_full_render():
     other = 1 - fa @ fb.T
     assert same.max() < 0.1  # ray positions differ from pixel centres by under half a pixel
     assert same.max() < np.min(other[~np.eye(len(dets), dtype=bool)])
+
+
+def test_coarse_grid_culled_by_screen_boxes_finds_the_same_candidates():
+    """Casting the coarse grid only inside the objects' screen boxes (mesh extents projected,
+    clipped at the camera plane) finds exactly what the whole grid finds, for objects in front,
+    beside (straddling the camera plane) and behind the camera."""
+    from coid.sim.sensor import ObjectInfo, SensorConfig, candidates, mesh_extent
+
+    rng = np.random.default_rng(5)
+    ground = M.box(-100, 100, -100, 100, -0.05, 0.0, [0.3, 0.3, 0.3])
+    parts, inst, objects = [ground], [np.zeros(12)], {}
+    placements = [("car", -3, 14, 0.3), ("bus", 6, 30, 1.2), ("person", 1, 9, 0.0),
+                  ("car", 3.5, 0.5, np.pi / 2), ("truck", -4, -1, np.pi / 2), ("van", 0, -12, 0)]
+    for oid, (kind, x, y, yaw) in enumerate(placements, 1):
+        m = M.vehicle(kind, rng)
+        v = m.placed(x, y, yaw)
+        parts.append(M.Mesh(v, m.f, m.c))
+        inst.append(np.full(len(m.f), oid))
+        objects[oid] = ObjectInfo(M.KINDS[kind][0], np.zeros((8, 3)), mesh_extent(v))
+    frame = Frame(M.Mesh.concat(parts), np.concatenate(inst))
+    pose = camera_pose(0, 0, np.pi / 2, 2.4)
+    cfg = SensorConfig(width=640, height=360, min_area=50.0)
+    culled = candidates(frame, pose, objects, cfg)
+    rays = frame.rays_cast
+    full = candidates(frame, pose, {k: ObjectInfo(o.label, o.corners) for k, o in
+                                    objects.items()}, cfg)
+    assert [k for k, _ in culled] == [k for k, _ in full]
+    assert {1, 2, 3, 4, 5} <= {k for k, _ in full}  # the straddling car and truck are seen
+    for (_, a), (_, b) in zip(culled, full, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert rays < frame.rays_cast - rays  # fewer rays than the whole grid

@@ -109,7 +109,7 @@ class Episode:
     def __init__(self, spec: ShardSpec, cfg: SimConfig):
         from coid.sim import meshes as M
         from coid.sim import scenes
-        from coid.sim.sensor import ObjectInfo, SensorConfig
+        from coid.sim.sensor import ObjectInfo, SensorConfig, mesh_extent
         from coid.sim.street import build_street
         from coid.sim.traffic import Demand, Traffic
 
@@ -122,10 +122,12 @@ class Episode:
         self.static_objects = {}
         for i, p in enumerate(street.parked):
             oid = i + 1  # static objects: ids 1.., road users: 1000..
-            parts.append(M.Mesh(p.mesh.placed(p.x, p.y, p.yaw), p.mesh.f, p.mesh.c))
+            v = p.mesh.placed(p.x, p.y, p.yaw)
+            parts.append(M.Mesh(v, p.mesh.f, p.mesh.c))
             inst.append(np.full(len(p.mesh.f), oid))
             self.static_objects[oid] = ObjectInfo(M.KINDS[p.kind][0],
-                                                  _corners(p.kind, p.x, p.y, p.yaw))
+                                                  _corners(p.kind, p.x, p.y, p.yaw),
+                                                  mesh_extent(v))
         self.static = M.Mesh.concat(parts)
         self.static_inst = np.concatenate(inst)
         self.traffic = Traffic(self.layout, int(self.rng.integers(2**31)), self.rng,
@@ -141,7 +143,7 @@ class Episode:
     def _frame(self):
         from coid.sim import meshes as M
         from coid.sim.render import Frame
-        from coid.sim.sensor import ObjectInfo
+        from coid.sim.sensor import ObjectInfo, mesh_extent
 
         parts, inst = [self.static], [self.static_inst]
         objects = dict(self.static_objects)
@@ -150,9 +152,11 @@ class Episode:
                 self.ids[a.sumo_id] = 1000 + len(self.ids)
                 self.meshes[a.sumo_id] = M.vehicle(a.kind, self.rng)
             oid, mesh = self.ids[a.sumo_id], self.meshes[a.sumo_id]
-            parts.append(M.Mesh(mesh.placed(a.x, a.y, a.yaw), mesh.f, mesh.c))
+            v = mesh.placed(a.x, a.y, a.yaw)
+            parts.append(M.Mesh(v, mesh.f, mesh.c))
             inst.append(np.full(len(mesh.f), oid))
-            objects[oid] = ObjectInfo(M.KINDS[a.kind][0], _corners(a.kind, a.x, a.y, a.yaw))
+            objects[oid] = ObjectInfo(M.KINDS[a.kind][0], _corners(a.kind, a.x, a.y, a.yaw),
+                                      mesh_extent(v))
         return Frame(M.Mesh.concat(parts), np.concatenate(inst), threads=1), objects
 
     def _pose(self, vid: str) -> np.ndarray:

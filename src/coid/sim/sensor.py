@@ -52,7 +52,54 @@ class SensorConfig:
 @dataclass
 class ObjectInfo:
     label: int  # COCO id
-    corners: np.ndarray  # [8, 3] world corners of its bounding box
+    corners: np.ndarray  # [8, 3] world corners of its bounding box (the occlusion test's)
+    # [2, 3] world min and max of its mesh's vertices: where its triangles can be; with it for
+    # every object, the coarse grid casts only the rays that can hit one (the rest see none)
+    extent: np.ndarray | None = None
+
+
+def mesh_extent(v: np.ndarray) -> np.ndarray:
+    """[2, 3] min and max of vertices [k, 3]."""
+    return np.stack([v.min(0), v.max(0)])
+
+
+# the 12 edges of a box whose corner i has bit 4, 2, 1 = max in x, y, z
+_EDGES = np.array([(a, a | b) for a in range(8) for b in (1, 2, 4) if not a & b])
+_NEAR = 0.01  # m: nothing lies nearer the camera than this (its mast is ahead of the bumper)
+
+
+def screen_boxes(extents: np.ndarray, pose: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Image boxes [n, 4] (x1, y1, x2, y2) that hold the projection of everything inside the
+    world boxes ``extents`` [n, 2, 3] in front of the camera (z >= 1 cm); a box wholly behind it
+    is NaN. Each box is clipped by the plane z = 1 cm, then its corners projected."""
+    n = len(extents)
+    bits = (np.arange(8)[:, None] >> np.array([2, 1, 0])) & 1  # [8, 3]
+    world = np.where(bits[None].astype(bool), extents[:, 1][:, None], extents[:, 0][:, None])
+    cam = rotate_into(world.reshape(-1, 3) - pose[:3, 3], pose[:3, :3]).reshape(n, 8, 3)
+    a, b = cam[:, _EDGES[:, 0]], cam[:, _EDGES[:, 1]]  # [n, 12, 3]
+    za, zb = a[..., 2], b[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (_NEAR - za) / (zb - za)
+    cross = (za - _NEAR) * (zb - _NEAR) < 0
+    hit = a + np.clip(np.nan_to_num(t), 0, 1)[..., None] * (b - a)
+    hit[..., 2] = _NEAR
+    pts = np.concatenate([cam, hit], 1)  # [n, 20, 3]
+    ok = np.concatenate([cam[..., 2] >= _NEAR, cross], 1)
+    z = np.where(ok, pts[..., 2], 1.0)
+    u = np.where(ok, pts[..., 0] / z * K[0, 0] + K[0, 2], np.nan)
+    v = np.where(ok, pts[..., 1] / z * K[1, 1] + K[1, 2], np.nan)
+    out = np.full((n, 4), np.nan)
+    any_ok = ok.any(1)
+    if any_ok.any():
+        uu, vv = u[any_ok], v[any_ok]
+        out[any_ok] = np.stack([np.nanmin(uu, 1), np.nanmin(vv, 1), np.nanmax(uu, 1),
+                                np.nanmax(vv, 1)], 1)
+    return out
+
+
+def rotate_into(x: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """x @ R for tall x [k, 3] (world offsets into the camera frame), by broadcasting."""
+    return x[:, 0:1] * R[0] + x[:, 1:2] * R[1] + x[:, 2:3] * R[2]
 
 
 def project(points: np.ndarray, pose: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -101,8 +148,24 @@ def candidates(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo],
     W, H, s = cam.width, cam.height, cfg.stride
     nx, ny = W // s, H // s
     cw, ch = W / nx, H / ny
-    coarse = frame.cast(pose, K, pixel_grid(0, 0, W, H, nx, ny), shade=False)
-    inst = coarse["instance"].reshape(ny, nx)
+    grid = pixel_grid(0, 0, W, H, nx, ny)
+    if all(o.extent is not None for o in objects.values()):
+        # a ray outside every object's screen box cannot hit one: cast only the others
+        inst = np.zeros(ny * nx, np.int64)
+        need = np.zeros((ny, nx), bool)
+        if objects:
+            boxes = screen_boxes(np.stack([o.extent for o in objects.values()]), pose, K)
+            xs, ys = grid[:nx, 0], grid[::nx, 1]
+            for x1, y1, x2, y2 in boxes[np.isfinite(boxes[:, 0])]:
+                c0, c1 = np.searchsorted(xs, x1 - 1), np.searchsorted(xs, x2 + 1, "right")
+                r0, r1 = np.searchsorted(ys, y1 - 1), np.searchsorted(ys, y2 + 1, "right")
+                need[r0:r1, c0:c1] = True
+        need = need.ravel()
+        if need.any():
+            inst[need] = frame.cast(pose, K, grid[need], shade=False)["instance"]
+        inst = inst.reshape(ny, nx)
+    else:
+        inst = frame.cast(pose, K, grid, shade=False)["instance"].reshape(ny, nx)
     min_area = cfg.min_area * (W * H) / (1920 * 1080)
     cands = []
     for oid, (r0, c0, r1, c1), n in zip(*_bounds(inst), strict=True):
