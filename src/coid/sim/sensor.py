@@ -200,8 +200,22 @@ def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: 
     dets = []
     if not cands:
         return dets
-    hit = frame.cast(pose, K, np.concatenate(grids), shade=False)
+    pts = np.concatenate(grids)
     off = np.cumsum([0] + [len(g) for g in grids])
+    inst = np.zeros(len(pts), np.int64)
+    depth = np.full(len(pts), np.inf, np.float32)
+    if all(objects[oid].extent is not None for oid, _ in cands):
+        # a ray outside the candidate's own screen box cannot hit it: only its own pixels count
+        sb = screen_boxes(np.stack([objects[oid].extent for oid, _ in cands]), pose, K)
+        lo = np.repeat(sb[:, :2] - 1, np.diff(off), 0)
+        hi = np.repeat(sb[:, 2:] + 1, np.diff(off), 0)
+        need = ((pts >= lo) & (pts <= hi)).all(1)  # NaN (behind the camera): not needed
+    else:
+        need = np.ones(len(pts), bool)
+    if need.any():
+        hit = frame.cast(pose, K, pts[need], shade=False)
+        inst[need], depth[need] = hit["instance"], hit["depth"]
+    hit = {"instance": inst, "depth": depth}
     for (oid, b), g, sh, a0, a1 in zip(cands, grids, shapes, off[:-1], off[1:], strict=False):
         own = hit["instance"][a0:a1] == oid
         fx, fy = (b[2] - b[0]) / sh[0], (b[3] - b[1]) / sh[1]
