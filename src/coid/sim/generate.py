@@ -17,6 +17,7 @@ generating the shards that are missing. Splits are by whole run, never by frame.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import multiprocessing as mp
@@ -108,7 +109,7 @@ class Episode:
     def __init__(self, spec: ShardSpec, cfg: SimConfig):
         from coid.sim import meshes as M
         from coid.sim import scenes
-        from coid.sim.sensor import ObjectInfo, SensorConfig
+        from coid.sim.sensor import ObjectInfo, SensorConfig, mesh_extent
         from coid.sim.street import build_street
         from coid.sim.traffic import Demand, Traffic
 
@@ -121,10 +122,12 @@ class Episode:
         self.static_objects = {}
         for i, p in enumerate(street.parked):
             oid = i + 1  # static objects: ids 1.., road users: 1000..
-            parts.append(M.Mesh(p.mesh.placed(p.x, p.y, p.yaw), p.mesh.f, p.mesh.c))
+            v = p.mesh.placed(p.x, p.y, p.yaw)
+            parts.append(M.Mesh(v, p.mesh.f, p.mesh.c))
             inst.append(np.full(len(p.mesh.f), oid))
             self.static_objects[oid] = ObjectInfo(M.KINDS[p.kind][0],
-                                                  _corners(p.kind, p.x, p.y, p.yaw))
+                                                  _corners(p.kind, p.x, p.y, p.yaw),
+                                                  mesh_extent(v))
         self.static = M.Mesh.concat(parts)
         self.static_inst = np.concatenate(inst)
         self.traffic = Traffic(self.layout, int(self.rng.integers(2**31)), self.rng,
@@ -134,12 +137,13 @@ class Episode:
         self.render_s = 0.0
         self.rays = 0
         self.rejected = 0
+        self.early_rejected = 0  # of those, rejected on the coarse candidates alone
         self.reasons: list[tuple] = []
 
     def _frame(self):
         from coid.sim import meshes as M
         from coid.sim.render import Frame
-        from coid.sim.sensor import ObjectInfo
+        from coid.sim.sensor import ObjectInfo, mesh_extent
 
         parts, inst = [self.static], [self.static_inst]
         objects = dict(self.static_objects)
@@ -148,9 +152,11 @@ class Episode:
                 self.ids[a.sumo_id] = 1000 + len(self.ids)
                 self.meshes[a.sumo_id] = M.vehicle(a.kind, self.rng)
             oid, mesh = self.ids[a.sumo_id], self.meshes[a.sumo_id]
-            parts.append(M.Mesh(mesh.placed(a.x, a.y, a.yaw), mesh.f, mesh.c))
+            v = mesh.placed(a.x, a.y, a.yaw)
+            parts.append(M.Mesh(v, mesh.f, mesh.c))
             inst.append(np.full(len(mesh.f), oid))
-            objects[oid] = ObjectInfo(M.KINDS[a.kind][0], _corners(a.kind, a.x, a.y, a.yaw))
+            objects[oid] = ObjectInfo(M.KINDS[a.kind][0], _corners(a.kind, a.x, a.y, a.yaw),
+                                      mesh_extent(v))
         return Frame(M.Mesh.concat(parts), np.concatenate(inst), threads=1), objects
 
     def _pose(self, vid: str) -> np.ndarray:
@@ -161,6 +167,11 @@ class Episode:
         return camera_pose(x + 0.1 * math.cos(yaw), y + 0.1 * math.sin(yaw), yaw,
                            self.sensor.mount_height)
 
+    def _fails(self, ids: list[set]) -> bool:
+        """Whether a pair with these object ids per view fails the dataset's filter."""
+        return (min(len(ids[0]), len(ids[1])) < self.cfg.min_objects
+                or len(ids[0] & ids[1]) < self.cfg.min_covisible)
+
     def _meeting(self, vid: str) -> bool:
         x, y, yaw = self.traffic.front(vid)
         d = np.array(self.layout.centre) - (x, y)
@@ -168,7 +179,7 @@ class Episode:
         return bool(np.hypot(*d) < self.cfg.record_radius and along > -5.0)
 
     def pairs(self, out_dir: Path | None = None, on_pair=None) -> list[Pair]:
-        from coid.sim.sensor import detect, observe_detections
+        from coid.sim.sensor import candidates, detect, observe_detections
         from coid.sim.traffic import Demand, Traffic
 
         cfg, tr = self.cfg, self.traffic
@@ -212,10 +223,21 @@ class Episode:
                 pid = self.spec.index * cfg.pairs_per_run + len(out)
                 name = f"{int(round(tr.t.simulation.getTime() * 10)):05d}"
                 poses = [self._pose(v) for v in (a, b)]
-                dets = [detect(frame, p, objects, self.sensor, self.rng) for p in poses]
+                # the coarse candidates bound the detections: a frame they already fail is
+                # skipped before the finer rays and the detector's random draws
+                cands = [candidates(frame, p, objects, self.sensor) for p in poses]
+                ids = [{oid for oid, _ in cs} for cs in cands]
+                if self._fails(ids):
+                    self.render_s += time.perf_counter() - t0
+                    self.rays += frame.rays_cast
+                    self.rejected += 1
+                    self.early_rejected += 1
+                    self.reasons.append((len(ids[0]), len(ids[1]), len(ids[0] & ids[1])))
+                    continue
+                dets = [detect(frame, p, objects, self.sensor, self.rng, cs)
+                        for p, cs in zip(poses, cands, strict=True)]
                 ids = [{d.oid for d in ds} for ds in dets]
-                if (min(len(ids[0]), len(ids[1])) < cfg.min_objects
-                        or len(ids[0] & ids[1]) < cfg.min_covisible):
+                if self._fails(ids):
                     self.render_s += time.perf_counter() - t0
                     self.rays += frame.rays_cast
                     self.rejected += 1
@@ -270,7 +292,7 @@ def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
     return {"run": spec.run, "pairs": len(pairs), "seconds": time.perf_counter() - t0,
             "cpu_s": time.process_time() - c0,
             "render_s": ep.render_s, "rays": ep.rays,
-            "rejected_frames": ep.rejected}
+            "rejected_frames": ep.rejected, "rejected_coarse": ep.early_rejected}
 
 
 def _done(out: Path, spec: ShardSpec) -> bool:
@@ -282,6 +304,22 @@ def _done(out: Path, spec: ShardSpec) -> bool:
         return len(ps) == spec.n_pairs
     except Exception:  # unreadable: generate it again (its name is replaced atomically)
         return False
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    """Spawned processes inherit the environment: one thread per worker for the numeric
+    libraries, unless the caller set them."""
+    keys = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    old = {k: os.environ.get(k) for k in keys}
+    for k in keys:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
 
 
 def _worker(args):
@@ -322,10 +360,13 @@ def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] |
             for s in todo:
                 stats.append(run_shard(s, cfg, out, None if not progress else _BarQueue(bar)))
         else:
-            ctx = mp.get_context("spawn")  # libsumo holds one simulation per process
-            with ctx.Manager() as mgr:
+            # libsumo holds one simulation per process: each worker runs its shards one after
+            # another (Traffic closes the last one first), and pays the imports (Open3D, SUMO,
+            # ~2.5 s) once, not once a shard; one BLAS/OpenMP thread each, as W workers use W cores
+            ctx = mp.get_context("spawn")
+            with ctx.Manager() as mgr, _single_threaded_children():
                 q = mgr.Queue()
-                with ctx.Pool(workers, maxtasksperchild=1) as pool:
+                with ctx.Pool(workers) as pool:
                     res = pool.imap_unordered(_worker, [(s, cfg, out, q) for s in todo])
                     pending = len(todo)
                     while pending:

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from coid.data.types import Observation
 from coid.sim import gnss
@@ -53,7 +52,54 @@ class SensorConfig:
 @dataclass
 class ObjectInfo:
     label: int  # COCO id
-    corners: np.ndarray  # [8, 3] world corners of its bounding box
+    corners: np.ndarray  # [8, 3] world corners of its bounding box (the occlusion test's)
+    # [2, 3] world min and max of its mesh's vertices: where its triangles can be; with it for
+    # every object, the coarse grid casts only the rays that can hit one (the rest see none)
+    extent: np.ndarray | None = None
+
+
+def mesh_extent(v: np.ndarray) -> np.ndarray:
+    """[2, 3] min and max of vertices [k, 3]."""
+    return np.stack([v.min(0), v.max(0)])
+
+
+# the 12 edges of a box whose corner i has bit 4, 2, 1 = max in x, y, z
+_EDGES = np.array([(a, a | b) for a in range(8) for b in (1, 2, 4) if not a & b])
+_NEAR = 0.01  # m: nothing lies nearer the camera than this (its mast is ahead of the bumper)
+
+
+def screen_boxes(extents: np.ndarray, pose: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Image boxes [n, 4] (x1, y1, x2, y2) that hold the projection of everything inside the
+    world boxes ``extents`` [n, 2, 3] in front of the camera (z >= 1 cm); a box wholly behind it
+    is NaN. Each box is clipped by the plane z = 1 cm, then its corners projected."""
+    n = len(extents)
+    bits = (np.arange(8)[:, None] >> np.array([2, 1, 0])) & 1  # [8, 3]
+    world = np.where(bits[None].astype(bool), extents[:, 1][:, None], extents[:, 0][:, None])
+    cam = rotate_into(world.reshape(-1, 3) - pose[:3, 3], pose[:3, :3]).reshape(n, 8, 3)
+    a, b = cam[:, _EDGES[:, 0]], cam[:, _EDGES[:, 1]]  # [n, 12, 3]
+    za, zb = a[..., 2], b[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (_NEAR - za) / (zb - za)
+    cross = (za - _NEAR) * (zb - _NEAR) < 0
+    hit = a + np.clip(np.nan_to_num(t), 0, 1)[..., None] * (b - a)
+    hit[..., 2] = _NEAR
+    pts = np.concatenate([cam, hit], 1)  # [n, 20, 3]
+    ok = np.concatenate([cam[..., 2] >= _NEAR, cross], 1)
+    z = np.where(ok, pts[..., 2], 1.0)
+    u = np.where(ok, pts[..., 0] / z * K[0, 0] + K[0, 2], np.nan)
+    v = np.where(ok, pts[..., 1] / z * K[1, 1] + K[1, 2], np.nan)
+    out = np.full((n, 4), np.nan)
+    any_ok = ok.any(1)
+    if any_ok.any():
+        uu, vv = u[any_ok], v[any_ok]
+        out[any_ok] = np.stack([np.nanmin(uu, 1), np.nanmin(vv, 1), np.nanmax(uu, 1),
+                                np.nanmax(vv, 1)], 1)
+    return out
+
+
+def rotate_into(x: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """x @ R for tall x [k, 3] (world offsets into the camera frame), by broadcasting."""
+    return x[:, 0:1] * R[0] + x[:, 1:2] * R[1] + x[:, 2:3] * R[2]
 
 
 def project(points: np.ndarray, pose: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -75,32 +121,77 @@ class Detection:
     area: float  # visible pixels
 
 
-def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: SensorConfig,
-           rng: np.random.Generator) -> list[Detection]:
-    """The objects a detector reports: visible enough, near enough, not missed; boxes jittered.
+def _bounds(inst: np.ndarray) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """The ids > 0 of an instance map [h, w] in increasing order, each one's bounding slice as
+    (row start, column start, row stop, column stop) [n, 4] (scipy's ``find_objects``) and its
+    pixel count [n]."""
+    r, c = np.nonzero(inst)
+    ids = inst[r, c]
+    order = np.argsort(ids, kind="stable")
+    ids, r, c = ids[order], r[order], c[order]
+    uniq, first, n = np.unique(ids, return_index=True, return_counts=True)
+    if not len(uniq):
+        return [], np.zeros((0, 4), int), np.zeros(0, int)
+    b = np.stack([np.minimum.reduceat(r, first), np.minimum.reduceat(c, first),
+                  np.maximum.reduceat(r, first) + 1, np.maximum.reduceat(c, first) + 1], 1)
+    return [int(u) for u in uniq], b, n
 
-    A coarse grid (``stride``) finds candidates; each candidate's box, grown by one coarse cell,
-    is cast again at half the stride, which gives its visible area and tight box.
-    """
+
+def candidates(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo],
+               cfg: SensorConfig) -> list[tuple[int, np.ndarray]]:
+    """The objects the coarse grid (``stride``) sees enough of to look at closer, with their
+    boxes grown by one coarse cell: (id, box) in increasing id. Every detection ``detect`` can
+    report is among them, so a frame whose candidates already fail the dataset's filter can be
+    skipped before any finer ray (or random number) is spent on it."""
     cam = cfg.camera
     K = cam.intrinsics
     W, H, s = cam.width, cam.height, cfg.stride
     nx, ny = W // s, H // s
     cw, ch = W / nx, H / ny
-    coarse = frame.cast(pose, K, pixel_grid(0, 0, W, H, nx, ny), shade=False)
-    inst = coarse["instance"].reshape(ny, nx)
-    scale = (W * H) / (1920 * 1080)
-    min_area = cfg.min_area * scale
-    counts = np.bincount(inst.ravel())
+    grid = pixel_grid(0, 0, W, H, nx, ny)
+    if all(o.extent is not None for o in objects.values()):
+        # a ray outside every object's screen box cannot hit one: cast only the others
+        inst = np.zeros(ny * nx, np.int64)
+        need = np.zeros((ny, nx), bool)
+        if objects:
+            boxes = screen_boxes(np.stack([o.extent for o in objects.values()]), pose, K)
+            xs, ys = grid[:nx, 0], grid[::nx, 1]
+            for x1, y1, x2, y2 in boxes[np.isfinite(boxes[:, 0])]:
+                c0, c1 = np.searchsorted(xs, x1 - 1), np.searchsorted(xs, x2 + 1, "right")
+                r0, r1 = np.searchsorted(ys, y1 - 1), np.searchsorted(ys, y2 + 1, "right")
+                need[r0:r1, c0:c1] = True
+        need = need.ravel()
+        if need.any():
+            inst[need] = frame.cast(pose, K, grid[need], shade=False)["instance"]
+        inst = inst.reshape(ny, nx)
+    else:
+        inst = frame.cast(pose, K, grid, shade=False)["instance"].reshape(ny, nx)
+    min_area = cfg.min_area * (W * H) / (1920 * 1080)
     cands = []
-    for k, sl in enumerate(ndimage.find_objects(inst.astype(np.int32))):
-        oid = k + 1
+    for oid, (r0, c0, r1, c1), n in zip(*_bounds(inst), strict=True):
         # the coarse count is noisy: keep those within half of the limit for the fine look
-        if sl is None or oid not in objects or counts[oid] * cw * ch < 0.5 * min_area:
+        if oid not in objects or n * cw * ch < 0.5 * min_area:
             continue
-        box = np.array([(sl[1].start - 1) * cw, (sl[0].start - 1) * ch, (sl[1].stop + 1) * cw,
-                        (sl[0].stop + 1) * ch])
+        box = np.array([(c0 - 1) * cw, (r0 - 1) * ch, (c1 + 1) * cw, (r1 + 1) * ch])
         cands.append((oid, np.clip(box, 0, [W, H, W, H])))
+    return cands
+
+
+def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: SensorConfig,
+           rng: np.random.Generator,
+           cands: list[tuple[int, np.ndarray]] | None = None) -> list[Detection]:
+    """The objects a detector reports: visible enough, near enough, not missed; boxes jittered.
+
+    A coarse grid (``stride``) finds candidates (``candidates``, or ``cands`` when given); each
+    candidate's box, grown by one coarse cell, is cast again at half the stride, which gives its
+    visible area and tight box.
+    """
+    cam = cfg.camera
+    K = cam.intrinsics
+    W, H, s = cam.width, cam.height, cfg.stride
+    min_area = cfg.min_area * (W * H) / (1920 * 1080)
+    if cands is None:
+        cands = candidates(frame, pose, objects, cfg)
     # half the stride (4 px at 1920: finer than the box jitter), at most 48 x 48 rays a candidate
     step, cap = max(1, s // 2), 48
     shapes = [(max(1, min(cap, round((b[2] - b[0]) / step))),
@@ -109,8 +200,22 @@ def detect(frame: Frame, pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: 
     dets = []
     if not cands:
         return dets
-    hit = frame.cast(pose, K, np.concatenate(grids), shade=False)
+    pts = np.concatenate(grids)
     off = np.cumsum([0] + [len(g) for g in grids])
+    inst = np.zeros(len(pts), np.int64)
+    depth = np.full(len(pts), np.inf, np.float32)
+    if all(objects[oid].extent is not None for oid, _ in cands):
+        # a ray outside the candidate's own screen box cannot hit it: only its own pixels count
+        sb = screen_boxes(np.stack([objects[oid].extent for oid, _ in cands]), pose, K)
+        lo = np.repeat(sb[:, :2] - 1, np.diff(off), 0)
+        hi = np.repeat(sb[:, 2:] + 1, np.diff(off), 0)
+        need = ((pts >= lo) & (pts <= hi)).all(1)  # NaN (behind the camera): not needed
+    else:
+        need = np.ones(len(pts), bool)
+    if need.any():
+        hit = frame.cast(pose, K, pts[need], shade=False)
+        inst[need], depth[need] = hit["instance"], hit["depth"]
+    hit = {"instance": inst, "depth": depth}
     for (oid, b), g, sh, a0, a1 in zip(cands, grids, shapes, off[:-1], off[1:], strict=False):
         own = hit["instance"][a0:a1] == oid
         fx, fy = (b[2] - b[0]) / sh[0], (b[3] - b[1]) / sh[1]
@@ -152,10 +257,9 @@ def observe_detections(frame: Frame, clean_pose: np.ndarray, dets: list[Detectio
     shapes = [crop_shape(d.box, CROP * cfg.supersample) for d in dets]
     if dets:
         grids = [pixel_grid(*d.box, *sh) for d, sh in zip(dets, shapes, strict=True)]
-        hit = frame.cast(clean_pose, K, np.concatenate(grids))
+        hit = frame.cast(clean_pose, K, np.concatenate(grids), luma=LUMA)
         off = np.cumsum([0] + [len(g) for g in grids])
-        c = hit["colour"]
-        g = c[:, 0] * LUMA[0] + c[:, 1] * LUMA[1] + c[:, 2] * LUMA[2]
+        g = hit["grey"]
         g = np.clip(g + rng.normal(0, cfg.image_noise, g.shape).astype(np.float32), 0, 1)
         crops = np.empty((len(dets), CROP, CROP))
         for i, (d, (nx, ny)) in enumerate(zip(dets, shapes, strict=True)):
