@@ -63,3 +63,17 @@ def make_pair(n_common=6, n_only_a=3, n_only_b=2, offset=(1.5, -1.0), yaw_b=35.0
 @pytest.fixture
 def pair():
     return make_pair()
+
+
+@pytest.fixture(scope="module")
+def tiny_npz(tmp_path_factory):
+    """A 6-pair file of two runs (001: 4 pairs, 002: 2) of tiny pairs, for training tests."""
+    from tiny_pairs import tiny_pair
+
+    from coid.data.npz import from_pairs, save
+
+    pairs = [tiny_pair(s, run="001") for s in range(4)] + [tiny_pair(10 + s, run="002")
+                                                            for s in range(2)]
+    path = tmp_path_factory.mktemp("data") / "tiny.npz"
+    save(path, from_pairs(pairs))
+    return path

@@ -11,7 +11,7 @@ pytest.importorskip("torch_geometric")
 
 from tiny_pairs import tiny_pair  # noqa: E402
 
-from coid.data.npz import from_pairs, load, save  # noqa: E402
+from coid.data.npz import load  # noqa: E402
 from coid.eval.protocol import evaluate  # noqa: E402
 from coid.graph import cartesian_pseudo  # noqa: E402
 from coid.models.archs import build, load_model  # noqa: E402
@@ -98,15 +98,6 @@ def test_spline_cnn_cat_width():
 
 
 # --- the networks ---------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def tiny_npz(tmp_path_factory):
-    pairs = [tiny_pair(s, run="001") for s in range(4)] + [tiny_pair(10 + s, run="002")
-                                                            for s in range(2)]
-    path = tmp_path_factory.mktemp("data") / "tiny.npz"
-    save(path, from_pairs(pairs))
-    return path
-
-
 def config(arch, data, out, **over):
     cfg = {"arch": arch, "data": str(data), "train_runs": "001", "dev_runs": "", "epochs": 3,
            "batch_size": 4, "lr": 1e-2, "loss": "nll", "out": str(out), "threads": 1,

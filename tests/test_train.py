@@ -10,22 +10,12 @@ pytest.importorskip("torch_geometric")
 
 from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
 
-from coid.data.npz import from_pairs, save  # noqa: E402
 from coid.eval.protocol import evaluate  # noqa: E402
 from coid.models.checkpoint import load_checkpoint  # noqa: E402
 from coid.models.dmgm_matcher import DmgmMatcher, DmgmNoGnssMatcher  # noqa: E402
 from coid.train.cli import load_config  # noqa: E402
 from coid.train.export import export  # noqa: E402
 from coid.train.loop import train  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def tiny_npz(tmp_path_factory):
-    pairs = [tiny_pair(s, run="001") for s in range(4)] + [tiny_pair(10 + s, run="002")
-                                                            for s in range(2)]
-    path = tmp_path_factory.mktemp("data") / "tiny.npz"
-    save(path, from_pairs(pairs))
-    return path
 
 
 def config(data, out, **over):
