@@ -115,11 +115,14 @@ class CoidMatcher(Matcher):
         if self.cfg["track"] and str(pair.frame).isdigit() and n_matches >= 2:
             self._track[pair.run] = (int(pair.frame), (r, t))
 
+    def features(self, pair, a, b, r, t, n_in, s_app, hog) -> np.ndarray:
+        """[n, m, F] candidate features after the pose (R, t) (what the MLP reads)."""
+        return candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
+                                  pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
+                                  np.linalg.norm(pair.b.bev, axis=1), n_in)
+
     def probabilities(self, pair, a, b, r, t, n_in, s_app, hog):
-        feats = candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
-                                   pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
-                                   np.linalg.norm(pair.b.bev, axis=1), n_in)
-        return self.scorer.probability(feats)
+        return self.scorer.probability(self.features(pair, a, b, r, t, n_in, s_app, hog))
 
     def appearance(self, pairs: list[Pair]) -> list[tuple[np.ndarray, np.ndarray]]:
         """(s_app, hog cosine) [n, m] of each pair; the HOG of all pairs is converted and

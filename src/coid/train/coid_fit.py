@@ -18,10 +18,9 @@ import numpy as np
 
 from coid.data.npz import PairSet
 from coid.eval.protocol import calibrate, progress
-from coid.match.coid import CoidMatcher, CoidNoGnssMatcher
+from coid.match.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.match.geometric import class_mask
-from coid.match.registration import residuals
-from coid.models.pair_scorer import FEATURES, candidate_features, cosine, embed
+from coid.models.pair_scorer import FEATURES, cosine, embed
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
 
@@ -57,19 +56,16 @@ def collect(matcher: CoidMatcher, pairs, use_scorer: bool, show=True):
             continue
         a, b = matcher.planes(pair)
         w, bias = matcher.scorer.embedding
+        # per side, as the shipped weights were fit (a stacked product rounds differently)
         s_app = embed(pair.a.features, w, bias) @ embed(pair.b.features, w, bias).T
         hog = cosine(pair.a.features, pair.b.features)
         if use_scorer:
             p, extra = matcher.prepare(pair)
             pose = extra["relative_pose"]
-            ang = np.radians(pose["yaw_deg"])
-            r = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
-            t, n_in = np.array(pose["t"]), pose["n_matches"]
+            (r, t), n_in = pose_matrix(pose), pose["n_matches"]
         else:
             r, t, n_in = matcher.initial_pose(a, b, class_mask(pair), s_app)
-        feats = candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
-                                   pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
-                                   np.linalg.norm(pair.b.bev, axis=1), n_in)
+        feats = matcher.features(pair, a, b, r, t, n_in, s_app, hog)
         xs.append(feats.reshape(-1, len(FEATURES)))
         ys.append(pair.gt_matrix().reshape(-1))
     return np.concatenate(xs), np.concatenate(ys)
