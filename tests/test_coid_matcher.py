@@ -106,3 +106,55 @@ def test_float16_conversion_is_exact():
     got, want = as_float32(every), every.astype(np.float32)
     assert got.dtype == np.float32
     np.testing.assert_array_equal(got, want)  # NaNs compare equal here, subnormals included
+
+
+@pytest.mark.parametrize("lone, want_flip", [((-20.0, 25.0), False), ((20.0, 15.0), True)])
+def test_visibility_settles_a_tie_toward_the_pose_that_explains_what_b_sees(lone, want_flip):
+    """Two matched objects support the identity and the half-turn about (0, 20) equally; a's third
+    object lands in b's view with no partner under one of them (b would have seen it) and out of
+    b's range under the other, which is then the answer."""
+    from coid.match.registration import unexplained_in_view
+
+    a = np.array([[-4.0, 20.0], [4.0, 20.0], lone])
+    b = a[:2].copy()
+    allowed = np.ones((3, 2), bool)
+    flip = (-np.eye(2), np.array([0.0, 40.0]))
+    counts = [unexplained_in_view(a, b, allowed, r, t, 3.0, 120.0, 30.0)
+              for r, t in ((np.eye(2), np.zeros(2)), flip)]
+    assert sorted(counts) == [0, 1] and counts[1] == (0 if want_flip else 1)
+    m = get_matcher("coid-nognss")
+    r, t, _ = m.pose_hypotheses(a, b, allowed, np.zeros((3, 2)), None, 8)[0]
+    want = flip if want_flip else (np.eye(2), np.zeros(2))
+    np.testing.assert_allclose(a[:2] @ r.T + t, a[:2] @ want[0].T + want[1], atol=1e-6)
+
+
+def test_distinct_pose_hypotheses_start_with_the_single_best():
+    from coid.match.registration import rigid_two_point, rigid_two_point_poses
+
+    rng = np.random.default_rng(1)
+    a = rng.uniform([-20, 5], [20, 45], (7, 2))
+    b = np.concatenate([a[:4], rng.uniform([-20, 5], [20, 45], (3, 2))])
+    allowed = np.ones((7, 7), bool)
+    poses = rigid_two_point_poses(a, b, allowed, 3.0, k=5)
+    best = rigid_two_point(a, b, allowed, 3.0)
+    assert 1 < len(poses) <= 5
+    np.testing.assert_allclose(poses[0][0], best[0])
+    np.testing.assert_allclose(poses[0][1], best[1])
+    moved = [a @ r.T + t for r, t, _ in poses]
+    assert all(np.abs(moved[i] - moved[j]).max() >= 1.0
+               for i in range(len(moved)) for j in range(i))
+
+
+def test_pose_errors_counts_a_pose_off_by_more_than_the_tolerance():
+    from coid.eval.pose import pose_error, pose_errors
+
+    pair = lookalike_pair(2, yaw_b=90.0, t_b=(5.0, 15.0))
+    pair.a.pos_world = pair.b.pos_world = None
+    m = get_matcher("coid-nognss")
+    pose = m.prepare(pair)[1]["relative_pose"]
+    assert pose_error(pair, pose) < 0.5
+    shifted = dict(pose, t=[pose["t"][0] + 4.0, pose["t"][1]])
+    assert pose_error(pair, shifted) == pytest.approx(4.0, abs=0.5)
+    counts = pose_errors(m, [pair], tol=3.0)
+    assert counts["all"]["pairs"] == 1 and counts["all"]["wrong"] == 0
+    assert counts["all"]["true_yaw_deg"] == pytest.approx(90.0, abs=3.0)

@@ -114,6 +114,21 @@ def _levels(text: str) -> tuple[float, ...]:
     return vals
 
 
+def cmd_pose_errors(args):
+    from coid.data.npz import load
+    from coid.eval.pose import pose_errors
+
+    counts = pose_errors(_matcher(args.method, args), load(args.data).select(args.runs).pairs(),
+                         args.tol)
+    if args.json:
+        print(json.dumps(counts))
+        return
+    for run, row in sorted(counts.items(), key=lambda kv: (kv[0] == "all", kv[0])):
+        print(f"{run}\t{row['wrong']} of {row['pairs']} pairs with the pose off by >= {args.tol} m"
+              f"\t(true pose, medians: |yaw| {row['true_yaw_deg']:.0f} deg, "
+              f"distance {row['true_distance_m']:.1f} m)")
+
+
 def cmd_report(args):
     try:
         from coid.eval.plots import require_matplotlib
@@ -149,7 +164,9 @@ def cmd_fit_coid(args):
     from coid.data.npz import load
     from coid.train.coid_fit import fit
 
-    print(json.dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed), indent=1))
+    drop = tuple(args.drop_feature or ())
+    print(json.dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed, drop=drop),
+                     indent=1))
 
 
 def cmd_demo(args):
@@ -184,6 +201,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_method_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
     p.set_defaults(func=cmd_table)
+
+    p = sub.add_parser("pose-errors", help="pairs whose estimated relative pose is off by more "
+                       "than --tol metres from the ground-truth pose, per run")
+    _add_data_args(p, calibration=False)
+    p.add_argument("--method", required=True)
+    _add_method_args(p)
+    p.add_argument("--tol", type=float, default=3.0, help="metres (default 3)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_pose_errors)
 
     p = sub.add_parser("report", help="the paper's experiments as one Markdown and HTML report",
                        description="Table II, PR curves, depth- and GNSS-noise studies, threshold "
@@ -227,6 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", help="training runs, e.g. 069-083")
     p.add_argument("--out", required=True, help="the weights file to write (.npz)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--drop-feature", action="append", metavar="NAME",
+                   help="an ablation: the MLPs ignore this candidate feature (repeatable; names "
+                   "in coid.models.pair_scorer.FEATURES, e.g. s_app, hog_cos)")
     p.set_defaults(func=cmd_fit_coid)
 
     from coid.sim.cli import add_simulate_parser, add_view_parser

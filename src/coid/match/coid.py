@@ -3,7 +3,9 @@
 1. Appearance: a learned metric on HOG (``models.pair_scorer.embed``).
 2. Relative pose: with GNSS (``coid``), the translation that the most class-consistent candidates
    agree on in the world frame; without (``coid-nognss``), 2-point rigid hypotheses in the
-   bird's-eye plane, each candidate's support weighted by its appearance similarity.
+   bird's-eye plane scored by their soft one-to-one support (optionally, the best few re-ranked
+   by visibility: a pose that puts objects inside the other camera's view where it saw nothing
+   is penalised).
 3. Match probability: an MLP on every candidate's residual after alignment, its ambiguity (margin
    to the next-best partner), appearance, classes and ranges.
 4. Refinement (off by default, see ``DEFAULTS``): the pose refit by weighted Procrustes on the
@@ -22,7 +24,15 @@ from coid.data.types import Matches, Pair
 from coid.match.assign import assign
 from coid.match.base import Matcher
 from coid.match.geometric import class_mask
-from coid.match.registration import kabsch_2d, residuals, rigid_two_point, translation_consensus
+from coid.match.registration import (
+    kabsch_2d,
+    prior_bonus,
+    residuals,
+    rigid_two_point_poses,
+    score_poses,
+    translation_consensus,
+    unexplained_in_view,
+)
 from coid.models.pair_scorer import PairScorer, as_float32, candidate_features, embed
 
 DEFAULTS = {
@@ -36,6 +46,17 @@ DEFAULTS = {
     # 0.814 / 0.892 (coid-nognss), 0.875 / 0.964 (-track) against 0.919 / 0.986,
     # 0.786 / 0.890 and 0.824 / 0.955 with one round
     "refine": 0,
+    # no GNSS: the best `hypotheses` distinct poses by support are re-ranked by support
+    # + prior bonus - visibility_weight * (objects each pose puts inside the other camera's
+    # view, within visibility_range, with no partner there); 1 (the default) = support alone.
+    # With 8 it won on runs 069-083 (poses off by >= 3 m: 260 of 2,105 against 360; F1 on a
+    # two-fold split 0.845 / 0.913 against 0.814 / 0.892) but lost on dev run 087, where the
+    # two vehicles drive one behind the other: the leader hides what the follower would see,
+    # and this visibility test knows no occlusion (wrong poses 245 against 90 there).
+    "hypotheses": 1,
+    "visibility_weight": 0.5,
+    "visibility_range": 30.0,  # m
+    "fov_deg": 120.0,  # the cameras' horizontal field of view (the CAD data's)
     # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track); the values
     # were chosen on runs 069-083 (weight 1-4, width 1-6 m and gap 3-10 frames tried there)
     "track": False,
@@ -89,14 +110,30 @@ class CoidMatcher(Matcher):
         return pair.a.bev.astype(np.float64), pair.b.bev.astype(np.float64)
 
     def initial_pose(self, a, b, allowed, s_app, prior=None):
+        return self.pose_hypotheses(a, b, allowed, s_app, prior, int(self.cfg["hypotheses"]))[0]
+
+    def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1) -> list:
+        """Up to k distinct poses [(R, t, n_inliers), ...], the best first."""
         c = self.cfg
         if self.variant == "gnss":
-            return translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
-                                         c["prior_sigma"])
+            return [translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
+                                          c["prior_sigma"])]
         weight = np.exp(c["appearance_weight"] * (s_app - 1.0))
-        return rigid_two_point(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight,
-                               prior=prior, prior_weight=c["pose_prior_weight"],
-                               prior_sigma=c["pose_prior_sigma"])
+        poses = rigid_two_point_poses(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight,
+                                      prior=prior, prior_weight=c["pose_prior_weight"],
+                                      prior_sigma=c["pose_prior_sigma"], k=k)
+        if len(poses) == 1:
+            return poses
+        rs = np.stack([q[0] for q in poses])
+        ts = np.stack([q[1] for q in poses])
+        score = score_poses(a, b, allowed, rs, ts, c["inlier"], weight)
+        if prior is not None and c["pose_prior_weight"]:
+            score = score + prior_bonus(a, rs, ts, prior, c["pose_prior_weight"],
+                                        c["pose_prior_sigma"])
+        score = score - c["visibility_weight"] * np.array(
+            [unexplained_in_view(a, b, allowed, r, t, c["inlier"], c["fov_deg"],
+                                 c["visibility_range"]) for r, t, _ in poses])
+        return [poses[h] for h in np.argsort(-score, kind="stable")]
 
     def prior(self, pair: Pair):
         """(R0, t0) to start from: a given prior pose, or this run's last estimate when tracking
@@ -148,7 +185,8 @@ class CoidMatcher(Matcher):
             return np.zeros((n, m)), {}
         a, b = self.planes(pair)
         allowed = class_mask(pair)
-        r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair))
+        r, t, n_in = self.pose_hypotheses(a, b, allowed, s_app, self.prior(pair),
+                                          int(self.cfg["hypotheses"]))[0]
         if self.cfg["pose"] == "truth":
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog)

@@ -33,9 +33,12 @@ def distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
 
 
-def pose_extra(r: np.ndarray, t: np.ndarray, n_inliers: int) -> dict:
-    return {"relative_pose": {"yaw_deg": float(np.degrees(np.arctan2(r[1, 0], r[0, 0]))),
-                              "t": [float(t[0]), float(t[1])], "inliers": int(n_inliers)}}
+def pose_extra(r: np.ndarray, t: np.ndarray, n_inliers: int, frame: str) -> dict:
+    """The estimated pose in the keys coid's matchers use (``n_matches``: the one-to-one inliers
+    it was refit on)."""
+    return {"relative_pose": {"frame": frame,
+                              "yaw_deg": float(np.degrees(np.arctan2(r[1, 0], r[0, 0]))),
+                              "t": [float(t[0]), float(t[1])], "n_matches": int(n_inliers)}}
 
 
 class GnssMatcher(CostMatcher):
@@ -79,7 +82,7 @@ class GnssConsensusMatcher(CostMatcher):
             prior_sigma=self.options.get("prior_sigma", 6.0),
             rotate=self.options.get("rotate", False))
         cost = np.where(allowed, residuals(a, b, r, t), np.inf)
-        return cost, pose_extra(r, t, n_in)
+        return cost, pose_extra(r, t, n_in, "world x-y correction")
 
     def grid(self):
         return np.arange(0.2, 5.01, 0.1)
@@ -98,7 +101,7 @@ class GeometricNoGnssMatcher(CostMatcher):
         r, t, n_in = rigid_two_point(a, b, allowed, inlier=self.options.get("inlier", 3.0),
                                      length_tol=self.options.get("length_tol", 1.5))
         cost = np.where(allowed, residuals(a, b, r, t), np.inf)
-        return cost, pose_extra(r, t, n_in)
+        return cost, pose_extra(r, t, n_in, "bird's-eye a -> b")
 
     def grid(self):
         return np.arange(0.2, 6.01, 0.1)

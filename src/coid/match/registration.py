@@ -130,16 +130,75 @@ def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0, weigh
         between a's objects moved by it and by the prior, so that near-ties (few covisible
         objects) go to the pose the sequence already had, while clearly better support still wins.
     """
+    return rigid_two_point_poses(a, b, allowed, inlier, length_tol, weight, prior, prior_weight,
+                                 prior_sigma, k=1, **hypothesis_options)[0]
+
+
+def rigid_two_point_poses(a, b, allowed, inlier: float, length_tol: float = 1.0, weight=None,
+                          prior=None, prior_weight: float = 2.0, prior_sigma: float = 3.0,
+                          k: int = 1, distinct: float = 1.0, **hypothesis_options):
+    """The k best distinct poses of ``rigid_two_point``, best first: [(R, t, n_inliers), ...].
+
+    Hypotheses are refit in the order of their support; a refit pose that moves every object of
+    a within ``distinct`` metres of an earlier one is a duplicate and skipped. The first entry
+    is ``rigid_two_point``'s answer.
+    """
     rs, ts = two_point_hypotheses(a, b, allowed, length_tol, **hypothesis_options)
     if prior is not None:
         rs = np.concatenate([rs, np.asarray(prior[0], np.float64)[None]])
         ts = np.concatenate([ts, np.asarray(prior[1], np.float64)[None]])
     if len(rs) == 0:
-        return np.eye(2), np.zeros(2), 0
+        return [(np.eye(2), np.zeros(2), 0)]
     score = score_poses(a, b, allowed, rs, ts, inlier, weight)
     if prior is not None and prior_weight:
-        moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]
-        d = np.linalg.norm(moved - moved[-1:], axis=2).max(1) if len(a) else np.zeros(len(rs))
-        score = score + prior_weight * np.exp(-0.5 * (d / prior_sigma) ** 2)
-    h = int(np.argmax(score))
-    return refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)
+        score = score + prior_bonus(a, rs, ts, prior, prior_weight, prior_sigma)
+    if k == 1:
+        h = int(np.argmax(score))
+        return [refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)]
+    poses, seen = [], []  # seen: a moved by every pose tried so far, raw or refit
+    for h in np.argsort(-score, kind="stable")[:16 * k]:  # duplicates cluster at the top
+        if _near_any(a @ rs[h].T + ts[h], seen, distinct):  # its refit is already known
+            continue
+        r, t, n_in = refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)
+        moved = a @ r.T + t
+        if not _near_any(moved, [q[3] for q in poses], distinct):
+            poses.append((r, t, n_in, moved))
+        seen += [a @ rs[h].T + ts[h], moved]
+        if len(poses) == k:
+            break
+    return [(r, t, n_in) for r, t, n_in, _ in poses]
+
+
+def prior_bonus(a, rs, ts, prior, weight: float, sigma: float) -> np.ndarray:
+    """[H] weight * exp(-d² / 2 sigma²), d the largest distance between a's objects moved by each
+    pose (R [H, 2, 2], t [H, 2]) and by the prior (R0, t0)."""
+    if len(a) == 0:
+        return np.full(len(rs), float(weight))
+    moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]
+    ref = a @ np.asarray(prior[0], np.float64).T + np.asarray(prior[1], np.float64)
+    d = np.linalg.norm(moved - ref[None], axis=2).max(1)
+    return weight * np.exp(-0.5 * (d / sigma) ** 2)
+
+
+def unexplained_in_view(a, b, allowed, r, t, inlier: float, fov_deg: float,
+                        max_range: float) -> int:
+    """Objects that the pose (R, t) puts inside the other camera's view (within fov_deg and
+    max_range metres) but with no allowed partner there within ``inlier`` metres, counted on both
+    sides. A true pose leaves few (occlusion and misses only); a chance alignment of a few
+    objects usually puts others where the other vehicle would have seen them."""
+    res = np.where(allowed, residuals(a, b, r, t), np.inf)
+    lone_a = res.min(1) > inlier if res.shape[1] else np.ones(len(a), bool)
+    lone_b = res.min(0) > inlier if res.shape[0] else np.ones(len(b), bool)
+    return int((in_view(a @ r.T + t, fov_deg, max_range) & lone_a).sum()
+               + (in_view((b - t) @ r, fov_deg, max_range) & lone_b).sum())
+
+
+def in_view(p, fov_deg: float, max_range: float) -> np.ndarray:
+    """[n] bool: bird's-eye points (x right, z forward) inside a camera's horizontal field of
+    view and range."""
+    ang = np.degrees(np.arctan2(p[:, 0], p[:, 1]))
+    return (p[:, 1] > 0) & (np.abs(ang) < fov_deg / 2) & (np.hypot(p[:, 0], p[:, 1]) < max_range)
+
+
+def _near_any(moved, others, tol: float) -> bool:
+    return any(np.abs(moved - o).max() < tol for o in others)

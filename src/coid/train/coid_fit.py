@@ -71,10 +71,15 @@ def collect(matcher: CoidMatcher, pairs, use_scorer: bool, show=True):
     return np.concatenate(xs), np.concatenate(ys)
 
 
-def train_mlp(x, y, hidden=32, epochs=30, seed=0):
+def train_mlp(x, y, hidden=32, epochs=30, seed=0, drop=()):
+    """``drop``: feature names the MLP must ignore (ablations): zeroed in training, and their
+    first-layer weights zeroed after, so that inference ignores them too."""
     import torch
 
     torch.manual_seed(seed)
+    cols = [FEATURES.index(f) for f in drop]
+    x = x.copy()
+    x[:, cols] = 0.0
     mu, sd = x.mean(0), x.std(0) + 1e-6
     xt = torch.tensor((x - mu) / sd, dtype=torch.float32)
     yt = torch.tensor(y, dtype=torch.float32)
@@ -96,6 +101,7 @@ def train_mlp(x, y, hidden=32, epochs=30, seed=0):
     for k, m in enumerate(lins):
         out[f"w{k}"] = m.weight.detach().numpy().T.copy()
         out[f"b{k}"] = m.bias.detach().numpy().copy()
+    out["w0"][cols] = 0.0
     return out
 
 
@@ -110,9 +116,12 @@ def write(path, weights: dict):
     np.savez(path, **weights)
 
 
-def fit(data: PairSet, out: str, seed: int = 0, show: bool = True) -> dict:
+def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple = ()) -> dict:
     import torch
 
+    unknown = set(drop) - set(FEATURES)
+    if unknown:
+        raise ValueError(f"unknown features {sorted(unknown)}; known: {', '.join(FEATURES)}")
     torch.set_num_threads(1)  # the models are tiny: threads only add synchronisation
     t0 = time.time()
     pairs = list(data.pairs())
@@ -127,6 +136,8 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True) -> dict:
     for v in VARIANTS:
         weights.update({f"{v}_{k}": val for k, val in init_mlp(len(FEATURES)).items()})
     report = {"runs": runs, "n_pairs": len(pairs), "seed": seed}
+    if drop:
+        report["dropped_features"] = list(drop)
     for v, cls in VARIANTS.items():
         for rnd, use_scorer in enumerate((False, True)):
             xs, ys = [], []
@@ -139,7 +150,8 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True) -> dict:
                 xs.append(x)
                 ys.append(y)
             x, y = np.concatenate(xs), np.concatenate(ys)
-            weights.update({f"{v}_{k}": val for k, val in train_mlp(x, y, seed=seed).items()})
+            weights.update({f"{v}_{k}": val
+                            for k, val in train_mlp(x, y, seed=seed, drop=drop).items()})
             report[f"{v}_round{rnd}_samples"] = int(len(y))
         write(out, weights)
         fitted = calibrate(cls(checkpoint=out), data, show)

@@ -1,7 +1,7 @@
 """From a training checkpoint to a shipped one: fp16 weights, the threshold fit on training runs.
 
-The threshold (DMGM's θ, the baselines' τ or u_max) is the argmax of pooled F1 on the *training*
-runs (the protocol's ``calibrate``), never on dev.
+The threshold (DMGM's θ, the baselines' τ or u_max) is the argmax of pooled F1 (the protocol's
+``calibrate``) on the config's ``calibrate_runs`` if set, else on the training runs; never on dev.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def export(train_ckpt, dest, data=None, calib_runs: str | None = None, show: boo
     half = {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()}
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in half.items()})
     ps = load(data or cfg["data"])
-    runs = calib_runs or cfg["train_runs"]
+    runs = calib_runs or cfg.get("calibrate_runs") or cfg["train_runs"]
     fit = calibrate(matcher_class(arch)(model=model), ps.select(runs), show)
     key = model.cfg.threshold_key
     mcfg = dict(ck["model"], **{key: fit["threshold"]})

@@ -33,6 +33,9 @@ TRAIN_DEFAULTS = {
     "data": "cad-val.npz",
     "train_runs": "069-083",
     "dev_runs": "084-087",
+    # runs the shipped threshold is fit on (--export); empty: the training runs. Runs held out of
+    # training give a threshold that is not fit to the network's over-confidence on its own data.
+    "calibrate_runs": "",
     "epochs": 60,
     "batch_size": 500,
     "lr": 1e-3,
