@@ -185,8 +185,7 @@ class CoidMatcher(Matcher):
             return np.zeros((n, m)), {}
         a, b = self.planes(pair)
         allowed = class_mask(pair)
-        r, t, n_in = self.pose_hypotheses(a, b, allowed, s_app, self.prior(pair),
-                                          int(self.cfg["hypotheses"]))[0]
+        r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair))
         if self.cfg["pose"] == "truth":
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog)
