@@ -12,38 +12,40 @@ from __future__ import annotations
 import numpy as np
 
 from coid.data.types import Pair
+from coid.match.coid import pose_matrix
 from coid.match.registration import kabsch_2d
 
 
-def true_pose(pair: Pair, world: bool, yaw_deg: float = 0.0):
-    """(R, t) fit on the true correspondences (world: the translation under the given yaw), the
-    points it was fit on (a's, b's), or None where the truth defines no pose."""
+def true_pose(pair: Pair, world: bool, r: np.ndarray):
+    """(R, t) fit on the true correspondences, and a's points it was fit on; None where the truth
+    defines no pose. World frame: the estimate's rotation ``r`` is kept (GNSS yaw is good to
+    0.2 deg) and the truth is the mean translation under it."""
     gt = pair.ground_truth()
     if len(gt) < (1 if world else 2):
         return None
     a, b = ((pair.a.world_xy, pair.b.world_xy) if world else (pair.a.bev, pair.b.bev))
     a, b = a[gt[:, 0]].astype(np.float64), b[gt[:, 1]].astype(np.float64)
-    if world:  # GNSS yaw is kept: the truth is the mean translation
-        r = _rotation(yaw_deg)
+    if world:
         return r, (b - a @ r.T).mean(0), a
-    r, t = kabsch_2d(a, b)
-    return r, t, a
+    rt, tt = kabsch_2d(a, b)
+    return rt, tt, a
 
 
-def _rotation(yaw_deg: float) -> np.ndarray:
-    y = np.radians(yaw_deg)
-    return np.array([[np.cos(y), -np.sin(y)], [np.sin(y), np.cos(y)]])
+def _truth_and_error(pair: Pair, pose: dict):
+    """(true R, true t, error in metres), or None where the truth defines no pose."""
+    r, t = pose_matrix(pose)
+    truth = true_pose(pair, pose["frame"].startswith("world"), r)
+    if truth is None:
+        return None
+    rt, tt, a = truth
+    return rt, tt, float(np.linalg.norm((a @ r.T + t) - (a @ rt.T + tt), axis=1).max())
 
 
 def pose_error(pair: Pair, pose: dict) -> float | None:
     """Metres between a's true partners moved by ``pose`` and by the ground-truth pose; None
     where the truth defines no pose."""
-    truth = true_pose(pair, pose["frame"].startswith("world"), pose["yaw_deg"])
-    if truth is None:
-        return None
-    rt, tt, a = truth
-    moved = a @ _rotation(pose["yaw_deg"]).T + np.asarray(pose["t"])
-    return float(np.linalg.norm(moved - (a @ rt.T + tt), axis=1).max())
+    found = _truth_and_error(pair, pose)
+    return None if found is None else found[2]
 
 
 def pose_errors(matcher, pairs, tol: float = 3.0, batch: int = 256) -> dict:
@@ -55,11 +57,11 @@ def pose_errors(matcher, pairs, tol: float = 3.0, batch: int = 256) -> dict:
     for k in range(0, len(pairs), batch):
         chunk = pairs[k:k + batch]
         for pair, (_, extra) in zip(chunk, matcher.prepare_many(chunk), strict=True):
-            pose = extra.get("relative_pose")
-            e = None if pose is None else pose_error(pair, pose)
-            if e is None:
+            found = _truth_and_error(pair, extra["relative_pose"]) \
+                if "relative_pose" in extra else None
+            if found is None:
                 continue
-            rt, tt, _ = true_pose(pair, pose["frame"].startswith("world"), pose["yaw_deg"])
+            rt, tt, e = found
             yaw = abs(float(np.degrees(np.arctan2(rt[1, 0], rt[0, 0]))))
             for key in (pair.run, "all"):
                 rows.setdefault(key, []).append((e >= tol, yaw, float(np.linalg.norm(tt))))
