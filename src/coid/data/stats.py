@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from coid.data.encounter import ENCOUNTERS, encounter, viewpoint_change_deg
 from coid.data.npz import PairSet
 from coid.data.types import CLASS_NAMES, common_ids
 
@@ -11,11 +12,16 @@ from coid.data.types import CLASS_NAMES, common_ids
 def describe(ps: PairSet) -> dict:
     sizes = ps.graph_sizes()
     covisible, world_err, ranges = [], [], []
-    labels = []
+    labels, kinds, views = [], {}, []
     for pair in ps.pairs():
+        kind = kinds.setdefault(encounter(pair), [0, 0, 0])  # pairs, objects, covisible
+        kind[0] += 1
+        kind[1] += len(pair.a) + len(pair.b)
         if pair.a.object_id is not None and pair.b.object_id is not None:
             gt = common_ids(pair.a.object_id, pair.b.object_id)
             covisible.append(len(gt))
+            kind[2] += len(gt)
+            views.append(viewpoint_change_deg(pair))
             if pair.a.pos_world is not None and len(gt):
                 d = pair.a.pos_world[gt[:, 0], :2] - pair.b.pos_world[gt[:, 1], :2]
                 world_err.append(np.linalg.norm(d, axis=1))
@@ -39,6 +45,14 @@ def describe(ps: PairSet) -> dict:
     if labels:
         ids, counts = np.unique(np.concatenate(labels), return_counts=True)
         out["classes"] = {CLASS_NAMES.get(int(i), str(int(i))): int(c) for i, c in zip(ids, counts)}
+    order = [k for k in (*ENCOUNTERS, "unknown") if k in kinds]
+    out["encounters"] = {k: {"pairs": kinds[k][0], "objects_per_graph_mean": kinds[k][1] / 2
+                             / kinds[k][0], "covisible_per_pair_mean": kinds[k][2] / kinds[k][0]}
+                         for k in order}
+    views = np.concatenate(views) if views else np.zeros(0)
+    if views.size:
+        out["viewpoint_change_deg"] = spread(views)
+        out["viewpoint_change_deg"]["share_below_30"] = float((views < 30).mean())
     runs = ps.pair_runs()[ps.index]
     r, c = np.unique(runs, return_counts=True)
     out["pairs_per_run"] = {str(k): int(v) for k, v in zip(r, c)}
@@ -63,6 +77,16 @@ def render(info: dict) -> str:
              line("range (bird's-eye)", info["range_m"], " m")]
     if "world_error_of_true_matches_m" in info:
         lines.append(line("world error, true pairs", info["world_error_of_true_matches_m"], " m"))
+    if info.get("encounters"):
+        n = info["n_pairs"]
+        lines.append(f"{'encounters':<24} " + ", ".join(
+            f"{k} {100 * v['pairs'] / n:.1f} % (objects {v['objects_per_graph_mean']:.2f}, "
+            f"covisible {v['covisible_per_pair_mean']:.2f})"
+            for k, v in info["encounters"].items()))
+    if "viewpoint_change_deg" in info:
+        v = info["viewpoint_change_deg"]
+        lines.append(line("viewpoint change", v, " deg")
+                     + f"  ({100 * v['share_below_30']:.1f} % below 30 deg)")
     if "classes" in info:
         total = sum(info["classes"].values())
         lines.append(f"{'classes':<24} " + ", ".join(

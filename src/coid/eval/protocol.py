@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from coid.data.encounter import encounter
 from coid.data.npz import PairSet
 from coid.data.types import CLASS_NAMES, DataError, Pair
 from coid.eval import metrics
@@ -37,6 +38,7 @@ class Outcome:
     label_a: np.ndarray  # [n] class of a's objects
     range_a: np.ndarray  # [n] bird's-eye distance of a's objects from a's camera
     extra: dict = field(default_factory=dict)
+    encounter: str = ""  # coid.data.encounter: same arm, crossing, opposite
 
     def counts(self) -> tuple[int, int, int]:
         return int(self.correct.sum()), len(self.pred), len(self.gt)
@@ -77,7 +79,8 @@ def outcome(pair: Pair, m) -> Outcome:
     gt = pair.ground_truth()
     return Outcome(pair.pair_id, pair.run, gt, m.pairs, m.confidence,
                    metrics.correct_flags(m.pairs, gt), m.scores, pair.gt_matrix(),
-                   pair.a.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1), m.extra)
+                   pair.a.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1), m.extra,
+                   encounter(pair))
 
 
 def counts_of(outcomes: list[Outcome]) -> np.ndarray:
@@ -165,12 +168,15 @@ def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool =
         out["batch_averaged"] = {"precision": bp, "recall": br, "f1": bf}
     out["by_class"] = breakdown(outcomes, "class")
     out["by_range"] = breakdown(outcomes, "range")
+    out["by_encounter"] = breakdown(outcomes, "encounter")
     return out
 
 
 def breakdown(outcomes: list[Outcome], by: str) -> dict:
-    """Precision, recall, F1 per class (of vehicle a's object) or per range bin."""
+    """Precision, recall, F1 per class (of vehicle a's object), per range bin or per encounter."""
     def key(o, idx):
+        if by == "encounter":
+            return [o.encounter] * len(idx)
         if by == "class":
             return [CLASS_NAMES.get(int(v), str(int(v))) for v in o.label_a[idx]]
         bins = np.digitize(o.range_a[idx], RANGE_BINS[1:-1])

@@ -9,7 +9,8 @@ import numpy as np
 # keys of the one-line JSON a scripted caller reads (coid evaluate --json)
 JSON_KEYS = ("method", "n_pairs", "precision", "recall", "f1", "auc", "auc_all_entries",
              "threshold", "threshold_name", "threshold_source", "pairs_per_s", "ci95",
-             "batch_averaged", "by_class", "by_range", "calibration_f1", "data", "runs")
+             "batch_averaged", "by_class", "by_range", "by_encounter", "calibration_f1", "data",
+             "runs")
 
 
 def to_json(summary: dict) -> str:
@@ -45,7 +46,8 @@ def describe(s: dict) -> str:
         b = s["batch_averaged"]
         lines.append(f"per-500     P {b['precision']:.4f}  R {b['recall']:.4f}  F1 {b['f1']:.4f}"
                      "  (averaged over batches of 500 pairs, as the authors' code)")
-    for title, key in (("by class", "by_class"), ("by range", "by_range")):
+    for title, key in (("by class", "by_class"), ("by range", "by_range"),
+                       ("by encounter", "by_encounter")):
         parts = [f"{k}: F1 {v['f1']:.3f} (n={v['n_truth']})" for k, v in s.get(key, {}).items()]
         if parts:
             lines.append(f"{title:<11} " + ", ".join(parts))

@@ -42,6 +42,12 @@ def add_simulate_parser(subparsers):
     p.add_argument("--gnss-yaw", type=float, default=0.2, help="degrees, standard deviation")
     p.add_argument("--min-objects", type=int, default=5, help="objects per view, at least")
     p.add_argument("--min-covisible", type=int, default=3, help="covisible per pair, at least")
+    p.add_argument("--same-arm-share", type=float, default=0.3,
+                   help="share of encounters with both CAVs on one arm, abreast or in a file "
+                   "(default 0.3)")
+    p.add_argument("--opposite-share", type=float, default=0.2,
+                   help="share of encounters from opposite arms; the rest come from crossing "
+                   "arms (default 0.2)")
     p.add_argument("--only-shards", default=None,
                    help="generate only these shard indices, e.g. 7 or 0-9,12 (a cluster job)")
     p.add_argument("--no-progress", action="store_true")
@@ -67,10 +73,15 @@ def config_from_args(args):
     defaults = {"width": 1920, "height": 1080, "hfov_deg": 120.0, "depth_noise": 0.0,
                 "gnss_xy": 1.2, "gnss_yaw_deg": 0.2}
     sensor = {k: v for k, v in sensor.items() if v != defaults[k]}  # config.json lists changes
+    from coid.sim.traffic import Demand
+
+    demand = {k: v for k, v in (("same_share", args.same_arm_share),
+                                ("opposite_share", args.opposite_share))
+              if v != getattr(Demand, k)}
     return SimConfig(scenarios=[s for s in args.scenarios.split(",") if s], pairs=args.pairs,
                      pairs_per_run=args.pairs_per_run, seed=args.seed,
                      min_objects=args.min_objects, min_covisible=args.min_covisible,
-                     save_images=args.save_images, sensor=sensor)
+                     save_images=args.save_images, sensor=sensor, demand=demand)
 
 
 def run_simulate(args) -> int:
@@ -81,6 +92,11 @@ def run_simulate(args) -> int:
     if bad:
         print(f"coid simulate: unknown scenario(s) {', '.join(bad)}; known: "
               f"{', '.join(SCENARIOS)}", file=sys.stderr)
+        return 2
+    shares = (args.same_arm_share, args.opposite_share)
+    if min(shares) < 0 or sum(shares) > 1:
+        print("coid simulate: --same-arm-share and --opposite-share must be >= 0 and sum to at "
+              "most 1", file=sys.stderr)
         return 2
     res = generate(config_from_args(args), args.out, workers=args.workers,
                    only=_indices(args.only_shards), progress=not args.no_progress)

@@ -48,7 +48,7 @@ class SimConfig:
     record_radius: float = 50.0  # m from the junction centre
     min_objects: int = 5  # per view (CAD's smallest graph has 5)
     min_covisible: int = 3  # per pair (CAD's smallest has 3)
-    parked_density: float = 0.12
+    parked_density: float = 0.10
     demand: dict = field(default_factory=dict)  # coid.sim.traffic.Demand fields to change
     save_images: bool = False
     sensor: dict = field(default_factory=dict)  # SensorConfig fields that differ from defaults
@@ -111,13 +111,16 @@ class Episode:
         from coid.sim import scenes
         from coid.sim.sensor import ObjectInfo, SensorConfig, mesh_extent
         from coid.sim.street import build_street
-        from coid.sim.traffic import Demand, Traffic
+        from coid.sim.traffic import CAPACITY, Demand, Traffic
 
         self.spec, self.cfg = spec, cfg
         self.rng = np.random.default_rng([cfg.seed, spec.index])
         self.sensor = SensorConfig(**cfg.sensor)
         self.layout = scenes.layout(spec.scenario)
-        street = build_street(self.layout, self.rng, cfg.parked_density)
+        # the scenes that take less traffic (a one-lane ring or stem) get more parked cars, so
+        # that their views hold CAD's 5 objects or more as often as the others'
+        street = build_street(self.layout, self.rng,
+                              cfg.parked_density / CAPACITY.get(spec.scenario, 1.0))
         parts, inst = [street.scenery], [np.zeros(len(street.scenery.f), np.int64)]
         self.static_objects = {}
         for i, p in enumerate(street.parked):
@@ -324,7 +327,11 @@ def _single_threaded_children():
 
 def _worker(args):
     spec, cfg, out, queue = args
-    return run_shard(spec, cfg, out, queue)
+    try:
+        return run_shard(spec, cfg, out, queue)
+    except Exception as e:  # libsumo's exceptions do not pickle: send the parent their text
+        raise RuntimeError(f"shard {spec.run} ({spec.scenario}): {type(e).__name__}: {e}") \
+            from None
 
 
 def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] | None = None,

@@ -1,5 +1,6 @@
 """SUMO traffic through libsumo: random demand per episode, pedestrians, and the two connected
-vehicles (CAVs) that approach the junction from different directions.
+vehicles (CAVs) that approach the junction: from crossing arms, from opposite arms, or one beside
+or behind the other on the same arm, in CAD's proportions.
 
 SUMO drives everything by its own rules (traffic lights, right of way, car following, yielding
 to pedestrians at crossings). libsumo runs one simulation per process, so each worker process
@@ -22,7 +23,7 @@ VCLASS = {"car": "passenger", "van": "delivery", "truck": "truck", "bus": "bus",
           "motorcycle": "motorcycle"}
 # demand mix: mostly cars, as in CAD (88 % of its detections are cars, 11 % people)
 # (trucks and buses are big, so they are seen far more often than they are driven: keep them rare)
-VEHICLE_MIX = {"car": 0.925, "van": 0.058, "truck": 0.007, "bus": 0.005, "motorcycle": 0.005}
+VEHICLE_MIX = {"car": 0.93, "van": 0.058, "truck": 0.003, "bus": 0.005, "motorcycle": 0.004}
 
 
 CAPACITY = {"roundabout": 0.55, "tee": 0.8}
@@ -41,9 +42,17 @@ class Actor:
 class Demand:
     """Per-episode demand, drawn at random from these ranges."""
 
-    vehicles_per_hour: tuple[float, float] = (300.0, 750.0)  # per approach
-    pedestrians: tuple[int, int] = (7, 20)  # on the sidewalks at any time
-    opposite_share: float = 0.5  # encounters where the two CAVs come from opposite arms
+    # with the parked cars, these give CAD's objects per view (median 9, 90th percentile 13-14)
+    vehicles_per_hour: tuple[float, float] = (250.0, 600.0)  # per approach
+    pedestrians: tuple[int, int] = (6, 16)  # on the sidewalks at any time
+    # Encounters (`coid info` on CAD's validation split): 31 % of its pairs on the same arm
+    # (relative heading near 0, a median 4 m apart), 53 % crossing (near 90), 16 % opposite (near
+    # 180). They set what appearance can do: HOG matches what both cameras see from one side
+    # (same-arm F1 0.54-0.63 on CAD, 0.02-0.08 crossing; docs/sim.md). Each CAD run is one
+    # encounter (2 same-arm, 12 crossing and 4 opposite of 18), so its pair mix is a sample of
+    # few encounters; these round shares lie between its run mix and its pair mix.
+    same_share: float = 0.3  # the two CAVs on one arm: side by side on two lanes, else in a file
+    opposite_share: float = 0.2  # from opposite arms; the rest from crossing arms
     pedestrian_radius: float = 35.0  # m along their edge from the junction, where they appear
 
 
@@ -63,7 +72,7 @@ class Traffic:
         self.rate = rng.uniform(*d.vehicles_per_hour) / 3600.0 * CAPACITY.get(layout.name, 1.0)
         self.n_ped = int(rng.integers(d.pedestrians[0], d.pedestrians[1] + 1))
         self.ped_radius = d.pedestrian_radius
-        self.opposite_share = d.opposite_share
+        self.same_share, self.opposite_share = d.same_share, d.opposite_share
         if self.t.isLoaded():
             self.t.close()
         self.t.start([sumolib.checkBinary("sumo"), "-n", str(layout.net_file), "--step-length",
@@ -96,10 +105,11 @@ class Traffic:
             self.t.close()
 
     # -- demand ---------------------------------------------------------------------------------
-    def _add_vehicle(self, route: str, kind: str, vid: str | None = None) -> str:
+    def _add_vehicle(self, route: str, kind: str, vid: str | None = None,
+                     lane: str = "random") -> str:
         vid = vid or f"v{self.n}"
         self.n += 1
-        self.t.vehicle.add(vid, route, typeID=kind, departLane="random", departSpeed="max")
+        self.t.vehicle.add(vid, route, typeID=kind, departLane=lane, departSpeed="max")
         self._depart[vid] = self.routes[route][0]
         self.kinds[vid] = kind
         return vid
@@ -151,17 +161,35 @@ class Traffic:
             self.step()
 
     def add_cavs(self) -> tuple[str, str]:
-        """Two connected cars entering from two different approaches, through the junction."""
-        a = str(self.rng.choice(self.layout.fringe_in))
-        others = [e for e in self.layout.fringe_in if e != a]
+        """Two connected cars entering the map towards the junction: on the same arm (side by
+        side on an arm of two lanes or more where the layout has one, else one behind the other),
+        from opposite arms or from crossing arms, drawn with the demand's shares."""
+        arms = self.layout.fringe_in
+        draw = self.rng.random()
+        if draw < self.same_share:
+            lanes = {e: self._driving_lanes(e) for e in arms}
+            # CAD's same-arm pairs are a median 4 m apart: abreast, rarely in a file
+            wide = [e for e in arms if len(lanes[e]) >= 2]
+            a = str(self.rng.choice(wide or arms))
+            pick = self.rng.permutation(lanes[a])[:2] if a in wide else [lanes[a][0]] * 2
+            # one lane: SUMO inserts the second once the first has left it room
+            return tuple(self._add_vehicle(self._route_from(a), "car", f"cav{self.n}",
+                                           lane=str(int(k))) for k in pick)
+        a = str(self.rng.choice(arms))
+        others = [e for e in arms if e != a]
         opposite = min(others, key=lambda e: float(self._heading(e) @ self._heading(a)))
-        # facing each other half of the time (their views then overlap most), else any other arm
-        b = opposite if self.rng.random() < self.opposite_share else str(self.rng.choice(others))
-        ids = []
-        for e in (a, b):
-            routes = [r for r, edges in self.routes.items() if edges[0] == e]
-            ids.append(self._add_vehicle(str(self.rng.choice(routes)), "car", f"cav{self.n}"))
-        return ids[0], ids[1]
+        crossing = [e for e in others if e != opposite] or [opposite]
+        b = opposite if draw < self.same_share + self.opposite_share else \
+            str(self.rng.choice(crossing))
+        return tuple(self._add_vehicle(self._route_from(e), "car", f"cav{self.n}")
+                     for e in (a, b))
+
+    def _driving_lanes(self, edge: str) -> list[int]:
+        return [k for k in range(self.t.edge.getLaneNumber(edge))  # lane 0 is the sidewalk
+                if "passenger" in self.t.lane.getAllowed(f"{edge}_{k}")]
+
+    def _route_from(self, edge: str) -> str:
+        return str(self.rng.choice([r for r, edges in self.routes.items() if edges[0] == edge]))
 
     # -- state ----------------------------------------------------------------------------------
     def _heading(self, edge: str) -> np.ndarray:
