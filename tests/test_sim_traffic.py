@@ -53,3 +53,23 @@ def test_opposite_and_crossing_encounters():
             assert (dot < -0.9) if want == "opposite" else (abs(dot) < 0.1)
         finally:
             tr.close()
+
+
+def test_tee_stem_has_no_opposite_arm():
+    layout = scenes.layout("tee")
+    tr = Traffic(layout, 7, np.random.default_rng(7), Demand(same_share=0.0, opposite_share=1.0))
+    try:
+        seen = set()
+        for _ in range(12):
+            cavs = tr.add_cavs()
+            edges, _, _ = _first_edges(tr, cavs)
+            dot = float(tr._heading(edges[0]) @ tr._heading(edges[1]))
+            stem = "S_C" in edges
+            assert (abs(dot) < 0.1) if stem else (dot < -0.9)
+            seen.add(stem)
+            for v in cavs:
+                tr.t.vehicle.remove(v)
+            tr.step()
+        assert seen == {True, False}
+    finally:
+        tr.close()

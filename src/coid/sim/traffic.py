@@ -177,10 +177,14 @@ class Traffic:
                                            lane=str(int(k))) for k in pick)
         a = str(self.rng.choice(arms))
         others = [e for e in arms if e != a]
-        opposite = min(others, key=lambda e: float(self._heading(e) @ self._heading(a)))
-        crossing = [e for e in others if e != opposite] or [opposite]
-        b = opposite if draw < self.same_share + self.opposite_share else \
-            str(self.rng.choice(crossing))
+        facing = [e for e in others if float(self._heading(e) @ self._heading(a)) < -0.7]
+        crossing = [e for e in others if e not in facing]
+        # an arm with no opposite (a T-junction's stem) meets a crossing one instead, and one
+        # with no crossing arm an opposite one
+        if draw < self.same_share + self.opposite_share:
+            b = str(self.rng.choice(facing or crossing))
+        else:
+            b = str(self.rng.choice(crossing or facing))
         return tuple(self._add_vehicle(self._route_from(e), "car", f"cav{self.n}")
                      for e in (a, b))
 
