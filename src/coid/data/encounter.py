@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from coid.data.perturb import procrustes
 from coid.data.types import Observation, Pair
 
 ENCOUNTERS = ("same arm", "crossing", "opposite")
@@ -32,11 +33,7 @@ def camera_pose(obs: Observation) -> tuple[np.ndarray, np.ndarray] | None:
     if obs.pos_world is None or len(obs) < 3:
         return None
     world = obs.pos_world_clean if obs.pos_world_clean is not None else obs.pos_world
-    src, dst = np.asarray(obs.pos, np.float64), np.asarray(world, np.float64)
-    cs, cd = src.mean(0), dst.mean(0)
-    u, _, vt = np.linalg.svd((dst - cd).T @ (src - cs))
-    r = u @ vt
-    return r, cd - r @ cs
+    return procrustes(obs.pos, world)
 
 
 def heading_xy(r: np.ndarray) -> np.ndarray:
