@@ -36,36 +36,43 @@ def camera_pose(obs: Observation) -> tuple[np.ndarray, np.ndarray] | None:
     return procrustes(obs.pos, world)
 
 
+Poses = tuple  # (camera_pose(pair.a), camera_pose(pair.b)), to fit them once for several questions
+
+
+def pair_poses(pair: Pair) -> Poses:
+    return camera_pose(pair.a), camera_pose(pair.b)
+
+
 def heading_xy(r: np.ndarray) -> np.ndarray:
     f = r[:2, 2]
     return f / max(float(np.linalg.norm(f)), 1e-12)
 
 
-def relative_heading_deg(pair: Pair) -> float | None:
+def relative_heading_deg(pair: Pair, poses: Poses | None = None) -> float | None:
     """|angle| between the two cameras' headings on the map, in [0, 180] degrees."""
-    pa, pb = camera_pose(pair.a), camera_pose(pair.b)
+    pa, pb = poses or pair_poses(pair)
     if pa is None or pb is None:
         return None
     c = float(np.clip(heading_xy(pa[0]) @ heading_xy(pb[0]), -1.0, 1.0))
     return float(np.degrees(np.arccos(c)))
 
 
-def encounter(pair: Pair) -> str:
+def encounter(pair: Pair, poses: Poses | None = None) -> str:
     """"same arm", "crossing", "opposite", or "unknown" where no pose can be had."""
-    a = relative_heading_deg(pair)
+    a = relative_heading_deg(pair, poses)
     if a is None:
         return "unknown"
     return ENCOUNTERS[0] if a < SAME_BELOW_DEG else ENCOUNTERS[2] if a > OPPOSITE_ABOVE_DEG \
         else ENCOUNTERS[1]
 
 
-def viewpoint_change_deg(pair: Pair) -> np.ndarray:
+def viewpoint_change_deg(pair: Pair, poses: Poses | None = None) -> np.ndarray:
     """[g] the angle at each true correspondence's object between the two camera centres (0: both
     see it from the same direction), in degrees; empty where poses or ids are missing."""
     if pair.a.object_id is None or pair.b.object_id is None:
         return np.zeros(0)
     gt = pair.ground_truth()
-    pa, pb = camera_pose(pair.a), camera_pose(pair.b)
+    pa, pb = poses or pair_poses(pair)
     if pa is None or pb is None or not len(gt):
         return np.zeros(0)
     world = pair.a.pos_world_clean if pair.a.pos_world_clean is not None else pair.a.pos_world

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.data.encounter import ENCOUNTERS, encounter, viewpoint_change_deg
+from coid.data.encounter import ENCOUNTERS, encounter, pair_poses, viewpoint_change_deg
 from coid.data.npz import PairSet
 from coid.data.types import CLASS_NAMES, common_ids
 
@@ -14,14 +14,15 @@ def describe(ps: PairSet) -> dict:
     covisible, world_err, ranges = [], [], []
     labels, kinds, views = [], {}, []
     for pair in ps.pairs():
-        kind = kinds.setdefault(encounter(pair), [0, 0, 0])  # pairs, objects, covisible
+        poses = pair_poses(pair)
+        kind = kinds.setdefault(encounter(pair, poses), [0, 0, 0])  # pairs, objects, covisible
         kind[0] += 1
         kind[1] += len(pair.a) + len(pair.b)
         if pair.a.object_id is not None and pair.b.object_id is not None:
             gt = common_ids(pair.a.object_id, pair.b.object_id)
             covisible.append(len(gt))
             kind[2] += len(gt)
-            views.append(viewpoint_change_deg(pair))
+            views.append(viewpoint_change_deg(pair, poses))
             if pair.a.pos_world is not None and len(gt):
                 d = pair.a.pos_world[gt[:, 0], :2] - pair.b.pos_world[gt[:, 1], :2]
                 world_err.append(np.linalg.norm(d, axis=1))
