@@ -83,6 +83,13 @@ def outcome(pair: Pair, m) -> Outcome:
                    encounter(pair))
 
 
+def pair_counts(pair: Pair, m) -> tuple[int, int, int]:
+    """``outcome(pair, m).counts()`` without the rest of an Outcome (the encounter's pose fits,
+    the score matrices): for sweeps that only count."""
+    gt = pair.ground_truth()
+    return int(metrics.correct_flags(m.pairs, gt).sum()), len(m.pairs), len(gt)
+
+
 def counts_of(outcomes: list[Outcome]) -> np.ndarray:
     return np.array([o.counts() for o in outcomes], np.int64).reshape(-1, 3)
 

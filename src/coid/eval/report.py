@@ -30,7 +30,14 @@ from coid.data.npz import PairSet, to_arrays
 from coid.data.types import DataError
 from coid.eval import metrics, plots, studies
 from coid.eval.document import Document
-from coid.eval.protocol import _runs_text, check_disjoint, outcome, prepare_all, summarize
+from coid.eval.protocol import (
+    _runs_text,
+    check_disjoint,
+    outcome,
+    pair_counts,
+    prepare_all,
+    summarize,
+)
 from coid.match.base import Matcher
 from coid.match.registry import available_methods, get_matcher
 
@@ -105,8 +112,7 @@ def _counts(m: Matcher, data: PairSet, threshold: float, bar, what: str):
     pairs, prepared, _ = _prepare(m, data, bar, what)
     out = np.zeros((len(pairs), 3), np.int64)
     for k, (pair, prep) in enumerate(zip(pairs, prepared)):
-        o = outcome(pair, m.decide(prep, threshold))
-        out[k] = o.counts()
+        out[k] = pair_counts(pair, m.decide(prep, threshold))
     return out, np.array([p.run for p in pairs])
 
 
