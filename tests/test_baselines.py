@@ -14,7 +14,8 @@ from tiny_pairs import tiny_pair  # noqa: E402
 from coid.data.npz import load  # noqa: E402
 from coid.eval.protocol import evaluate  # noqa: E402
 from coid.graph import cartesian_pseudo  # noqa: E402
-from coid.models.archs import build, load_model  # noqa: E402
+from coid.matchers.network import load_network  # noqa: E402
+from coid.matchers.registry import build_network  # noqa: E402
 from coid.models.checkpoint import load_checkpoint  # noqa: E402
 from coid.models.common import collate, pair_item  # noqa: E402
 from coid.models.spline import BSplineConv, SplineCNN, spline_basis, spline_weighting  # noqa: E402
@@ -112,18 +113,18 @@ def test_trains_down_on_a_tiny_set(arch, tiny_npz, tmp_path):
     hist = train(config(arch, tiny_npz, out, epochs=60))["history"]
     assert hist[-1]["loss"] < 0.2 * hist[0]["loss"], (hist[0], hist[-1])
     export(out / "last.pt", tmp_path / f"{arch}.pt", show=False)
-    from coid.match.registry import get_matcher
+    from coid.matchers.registry import get_matcher
 
     m = get_matcher(arch, checkpoint=tmp_path / f"{arch}.pt")
-    summary, _ = evaluate(m, load(tiny_npz).select("001"), threshold=m.threshold, n_boot=0,
-                          show=False)
+    summary = evaluate(m, load(tiny_npz).select("001"), threshold=m.threshold, n_boot=0,
+                       show=False).summary
     assert summary["f1"] >= 0.9, summary
 
 
 @pytest.mark.parametrize("arch", list(TINY))
 def test_padding_never_changes_a_pairs_result(arch):
     torch.manual_seed(0)
-    net = build(arch, TINY[arch]).eval()
+    net = build_network(arch, TINY[arch]).eval()
     small = tiny_pair(2, n_common=3, extra_a=0, extra_b=1)
     big = [tiny_pair(3, n_common=9, extra_a=4, extra_b=3), tiny_pair(4, n_common=6, extra_b=5)]
 
@@ -139,7 +140,7 @@ def test_padding_never_changes_a_pairs_result(arch):
 
 def test_checkpoint_round_trip_and_arch_check(tiny_npz, tmp_path):
     from coid.data.types import DataError
-    from coid.models.baseline_matchers import BdgmMatcher, DgmcMatcher
+    from coid.matchers.baselines import BdgmMatcher, DgmcMatcher
 
     train(config("dgmc", tiny_npz, tmp_path / "d", epochs=1))
     metrics = export(tmp_path / "d" / "last.pt", tmp_path / "d.pt", show=False)
@@ -147,7 +148,7 @@ def test_checkpoint_round_trip_and_arch_check(tiny_npz, tmp_path):
     assert stored["arch"] == "dgmc" and stored["model"]["tau"] == metrics["tau"]
     assert all(v.dtype == torch.float16 for v in stored["state_dict"].values()
                if v.is_floating_point())
-    model, _ = load_model(tmp_path / "d.pt")
+    model, _ = load_network(tmp_path / "d.pt")
     for k, v in model.state_dict().items():
         ref = stored["state_dict"][k]
         assert torch.equal(v, ref.float() if ref.is_floating_point() else ref), k
@@ -158,10 +159,10 @@ def test_checkpoint_round_trip_and_arch_check(tiny_npz, tmp_path):
 
 
 def test_bdgm_uncertainty_and_decision(tiny_npz, tmp_path):
-    from coid.models.baseline_matchers import BdgmMatcher
+    from coid.matchers.baselines import BdgmMatcher
 
     torch.manual_seed(0)
-    m = BdgmMatcher(model=build("bdgm", {"hidden": 16, "dropout": 0.5, "samples": 6}))
+    m = BdgmMatcher(model=build_network("bdgm", {"hidden": 16, "dropout": 0.5, "samples": 6}))
     pair = tiny_pair(5)
     Y, U = m.prepare(pair)
     assert Y.shape == (len(pair.a), len(pair.b)) and U.shape == (len(pair.a),)
@@ -176,17 +177,17 @@ def test_bdgm_uncertainty_and_decision(tiny_npz, tmp_path):
 
 
 def test_registry_lists_the_baselines(tmp_path):
-    from coid.match.registry import LEARNED, available_methods, method_names
-    from coid.models.checkpoint import packaged
+    from coid.matchers.registry import METHODS, available_methods, method_names
+    from coid.matchers.registry import shipped_weights as packaged
 
     for name in ("gcn-gm", "dgmc", "bdgm"):
-        assert name in LEARNED and name in method_names()
+        assert METHODS[name].learned and name in method_names()
         assert (name in available_methods()) == packaged(name).exists()
 
 
 def test_shipped_baselines_match_a_pair():
-    from coid.match.registry import get_matcher
-    from coid.models.checkpoint import packaged
+    from coid.matchers.registry import get_matcher
+    from coid.matchers.registry import shipped_weights as packaged
 
     for name in ("gcn-gm", "dgmc", "bdgm"):
         if not packaged(name).exists():

@@ -6,7 +6,7 @@ import pytest
 from coid.cli import main
 from coid.data import load
 from coid.eval.protocol import evaluate
-from coid.match import get_matcher
+from coid.matchers import get_matcher
 from conftest import CAD_DIR, need_cad
 
 
@@ -34,7 +34,7 @@ FLOORS = {"gnss": 0.88, "gnss-consensus": 0.97, "geometric-nognss": 0.90}
 @pytest.mark.parametrize("name", list(FLOORS))
 def test_learning_free_f1_on_dev_runs(name):
     data = load(need_cad())
-    summary, _ = evaluate(get_matcher(name), data.select("084-087"), data.select("069-083"),
-                          n_boot=0, show=False)
+    summary = evaluate(get_matcher(name), data.select("084-087"), data.select("069-083"),
+                       n_boot=0, show=False).summary
     assert summary["f1"] >= FLOORS[name], summary
     assert summary["n_pairs"] == 1642

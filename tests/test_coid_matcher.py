@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from coid.match import get_matcher
-from coid.match.coid import CoidMatcher
+from coid.matchers import get_matcher
+from coid.matchers.registry import shipped_weights
 from conftest import make_pair
 
-pytestmark = pytest.mark.skipif(not CoidMatcher.available(), reason="no shipped coid weights")
+pytestmark = pytest.mark.skipif(not shipped_weights("coid").exists(),
+                                reason="no shipped coid weights")
 
 
 def one_to_one(m):
@@ -62,7 +63,7 @@ def test_never_two_matches_for_one_object():
 
 
 def test_a_prior_pose_settles_a_symmetric_tie_and_yields_to_clear_support():
-    from coid.match.registration import rigid_two_point
+    from coid.matchers.registration import rigid_two_point
 
     a = np.array([[-4.0, 20.0], [4.0, 20.0]])
     b = a.copy()  # identity, or the half-turn about (0, 20) that swaps the two: a tie
@@ -100,7 +101,7 @@ def test_tracking_carries_the_pose_of_earlier_frames_within_a_run_only():
 
 
 def test_float16_conversion_is_exact():
-    from coid.models.pair_scorer import as_float32
+    from coid.matchers.scorer import as_float32
 
     every = np.arange(65536, dtype=np.uint16).view(np.float16).reshape(256, 256)
     got, want = as_float32(every), every.astype(np.float32)
@@ -113,7 +114,7 @@ def test_visibility_settles_a_tie_toward_the_pose_that_explains_what_b_sees(lone
     """Two matched objects support the identity and the half-turn about (0, 20) equally; a's third
     object lands in b's view with no partner under one of them (b would have seen it) and out of
     b's range under the other, which is then the answer."""
-    from coid.match.registration import unexplained_in_view
+    from coid.matchers.registration import unexplained_in_view
 
     a = np.array([[-4.0, 20.0], [4.0, 20.0], lone])
     b = a[:2].copy()
@@ -129,7 +130,7 @@ def test_visibility_settles_a_tie_toward_the_pose_that_explains_what_b_sees(lone
 
 
 def test_distinct_pose_hypotheses_start_with_the_single_best():
-    from coid.match.registration import rigid_two_point, rigid_two_point_poses
+    from coid.matchers.registration import rigid_two_point, rigid_two_point_poses
 
     rng = np.random.default_rng(1)
     a = rng.uniform([-20, 5], [20, 45], (7, 2))

@@ -172,6 +172,6 @@ def test_light_layers_import_no_torch():
     import subprocess
     import sys
 
-    code = ("import sys, coid.data, coid.graph, coid.match, coid.eval.protocol, coid.cli, "
+    code = ("import sys, coid.data, coid.graph, coid.matchers, coid.eval.protocol, coid.cli, "
             "coid.sim.synthetic; sys.exit('torch' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -11,7 +11,9 @@ pytest.importorskip("torch_geometric")
 from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
 
 from coid.data.types import Pair  # noqa: E402
-from coid.models.dmgm import DMGM, DmgmConfig, collate, decide, pair_item, row_std  # noqa: E402
+from coid.matchers.dmgm import decide, row_std  # noqa: E402
+from coid.models.common import collate, pair_item  # noqa: E402
+from coid.models.dmgm import DMGM, DmgmConfig  # noqa: E402
 
 
 def permuted(obs, perm):
@@ -114,7 +116,7 @@ def test_dense_attention_equals_pyg_message_passing():
     np.testing.assert_allclose(run(dense, pairs)["S"][2], run(sparse, pairs)["S"][2],
                                rtol=1e-4, atol=1e-5)
     # training mode: same loss and gradients (indicators seeded alike)
-    from coid.models.dmgm import loss_mse
+    from coid.models.common import loss_mse
 
     grads = []
     for net in (sparse, dense):

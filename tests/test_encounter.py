@@ -70,14 +70,14 @@ def test_info_counts_encounters():
 
 def test_evaluate_breaks_down_by_encounter():
     from coid.eval.protocol import evaluate
-    from coid.match.registry import get_matcher
+    from coid.matchers.registry import get_matcher
 
     same = Pair(view(camera_to_world(0, 0, 0), WORLD, [1, 2, 3, 4]),
                 view(camera_to_world(-5, 3, 0), WORLD[:3], [1, 2, 3]), 0, "000", "0")
     cross = Pair(view(camera_to_world(0, 0, 0), WORLD, [1, 2, 3, 4]),
                  view(camera_to_world(20, -30, 90), WORLD, [1, 2, 3, 4]), 1, "001", "0")
-    summary, _ = evaluate(get_matcher("gnss"), PairSet(from_pairs([same, cross])),
-                          threshold=1.0, n_boot=0, show=False)
+    summary = evaluate(get_matcher("gnss"), PairSet(from_pairs([same, cross])),
+                       threshold=1.0, n_boot=0, show=False).summary
     got = summary["by_encounter"]
     assert {k: v["n_truth"] for k, v in got.items()} == {"same arm": 3, "crossing": 4}
     assert got["same arm"]["f1"] == 1.0 and got["crossing"]["f1"] == 1.0

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from coid.data.types import DataError, Observation, Pair
-from coid.match import assign, get_matcher
+from coid.matchers import assign, get_matcher
 from conftest import make_pair
 
 
@@ -90,5 +90,5 @@ def test_world_positions_required_by_gnss_methods(pair):
 
 
 def test_unknown_method():
-    with pytest.raises(KeyError):
+    with pytest.raises(DataError, match="unknown method"):
         get_matcher("nope")

@@ -155,9 +155,9 @@ def test_gnss_reference_takes_the_clean_poses_of_simulated_data():
 
 
 def test_cad_camera_poses_are_exact_and_left_handed():
+    from coid.data.noise import subset
     from coid.data.npz import load, to_arrays
     from coid.data.types import common_ids
-    from coid.eval.report import subset
     from conftest import need_cad
 
     arrays = to_arrays(subset(load(need_cad()).select("084-087"), 60))

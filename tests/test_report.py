@@ -13,7 +13,7 @@ pytest.importorskip("matplotlib")
 
 from coid.cli import main  # noqa: E402
 from coid.data.npz import from_pairs, save  # noqa: E402
-from coid.eval.report import SECTIONS  # noqa: E402
+from coid.eval.sections import SECTIONS  # noqa: E402
 from coid.sim.synthetic import generate_pairs  # noqa: E402
 
 METHODS = ["gnss", "gnss-consensus", "geometric-nognss", "hog"]
@@ -107,14 +107,14 @@ def test_report_says_when_matplotlib_is_missing(data, tmp_path, monkeypatch, cap
 def test_threshold_scan_agrees_with_the_protocol_s_fit():
     from coid.data.npz import PairSet
     from coid.eval import studies
-    from coid.eval.protocol import fit_threshold, prepare_all
-    from coid.match.registry import get_matcher
+    from coid.eval.protocol import fit_threshold, prepare_all, scan
+    from coid.matchers.registry import get_matcher
 
     ps = PairSet(from_pairs(generate_pairs(40, seed=5)), feature_dim=None)
     m = get_matcher("gnss")
     pairs, prepared, _ = prepare_all(m, ps, "", show=False)
     grid = np.asarray(m.grid())
-    counts = studies.scan(m, prepared, [p.ground_truth() for p in pairs], grid)
+    counts = scan(m, prepared, [p.ground_truth() for p in pairs], grid)
     curve = studies.threshold_curve(counts, np.array([p.run for p in pairs]), grid, 50, 0)
     fit = fit_threshold(m, pairs, prepared)
     assert curve["best"] == fit["threshold"]

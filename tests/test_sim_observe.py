@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from coid.observation.camera import Detections, observe
+from coid.observation.hog import hog48
 from coid.sim import gnss
-from coid.sim.hog import hog48
-from coid.sim.observe import Detections, observe
 from coid.sim.render import camera_pose
 
 

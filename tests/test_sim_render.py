@@ -60,8 +60,8 @@ def test_camera_pose_axes():
 def test_sparse_observation_matches_full_render():
     """The simulator's rays (coarse grid, per-box grids, crops) give what observe() computes on
     the full rendered image with the same boxes and instance masks."""
+    from coid.observation.camera import Detections, observe
     from coid.sim.generate import _corners
-    from coid.sim.observe import Detections, observe
     from coid.sim.sensor import ObjectInfo, SensorConfig, detect, observe_detections
 
     rng = np.random.default_rng(3)

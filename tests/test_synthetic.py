@@ -13,7 +13,7 @@ import pytest
 from coid.data import npz
 from coid.data.types import CLASS_NAMES, FEATURE_DIM
 from coid.eval.protocol import evaluate
-from coid.match.registry import get_matcher
+from coid.matchers.registry import get_matcher
 from coid.sim.synthetic import SyntheticConfig, generate_pairs, hog_normalise, write_dataset
 
 N_PAIRS, N_RUNS = 300, 12
@@ -156,7 +156,7 @@ def test_learning_free_matchers_rank_as_on_cad(pairs):
     data = npz.PairSet(npz.from_pairs(pairs[::3]), "synthetic")  # every run, a third the time
     runs = data.runs()
     calib, report = data.select(",".join(runs[::2])), data.select(",".join(runs[1::2]))
-    f1 = {name: evaluate(get_matcher(name), report, calib, n_boot=0, show=False)[0]["f1"]
+    f1 = {name: evaluate(get_matcher(name), report, calib, n_boot=0, show=False).summary["f1"]
           for name in ("gnss", "gnss-consensus", "geometric-nognss", "hog")}
     assert f1["hog"] < min(f1["gnss"], f1["gnss-consensus"], f1["geometric-nognss"])
     assert f1["gnss-consensus"] > f1["gnss"]

@@ -11,8 +11,8 @@ pytest.importorskip("torch_geometric")
 from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
 
 from coid.eval.protocol import evaluate  # noqa: E402
+from coid.matchers.dmgm import DmgmMatcher, DmgmNoGnssMatcher  # noqa: E402
 from coid.models.checkpoint import load_checkpoint  # noqa: E402
-from coid.models.dmgm_matcher import DmgmMatcher, DmgmNoGnssMatcher  # noqa: E402
 from coid.train.cli import load_config  # noqa: E402
 from coid.train.export import export  # noqa: E402
 from coid.train.loop import train  # noqa: E402
@@ -33,8 +33,8 @@ def test_overfits_a_tiny_training_set(tiny_npz, tmp_path):
     m = DmgmMatcher(checkpoint=tmp_path / "fit.pt")
     from coid.data.npz import load
 
-    summary, _ = evaluate(m, load(tiny_npz).select("001"), threshold=m.threshold, n_boot=0,
-                          show=False)
+    summary = evaluate(m, load(tiny_npz).select("001"), threshold=m.threshold, n_boot=0,
+                       show=False).summary
     assert summary["f1"] == 1.0, summary
 
 
@@ -103,7 +103,7 @@ def test_train_and_bench_commands(tiny_npz, tmp_path, capsys):
 
 
 def test_shipped_checkpoints_load_and_record_their_config():
-    from coid.models.checkpoint import packaged
+    from coid.matchers.registry import shipped_weights as packaged
 
     for cls, world in ((DmgmMatcher, True), (DmgmNoGnssMatcher, False)):
         if not packaged(cls.name).exists():

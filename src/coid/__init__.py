@@ -1,23 +1,26 @@
-"""coid: correspondence identification between connected vehicles' observations."""
+"""coid: correspondence identification between connected vehicles' observations.
 
-__version__ = "0.1.0"
+The integrator's names, imported on first use so that ``import coid`` stays numpy-only:
+
+- ``coid.match(obs_a, obs_b, method=None, ...)``: correspondences between two observations
+  (``coid.api.match``);
+- ``coid.observe(rgb, depth, detections, intrinsics, camera_to_world)``: an Observation from a
+  camera frame and any detector's boxes (``coid.observation.camera.observe``);
+- ``coid.observation_from_dict(d)``: an Observation from the JSON schema of ``coid.api``.
+
+The matchers live in ``coid.matchers``; the function ``coid.match`` is not a package.
+"""
 
 __all__ = ["match", "observation_from_dict", "observe"]
 
 
 def __getattr__(name):
-    # imported on first use, so that `import coid.sim.synthetic` stays numpy-only
-    if name == "match":  # coid.match(obs_a, obs_b): the matchers' package, callable
-        import importlib
+    if name in ("match", "observation_from_dict"):
+        from coid import api
 
-        return importlib.import_module("coid.match")
-    if name == "observation_from_dict":
-        from coid.api import observation_from_dict
-
-        return observation_from_dict
-    # coid.observe: turn a camera frame and any detector's boxes into an Observation
+        return getattr(api, name)
     if name == "observe":
-        from coid.sim.observe import observe
+        from coid.observation.camera import observe
 
         return observe
     raise AttributeError(f"module 'coid' has no attribute {name!r}")

@@ -17,12 +17,13 @@ The answer::
 
 from __future__ import annotations
 
-import copy
 import json
 
 import numpy as np
 
 from coid.data.types import FEATURE_DIM, DataError, Observation, Pair
+from coid.matchers.cli import parse_option
+from coid.matchers.registry import get_matcher
 
 DEFAULT_METHOD = "gnss-consensus"  # the best shipped method on the CAD dev runs (see README)
 DEFAULT_NO_WORLD = "geometric-nognss"  # the best one that needs no world positions
@@ -73,27 +74,24 @@ def observation_from_dict(d: dict, where: str = "observation") -> Observation:
 
 
 def _matcher(method: str, checkpoint=None):
-    from coid.match.registry import get_matcher
-
     key = (method, str(checkpoint))
     if key not in _MATCHERS:
         kwargs = {"checkpoint": checkpoint} if checkpoint else {}
-        try:
-            _MATCHERS[key] = get_matcher(method, **kwargs)
-        except KeyError as e:
-            raise DataError(str(e.args[0])) from None
+        _MATCHERS[key] = get_matcher(method, **kwargs)
     return _MATCHERS[key]
 
 
 def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | None = None,
-          threshold: float | None = None, checkpoint=None, prior_pose: dict | None = None) -> dict:
+          threshold: float | None = None, checkpoint=None, prior_pose: dict | None = None,
+          **options) -> dict:
     """Correspondences between two observations, each with a confidence, and the objects of
     each side found non-covisible. ``method`` None takes the best shipped method, or the best one
-    needing no world positions when either side has none.
+    needing no world positions when either side has none; ``options`` are the method's own
+    (its ``DEFAULTS``), checked.
 
     Methods that estimate the relative pose (coid, coid-nognss) return it as ``relative_pose``
     with its uncertainty; ``prior_pose`` (coid-nognss) starts from an earlier answer's
-    ``relative_pose`` — in a live stack, the previous frame's — which settles near-ties when
+    ``relative_pose`` (in a live stack, the previous frame's), which settles near-ties when
     few objects are covisible."""
     a = obs_a if isinstance(obs_a, Observation) else observation_from_dict(obs_a, "observation a")
     b = obs_b if isinstance(obs_b, Observation) else observation_from_dict(obs_b, "observation b")
@@ -106,12 +104,13 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
     if m.needs_features and (a.features.shape[1] == 0 or b.features.shape[1] == 0):
         raise DataError(f"method '{method}' needs 'features' on both sides")
     if prior_pose is not None:
-        if "prior_pose" not in getattr(m, "cfg", {}) or m.variant == "gnss":
+        if not m.takes_prior_pose:
             raise DataError(f"method '{method}' takes no prior_pose; coid-nognss does")
         if not isinstance(prior_pose, dict) or not {"yaw_deg", "t"} <= set(prior_pose):
             raise DataError("prior_pose must be an object with 'yaw_deg' and 't' [x, z]")
-        m = copy.copy(m)
-        m.cfg = {**m.cfg, "prior_pose": prior_pose}
+        options["prior_pose"] = prior_pose
+    if options:
+        m = m.with_options(**options)
     res = m.match(pair, threshold)
     out = {"method": method, "threshold": float(m.threshold if threshold is None else threshold),
            "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
@@ -142,6 +141,8 @@ def add_parser(subparsers):
                    "without world positions")
     p.add_argument("--threshold", type=float)
     p.add_argument("--checkpoint")
+    p.add_argument("--option", type=parse_option, action="append", default=[],
+                   metavar="KEY=VALUE", help="a method option (repeatable)")
     p.add_argument("--prior-pose", type=json.loads, metavar="JSON",
                    help="coid-nognss: an earlier answer's relative_pose, "
                    """e.g. '{"yaw_deg": 90, "t": [3, 20]}'""")
@@ -151,6 +152,6 @@ def add_parser(subparsers):
 
 def run(args) -> int:
     out = match(read_observation(args.a), read_observation(args.b), args.method, args.threshold,
-                args.checkpoint, args.prior_pose)
+                args.checkpoint, args.prior_pose, **dict(args.option))
     print(json.dumps(out))
     return 0

@@ -75,7 +75,7 @@ def matmul_floor(model, pairs: list[Pair]) -> float:
 
 def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoint=None,
           threads: int | None = None) -> dict:
-    from coid.match.registry import get_matcher
+    from coid.matchers.registry import get_matcher
 
     if threads:
         import torch

@@ -195,9 +195,32 @@ class PairSet:
         sizes = np.diff(self.array("graph_ptr")).reshape(-1, 2)
         return sizes[self.index]
 
+    def image_path(self, g: int) -> Path | None:
+        """The rendered frame of graph ``g`` (a global graph index), or None where the data
+        stores none. ``image_ref`` is relative to the shard file that holds the graph."""
+        if not self.has("image_ref"):
+            return None
+        ref = str(self.array("image_ref")[g])
+        data = Path(self.source)
+        base = data if data.is_file() else _shard_of(data, g)
+        return (base.parent / ref).resolve()
+
+
+def runs_text(runs: list[str]) -> str:
+    """A short text of run names, for summaries: all of them up to six, else the first and last."""
+    return ",".join(runs) if len(runs) <= 6 else f"{runs[0]}..{runs[-1]} ({len(runs)} runs)"
+
 
 def _run_summary(runs: list[str]) -> str:
     return ", ".join(runs) if len(runs) <= 12 else f"{runs[0]} .. {runs[-1]} ({len(runs)} runs)"
+
+
+def _shard_of(directory: Path, g: int) -> Path:
+    """The shard file of a directory that holds global graph ``g``."""
+    shards = json.loads((directory / MANIFEST).read_text())["shards"]
+    counts = [load(directory / s).n_pairs_total * 2 for s in shards]
+    k = int(np.searchsorted(np.cumsum(counts), g, side="right"))
+    return directory / shards[k]
 
 
 def load(path: str | os.PathLike, feature_dim: int | None = FEATURE_DIM) -> PairSet:

@@ -86,15 +86,6 @@ class Pair:
             raise DataError(f"pair {self.pair_id} has no object ids: no ground truth")
         return common_ids(self.a.object_id, self.b.object_id)
 
-    def covisible_masks(self) -> tuple[np.ndarray, np.ndarray]:
-        """Boolean masks of the objects of a and of b seen by both vehicles."""
-        gt = self.ground_truth()
-        ma = np.zeros(len(self.a), bool)
-        mb = np.zeros(len(self.b), bool)
-        ma[gt[:, 0]] = True
-        mb[gt[:, 1]] = True
-        return ma, mb
-
     def gt_matrix(self) -> np.ndarray:
         """[n, m] 0/1 ground-truth correspondence matrix Y*."""
         y = np.zeros((len(self.a), len(self.b)), np.float32)

@@ -29,9 +29,6 @@ class Document:
     def code(self, text: str):
         self.blocks.append(("code", text))
 
-    def headings(self) -> list[str]:
-        return [b[2] for b in self.blocks if b[0] == "h"]
-
     # -- Markdown ---------------------------------------------------------------------------
     def markdown(self, base: Path) -> str:
         out = [f"# {self.title}", ""]

@@ -1,7 +1,9 @@
 """CoID metrics as the paper defines them, pooled over pairs by default.
 
 precision = correct retrieved / retrieved, recall = correct retrieved / ground-truth
-correspondences, F1 their harmonic mean. Counting is per pair; figures pool the counts.
+correspondences, F1 their harmonic mean. Counting is per pair (``pair_counts``); figures pool
+the counts. The 95 % intervals resample whole runs: frames of one run are consecutive and
+correlated, so the run is the unit of resampling.
 """
 
 from __future__ import annotations
@@ -17,23 +19,66 @@ def correct_flags(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
     return np.isin(key(pred), key(gt))
 
 
+def pair_counts(pred: np.ndarray, gt: np.ndarray) -> tuple[int, int, int]:
+    """(correct, retrieved, truth) of one pair's predicted [k, 2] against its truth [g, 2]."""
+    return int(correct_flags(pred, gt).sum()), len(pred), len(gt)
+
+
+def prf_arrays(counts: np.ndarray) -> np.ndarray:
+    """[..., 3] (precision, recall, F1) of [..., 3] counts (correct, retrieved, truth); a rate
+    with a zero denominator is 0."""
+    c, n, g = (np.asarray(counts)[..., i].astype(np.float64) for i in range(3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = np.where(n > 0, c / n, 0.0)
+        r = np.where(g > 0, c / g, 0.0)
+        f = np.where(p + r > 0, 2 * p * r / (p + r), 0.0)
+    return np.stack([p, r, f], -1)
+
+
 def prf(correct: float, retrieved: float, truth: float) -> tuple[float, float, float]:
-    p = correct / retrieved if retrieved else 0.0
-    r = correct / truth if truth else 0.0
-    f = 2 * p * r / (p + r) if p + r else 0.0
-    return p, r, f
+    p, r, f = prf_arrays(np.array([correct, retrieved, truth]))
+    return float(p), float(r), float(f)
 
 
 def pooled(counts: np.ndarray) -> tuple[float, float, float]:
     """(precision, recall, F1) of [P, 3] per-pair counts (correct, retrieved, truth)."""
-    c, n, g = counts.sum(0) if len(counts) else (0, 0, 0)
-    return prf(c, n, g)
+    return prf(*(np.asarray(counts).sum(0) if len(counts) else (0, 0, 0)))
 
 
 def batch_averaged(counts: np.ndarray, batch: int = 500) -> tuple[float, float, float]:
     """The authors' evaluation: P, R and F1 per batch of ``batch`` pairs, averaged over batches."""
     rows = [pooled(counts[i:i + batch]) for i in range(0, len(counts), batch)]
     return tuple(float(v) for v in np.mean(rows, axis=0)) if rows else (0.0, 0.0, 0.0)
+
+
+def per_run(counts: np.ndarray, runs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(run names, [..., R, 3]) counts summed per run; ``counts`` is [..., P, 3]."""
+    names, inv = np.unique(runs, return_inverse=True)
+    out = np.zeros(counts.shape[:-2] + (len(names), counts.shape[-1]), np.int64)
+    for k in range(len(names)):
+        out[..., k, :] = counts[..., inv == k, :].sum(-2)
+    return names, out
+
+
+def bootstrap_prf(run_counts: np.ndarray, n_boot: int = 1000, seed: int = 0):
+    """(low, high), each [..., 3], 95 % intervals of (P, R, F1) of [..., R, 3] per-run counts,
+    whole runs resampled with replacement (the same draws for every leading index)."""
+    n_runs = run_counts.shape[-2]
+    if n_runs == 0:
+        z = np.zeros(run_counts.shape[:-2] + (3,))
+        return z, z
+    idx = np.random.default_rng(seed).integers(0, n_runs, (n_boot, n_runs))
+    draws = prf_arrays(run_counts[..., idx, :].sum(-2))  # [..., B, 3]
+    lo, hi = np.percentile(draws, [2.5, 97.5], axis=-2)
+    return lo, hi
+
+
+def bootstrap_runs(counts: np.ndarray, runs: np.ndarray, n_boot: int = 1000, seed: int = 0):
+    """95 % intervals of (precision, recall, F1) of [P, 3] per-pair counts, whole runs
+    resampled; a dict name -> (low, high)."""
+    _, rc = per_run(np.asarray(counts).reshape(-1, 3), np.asarray(runs))
+    lo, hi = bootstrap_prf(rc, n_boot, seed)
+    return {k: (float(lo[i]), float(hi[i])) for i, k in enumerate(("precision", "recall", "f1"))}
 
 
 def pr_curve(confidence: np.ndarray, correct: np.ndarray, n_truth: int):
@@ -63,19 +108,3 @@ def average_precision_all_entries(scores: np.ndarray, labels: np.ndarray) -> flo
     precision = tp / (last + 1)
     recall = tp / y.sum()
     return float(np.sum(np.diff(np.concatenate([[0.0], recall])) * precision))
-
-
-def bootstrap_runs(counts: np.ndarray, runs: np.ndarray, n_boot: int = 1000, seed: int = 0):
-    """95 % intervals of (precision, recall, F1), resampling whole runs with replacement.
-
-    Frames of one run are consecutive and correlated, so the run is the unit of resampling.
-    Returns a dict name -> (low, high).
-    """
-    names = np.unique(runs)
-    per_run = (np.stack([counts[runs == r].sum(0) for r in names]) if len(names)
-               else np.zeros((0, 3)))
-    rng = np.random.default_rng(seed)
-    draws = np.array([pooled(per_run[rng.integers(0, len(names), len(names))])
-                      for _ in range(n_boot)]) if len(names) else np.zeros((1, 3))
-    lo, hi = np.percentile(draws, [2.5, 97.5], axis=0)
-    return {k: (float(lo[i]), float(hi[i])) for i, k in enumerate(("precision", "recall", "f1"))}

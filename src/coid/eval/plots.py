@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from coid.data.types import CLASS_NAMES
+from coid.eval.draw import CANVAS, MISSED, RIGHT, WRONG, two_views
 
 DPI = 110
 PAPER = "#555555"
@@ -171,16 +172,14 @@ def reliability(diagrams: dict[str, dict], path: Path) -> Path:
 
 
 def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
-                centres=None, size=(1920, 1080)) -> Path:
-    """The two views one above the other (rendered frames, else the pixel positions on a blank
-    canvas of the camera's size) and a bird's-eye plot of both vehicles' objects in the world
-    frame beside them.
+                centres=None, size=CANVAS) -> Path:
+    """The two views one above the other (``draw.two_views``) and a bird's-eye plot of both
+    vehicles' objects in the world frame beside them.
 
     Green: correct match; red: wrong match; orange dashed: a true correspondence the method
     missed; hollow grey: unmatched (non-covisible objects correctly left alone among them).
     """
     plt = require_matplotlib()
-    from matplotlib.patches import ConnectionPatch
 
     fig = plt.figure(figsize=(15, 8.4))
     gs = fig.add_gridspec(2, 2, width_ratios=[1.55, 1], wspace=0.12, hspace=0.12)
@@ -188,56 +187,23 @@ def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
     bev = fig.add_subplot(gs[:, 1])
     truth = {(int(i), int(j)) for i, j in outcome.gt}
     pred = [(int(i), int(j)) for i, j in outcome.pred]
-    matched_a = {i for i, _ in pred}
-    matched_b = {j for _, j in pred}
     found = set(pred)
     missed = [p for p in sorted(truth) if p not in found]
-    for ax, obs, img, side, matched in ((views[0], pair.a, images[0], "a", matched_a),
-                                        (views[1], pair.b, images[1], "b", matched_b)):
-        w, h = size
-        if img is not None:
-            frame = plt.imread(img)
-            ax.imshow(frame)
-            h, w = frame.shape[:2]
-        else:
-            ax.set_facecolor("0.93")
-            ax.set_aspect("equal")
-        ax.set_xlim(0, w)
-        ax.set_ylim(h, 0)
-        ax.set_xticks([])
-        ax.set_yticks([])
-        pix = obs.pix if obs.pix is not None else _fallback_pix(obs, w, h)
-        for k, (u, v) in enumerate(pix):
-            hit = k in matched
-            ax.plot(u, v, "o", ms=7, mfc="C0" if hit else "none", mec="C0" if hit else "0.5",
-                    mew=1.5)
-            ax.text(u + 12, v - 12, str(k), fontsize=7, color="0.15")
+    lines = [(i, j, RIGHT if (i, j) in truth else WRONG, "-") for i, j in pred]
+    lines += [(i, j, MISSED, "--") for i, j in missed]
+    drawn = two_views(fig, views, pair, images, lines,
+                      matched=({i for i, _ in pred}, {j for _, j in pred}), size=size)
+    for ax, obs, side, (w, h, rendered) in zip(views, (pair.a, pair.b), "ab", drawn):
         classes = ", ".join(f"{n} {CLASS_NAMES.get(int(c), '?')}" for c, n in
                             zip(*np.unique(obs.labels_or_zeros(), return_counts=True)))
         ax.set_title(f"vehicle {side}: {len(obs)} objects ({classes}) at their pixel positions, "
-                     f"{'rendered frame' if img is not None else f'{w}x{h} canvas'}",
-                     fontsize=9)
-    pix_a = pair.a.pix if pair.a.pix is not None else _fallback_pix(pair.a, *size)
-    pix_b = pair.b.pix if pair.b.pix is not None else _fallback_pix(pair.b, *size)
-    lines = [(i, j, "#1a9e1a" if (i, j) in truth else "#d62728", "-") for i, j in pred]
-    lines += [(i, j, "#ff9f1c", "--") for i, j in missed]
-    for i, j, colour, ls in lines:
-        fig.add_artist(ConnectionPatch(xyA=tuple(pix_a[i]), xyB=tuple(pix_b[j]), coordsA="data",
-                                       coordsB="data", axesA=views[0], axesB=views[1],
-                                       color=colour, lw=1.4, ls=ls, alpha=0.9))
+                     f"{'rendered frame' if rendered else f'{w}x{h} canvas'}", fontsize=9)
     _bev(bev, pair, pred, truth, missed, centres)
     ok = sum((i, j) in truth for i, j in pred)
     fig.suptitle(f"{method} on pair {pair.pair_id} (run {pair.run}, frame {pair.frame}): "
                  f"{ok} correct (green), {len(pred) - ok} wrong (red), {len(missed)} missed "
                  f"(orange, dashed) of {len(truth)} true; hollow grey: unmatched", fontsize=10)
     return _save(fig, path)
-
-
-def _fallback_pix(obs, w, h):
-    """Pixel positions from the camera-frame positions (120 deg FOV pinhole) when none stored."""
-    f = (w / 2) / np.tan(np.radians(60))
-    z = np.maximum(obs.pos[:, 2], 0.1)
-    return np.stack([w / 2 + f * obs.pos[:, 0] / z, h / 2 + f * obs.pos[:, 1] / z], 1)
 
 
 def _bev(ax, pair, pred, truth, missed, centres):
@@ -251,9 +217,9 @@ def _bev(ax, pair, pred, truth, missed, centres):
         unit = "world"
     for i, j in pred:
         ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "-", lw=2.4, zorder=3,
-                color="#1a9e1a" if (i, j) in truth else "#d62728")
+                color=RIGHT if (i, j) in truth else WRONG)
     for i, j in missed:
-        ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "--", lw=2.0, zorder=3, color="#ff9f1c")
+        ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "--", lw=2.0, zorder=3, color=MISSED)
     ax.plot(a[:, 0], a[:, 1], "o", ms=6, mfc="none", mec="C0", mew=1.4, label="vehicle a")
     ax.plot(b[:, 0], b[:, 1], "^", ms=6, mfc="none", mec="C1", mew=1.4, label="vehicle b")
     if centres is not None and unit == "world":

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from coid.data.types import Pair
-from coid.match.coid import pose_matrix
-from coid.match.registration import kabsch_2d
+from coid.matchers.coid import pose_matrix
+from coid.matchers.registration import kabsch_2d
 
 
 def true_pose(pair: Pair, world: bool, r: np.ndarray):

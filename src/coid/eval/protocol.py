@@ -1,8 +1,10 @@
-"""The evaluation protocol: fit a matcher's threshold on calibration runs, report on others.
+"""The one evaluation engine: fit a matcher's threshold on calibration runs, report on others.
 
-The threshold (gate or θ) is the argmax of pooled F1 on the calibration pairs; calibration and
-report data must not share a run; with no calibration the method's stored default is used, and
-the result says which (``threshold_source``).
+``evaluate`` is what ``coid evaluate``, ``coid table``, ``coid report`` (every study) and the
+training loop's dev check call. The threshold (gate or θ) is the argmax of pooled F1 on the
+calibration pairs over the matcher's ``grid()`` (the first on ties); calibration and report data
+must not share a run; with no calibration the method's stored default is used, and the summary
+says which (``threshold_source``).
 """
 
 from __future__ import annotations
@@ -12,13 +14,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from coid.data.encounter import encounter
-from coid.data.npz import PairSet
+from coid.data.npz import PairSet, runs_text
+from coid.data.progress import progress
 from coid.data.types import CLASS_NAMES, DataError, Pair
 from coid.eval import metrics
-from coid.match.base import Matcher
+from coid.matchers.base import Matcher
 
 RANGE_BINS = (0.0, 15.0, 30.0, 45.0, 60.0, np.inf)
 
@@ -44,12 +46,33 @@ class Outcome:
         return int(self.correct.sum()), len(self.pred), len(self.gt)
 
 
-def progress(it, total: int, desc: str, enabled: bool = True):
-    return tqdm(it, total=total, desc=desc, leave=False, disable=not enabled or total < 200,
-                mininterval=0.5, dynamic_ncols=True)
+@dataclass
+class Evaluation:
+    """What ``evaluate`` returns: the summary (every number of ``coid evaluate --json``), each
+    pair's outcome, and, where asked for, the pairs and their prepared outputs (to scan other
+    thresholds without rerunning the matcher) and the threshold fit."""
+
+    summary: dict
+    outcomes: list[Outcome]
+    pairs: list[Pair]
+    prepared: list | None = None
+    fit: dict | None = None  # fit_threshold's answer on the calibration data
+    seconds: float = 0.0  # spent preparing and deciding the report pairs
 
 
-def prepare_all(matcher: Matcher, data: PairSet, desc: str, show: bool = True,
+def outcome(pair: Pair, m, with_encounter: bool = True) -> Outcome:
+    gt = pair.ground_truth()
+    return Outcome(pair.pair_id, pair.run, gt, m.pairs, m.confidence,
+                   metrics.correct_flags(m.pairs, gt), m.scores, pair.gt_matrix(),
+                   pair.a.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1), m.extra,
+                   encounter(pair) if with_encounter else "")
+
+
+def counts_of(outcomes: list[Outcome]) -> np.ndarray:
+    return np.array([o.counts() for o in outcomes], np.int64).reshape(-1, 3)
+
+
+def prepare_all(matcher: Matcher, data: PairSet | list[Pair], desc: str, show: bool = True,
                 chunk: int = 256, bar=None):
     """(pairs, prepared outputs, seconds spent preparing), in chunks of ``chunk`` pairs.
 
@@ -57,8 +80,11 @@ def prepare_all(matcher: Matcher, data: PairSet, desc: str, show: bool = True,
     """
     pairs, prepared, spent = [], [], 0.0
     own_bar = bar is None
-    bar = progress(None, len(data), desc, show) if own_bar else bar
-    it = data.pairs()
+    if own_bar:
+        bar = progress(None, len(data), desc, show)
+    else:
+        bar.set_postfix_str(desc, refresh=True)
+    it = iter(data) if isinstance(data, list) else data.pairs()
     while True:
         block = [p for _, p in zip(range(chunk), it)]
         if not block:
@@ -75,43 +101,29 @@ def prepare_all(matcher: Matcher, data: PairSet, desc: str, show: bool = True,
     return pairs, prepared, spent
 
 
-def outcome(pair: Pair, m) -> Outcome:
-    gt = pair.ground_truth()
-    return Outcome(pair.pair_id, pair.run, gt, m.pairs, m.confidence,
-                   metrics.correct_flags(m.pairs, gt), m.scores, pair.gt_matrix(),
-                   pair.a.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1), m.extra,
-                   encounter(pair))
-
-
-def pair_counts(pair: Pair, m) -> tuple[int, int, int]:
-    """``outcome(pair, m).counts()`` without the rest of an Outcome (the encounter's pose fits,
-    the score matrices): for sweeps that only count."""
-    gt = pair.ground_truth()
-    return int(metrics.correct_flags(m.pairs, gt).sum()), len(m.pairs), len(gt)
-
-
-def counts_of(outcomes: list[Outcome]) -> np.ndarray:
-    return np.array([o.counts() for o in outcomes], np.int64).reshape(-1, 3)
+def scan(matcher: Matcher, prepared: list, gts: list[np.ndarray], grid) -> np.ndarray:
+    """[T, P, 3] per-pair counts at every threshold of ``grid``."""
+    out = np.zeros((len(grid), len(prepared), 3), np.int64)
+    for ti, t in enumerate(grid):
+        for pi, (prep, gt) in enumerate(zip(prepared, gts)):
+            out[ti, pi] = metrics.pair_counts(matcher.decide(prep, float(t)).pairs, gt)
+    return out
 
 
 def fit_threshold(matcher: Matcher, pairs: list[Pair], prepared: list) -> dict:
-    """Scan the matcher's grid on calibration pairs; the argmax of pooled F1 wins."""
-    gts = [p.ground_truth() for p in pairs]
+    """Scan the matcher's grid on calibration pairs; the argmax of pooled F1 wins (the first on
+    ties). Also returns the per-pair counts [T, P, 3] and runs, for the report's bands."""
     grid = np.asarray(matcher.grid(), np.float64)
-    f1s = []
-    for t in grid:
-        c = np.zeros(3, np.int64)
-        for prep, gt in zip(prepared, gts):
-            m = matcher.decide(prep, float(t))
-            c += (int(metrics.correct_flags(m.pairs, gt).sum()), len(m.pairs), len(gt))
-        f1s.append(metrics.prf(*c)[2])
+    counts = scan(matcher, prepared, [p.ground_truth() for p in pairs], grid)
+    f1s = metrics.prf_arrays(counts.sum(1))[:, 2]
     best = int(np.argmax(f1s))
     return {"threshold": float(grid[best]), "f1": float(f1s[best]), "grid": grid.tolist(),
-            "grid_f1": [float(f) for f in f1s]}
+            "grid_f1": [float(f) for f in f1s], "counts": counts,
+            "runs": np.array([p.run for p in pairs])}
 
 
-def calibrate(matcher: Matcher, calib: PairSet, show: bool = True) -> dict:
-    pairs, prepared, _ = prepare_all(matcher, calib, f"calibrate {matcher.name}", show)
+def calibrate(matcher: Matcher, calib: PairSet, show: bool = True, bar=None) -> dict:
+    pairs, prepared, _ = prepare_all(matcher, calib, f"calibrate {matcher.name}", show, bar=bar)
     return fit_threshold(matcher, pairs, prepared)
 
 
@@ -123,39 +135,53 @@ def check_disjoint(report: PairSet, calib: PairSet) -> None:
                         "must be fit on data the reported figure is not computed on")
 
 
-def evaluate(matcher: Matcher, data: PairSet, calib: PairSet | None = None,
-             threshold: float | None = None, batch_average: bool = False, n_boot: int = 1000,
-             show: bool = True) -> tuple[dict, list[Outcome]]:
-    """Fit (or take) the threshold, run the matcher on ``data``, and return (summary, outcomes)."""
+def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None = None,
+             threshold: float | None = None, *, batch_average: bool = False, n_boot: int = 1000,
+             breakdown: bool = True, show: bool = True, bar=None, keep: bool = False,
+             prepared: list | None = None) -> Evaluation:
+    """Fit (or take) the threshold, run the matcher on ``data`` and summarise it.
+
+    ``n_boot`` 0 skips the intervals and ``breakdown`` False the per-class, per-range and
+    per-encounter rates (a training loop's quick check); ``keep`` keeps the prepared outputs;
+    ``prepared`` gives them for ``data`` (a list of pairs then), computed by the caller.
+    """
     fit = None
     if threshold is not None:
         source = "given"
     elif calib is not None:
-        check_disjoint(data, calib)
-        fit = calibrate(matcher, calib, show)
+        if isinstance(data, PairSet):
+            check_disjoint(data, calib)
+        fit = calibrate(matcher, calib, show, bar)
         threshold = fit["threshold"]
-        source = f"calibrated on runs {_runs_text(calib.runs())} of {calib.source}"
+        source = f"calibrated on runs {runs_text(calib.runs())} of {calib.source}"
     else:
         threshold = matcher.threshold
         source = "stored default"
     matcher.threshold = threshold
 
-    pairs, prepared, spent = prepare_all(matcher, data, f"evaluate {matcher.name}", show)
+    if prepared is None:
+        pairs, prepared, spent = prepare_all(matcher, data, f"evaluate {matcher.name}", show,
+                                             bar=bar)
+    else:
+        pairs, spent = list(data), 0.0
     t0 = time.perf_counter()
     decided = [matcher.decide(p, threshold) for p in prepared]
     spent += time.perf_counter() - t0
-    outcomes = [outcome(pair, m) for pair, m in zip(pairs, decided)]
-    summary = summarize(outcomes, n_boot=n_boot, batch_average=batch_average)
+    outcomes = [outcome(pair, m, breakdown) for pair, m in zip(pairs, decided)]
+    summary = summarize(outcomes, n_boot=n_boot, batch_average=batch_average,
+                        breakdown=breakdown)
+    runs = sorted({p.run for p in pairs}) if isinstance(data, list) else data.runs()
     summary.update({"method": matcher.name, "threshold_name": matcher.threshold_name,
                     "threshold": float(threshold), "threshold_source": source,
                     "pairs_per_s": len(pairs) / spent if spent > 0 else float("inf"),
-                    "data": data.source, "runs": _runs_text(data.runs())})
+                    "data": getattr(data, "source", "<pairs>"), "runs": runs_text(runs)})
     if fit is not None:
         summary["calibration_f1"] = fit["f1"]
-    return summary, outcomes
+    return Evaluation(summary, outcomes, pairs, prepared if keep else None, fit, spent)
 
 
-def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool = False) -> dict:
+def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool = False,
+              breakdown: bool = True) -> dict:
     counts = counts_of(outcomes)
     p, r, f = metrics.pooled(counts)
     conf = np.concatenate([o.confidence for o in outcomes]) if outcomes else np.zeros(0)
@@ -173,13 +199,13 @@ def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool =
     if batch_average:
         bp, br, bf = metrics.batch_averaged(counts)
         out["batch_averaged"] = {"precision": bp, "recall": br, "f1": bf}
-    out["by_class"] = breakdown(outcomes, "class")
-    out["by_range"] = breakdown(outcomes, "range")
-    out["by_encounter"] = breakdown(outcomes, "encounter")
+    if breakdown:
+        for by in ("class", "range", "encounter"):
+            out[f"by_{by}"] = rates_by(outcomes, by)
     return out
 
 
-def breakdown(outcomes: list[Outcome], by: str) -> dict:
+def rates_by(outcomes: list[Outcome], by: str) -> dict:
     """Precision, recall, F1 per class (of vehicle a's object), per range bin or per encounter."""
     def key(o, idx):
         if by == "encounter":
@@ -204,7 +230,3 @@ def breakdown(outcomes: list[Outcome], by: str) -> dict:
 def _range_name(b: int) -> str:
     lo, hi = RANGE_BINS[b], RANGE_BINS[b + 1]
     return f"{lo:.0f}-{hi:.0f} m" if np.isfinite(hi) else f">{lo:.0f} m"
-
-
-def _runs_text(runs: list[str]) -> str:
-    return ",".join(runs) if len(runs) <= 6 else f"{runs[0]}..{runs[-1]} ({len(runs)} runs)"

@@ -1,5 +1,5 @@
-"""The numbers behind the report's figures: threshold scans, noise sweeps, reliability bins, and
-their 95 % bootstrap intervals over runs (the run is the unit of resampling, as in the table).
+"""The numbers behind the report's figures: threshold curves, reliability bins, latency, and their
+95 % bootstrap intervals over runs (the run is the unit of resampling, as in the table).
 """
 
 from __future__ import annotations
@@ -10,58 +10,16 @@ import numpy as np
 
 from coid.data.types import Pair
 from coid.eval import metrics
-from coid.match.base import Matcher
-
-
-def prf_arrays(counts: np.ndarray) -> np.ndarray:
-    """[..., 3] (precision, recall, F1) of [..., 3] counts (correct, retrieved, truth)."""
-    c, n, g = (counts[..., i].astype(np.float64) for i in range(3))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        p = np.where(n > 0, c / n, 0.0)
-        r = np.where(g > 0, c / g, 0.0)
-        f = np.where(p + r > 0, 2 * p * r / (p + r), 0.0)
-    return np.stack([p, r, f], -1)
-
-
-def per_run(counts: np.ndarray, runs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(run names, [..., R, 3]) counts summed per run; ``counts`` is [..., P, 3]."""
-    names, inv = np.unique(runs, return_inverse=True)
-    out = np.zeros(counts.shape[:-2] + (len(names), counts.shape[-1]), np.int64)
-    for k in range(len(names)):
-        out[..., k, :] = counts[..., inv == k, :].sum(-2)
-    return names, out
-
-
-def bootstrap_prf(run_counts: np.ndarray, n_boot: int = 1000, seed: int = 0):
-    """(low, high), each [..., 3], 95 % intervals of (P, R, F1) of [..., R, 3] per-run counts,
-    whole runs resampled with replacement (the same draws for every leading index)."""
-    n_runs = run_counts.shape[-2]
-    if n_runs == 0:
-        z = np.zeros(run_counts.shape[:-2] + (3,))
-        return z, z
-    idx = np.random.default_rng(seed).integers(0, n_runs, (n_boot, n_runs))
-    draws = prf_arrays(run_counts[..., idx, :].sum(-2))  # [..., B, 3]
-    lo, hi = np.percentile(draws, [2.5, 97.5], axis=-2)
-    return lo, hi
-
-
-def scan(matcher: Matcher, prepared: list, gts: list[np.ndarray], grid: np.ndarray) -> np.ndarray:
-    """[T, P, 3] per-pair counts at every threshold of ``grid``."""
-    out = np.zeros((len(grid), len(prepared), 3), np.int64)
-    for ti, t in enumerate(grid):
-        for pi, (prep, gt) in enumerate(zip(prepared, gts)):
-            m = matcher.decide(prep, float(t))
-            out[ti, pi] = (int(metrics.correct_flags(m.pairs, gt).sum()), len(m.pairs), len(gt))
-    return out
+from coid.matchers.base import Matcher
 
 
 def threshold_curve(counts: np.ndarray, runs: np.ndarray, grid: np.ndarray,
                     n_boot: int, seed: int) -> dict:
     """Pooled P, R, F1 over ``grid`` with bootstrap bands; ``best`` is the argmax of F1 (the
     first on ties, as ``protocol.fit_threshold`` picks)."""
-    pooled = prf_arrays(counts.sum(1))
-    _, rc = per_run(counts, runs)
-    lo, hi = bootstrap_prf(rc, n_boot, seed)
+    pooled = metrics.prf_arrays(counts.sum(1))
+    _, rc = metrics.per_run(counts, runs)
+    lo, hi = metrics.bootstrap_prf(rc, n_boot, seed)
     best = int(np.argmax(pooled[:, 2]))
     return {"grid": np.asarray(grid, float), "prf": pooled, "lo": lo, "hi": hi,
             "best": float(grid[best]), "best_f1": float(pooled[best, 2])}

@@ -25,12 +25,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 from torch import nn
 
-from coid.data.types import FEATURE_DIM, Matches
-from coid.models.common import Batch, ModelConfig, correspondence, hungarian
+from coid.data.types import FEATURE_DIM
+from coid.models.common import Batch, ModelConfig, correspondence
 from coid.models.spline import SplineCNN
 
 MASK_CHUNK = 32  # dropout-mask rows come in fixed chunks, as DMGM's indicators
@@ -118,10 +117,3 @@ class BDGM(nn.Module):
         norm = torch.where(m > 1, torch.log(m.clamp_min(2)), torch.ones_like(m))
         U = torch.where(m[:, None] > 1, U / norm[:, None], torch.zeros_like(U))
         return {"Y": Y, "U": U * b.mask_a}
-
-
-def decide(Y: np.ndarray, U: np.ndarray, u_max: float) -> Matches:
-    """Rows with uncertainty U_i > u_max removed, Hungarian on the rest of Ȳ."""
-    keep = np.flatnonzero(U <= u_max + 1e-9)
-    return hungarian(Y, keep, {"uncertainty": U, "kept_rows": keep})
-

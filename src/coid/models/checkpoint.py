@@ -1,26 +1,26 @@
 """Network checkpoints: one ``torch.save`` of plain types (loadable with ``weights_only=True``).
 
 Keys: ``format`` ("coid-dmgm", for every network), ``arch`` (dmgm, gcn-gm, dgmc, bdgm; absent in
-DMGM checkpoints written before the baselines, which ``coid.models.archs`` reads as dmgm),
-``model`` (the arch's config dict: plane, edge attribute, threshold, ...),
+DMGM checkpoints written before the baselines, which ``matchers.registry.arch_of`` reads as
+dmgm), ``model`` (the arch's config dict: plane, edge attribute, threshold, ...),
 ``state_dict``, ``metrics``, ``code_version``; training checkpoints add ``optimizer``, ``epoch``,
-``rng`` and ``history`` so a killed run resumes where it stopped.
+``rng`` and ``history`` so a killed run resumes where it stopped. Which network class an arch
+names is the registry's (``coid.matchers.registry``); this file only reads and writes.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib.metadata
 import os
 import subprocess
 from pathlib import Path
 
 import torch
 
-import coid
 from coid.data.types import DataError
 
 FORMAT = "coid-dmgm"
-PACKAGED = Path(coid.__file__).parent / "checkpoints"
 
 
 @functools.lru_cache(maxsize=1)  # asked once per process, not once per epoch
@@ -34,7 +34,14 @@ def code_version() -> str:
                                cwd=here, text=True, capture_output=True, timeout=5).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         sha, dirty = "", ""
-    return coid.__version__ + (f"+g{sha}" if sha else "") + (".dirty" if sha and dirty else "")
+    return _version() + (f"+g{sha}" if sha else "") + (".dirty" if sha and dirty else "")
+
+
+def _version() -> str:
+    try:
+        return importlib.metadata.version("coid")
+    except importlib.metadata.PackageNotFoundError:  # run from a source tree, not installed
+        return "0+unknown"
 
 
 def save_atomic(obj: dict, path: str | os.PathLike) -> None:
@@ -59,8 +66,3 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         raise DataError(f"{path}: not a DMGM checkpoint (format {ck.get('format')!r})"
                         if isinstance(ck, dict) else f"{path}: not a DMGM checkpoint")
     return ck
-
-
-def packaged(name: str) -> Path:
-    """The shipped checkpoint of a method name ('dmgm', 'dmgm-nognss', 'gcn-gm', ...)."""
-    return PACKAGED / f"{name}.pt"

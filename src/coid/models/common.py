@@ -12,10 +12,9 @@ from typing import ClassVar
 
 import numpy as np
 import torch
-from scipy.optimize import linear_sum_assignment
 from torch_geometric.utils import to_dense_batch
 
-from coid.data.types import DataError, Matches, Pair
+from coid.data.types import DataError, Pair
 from coid.graph import build_graph
 
 
@@ -192,21 +191,4 @@ LOSSES = {"mse": loss_mse, "nll": loss_nll}
 
 
 # --- decision -------------------------------------------------------------------------------
-def hungarian(Y: np.ndarray, rows: np.ndarray | None = None, extra: dict | None = None
-              ) -> Matches:
-    """One-to-one matches maximising ΣY_ij over ``rows`` (all rows by default); confidence Y_ij."""
-    rows = np.arange(len(Y)) if rows is None else rows
-    extra = {} if extra is None else extra
-    if len(rows) == 0 or Y.shape[1] == 0:
-        return Matches(np.zeros((0, 2), np.int64), np.zeros(0), Y, extra)
-    r, c = linear_sum_assignment(-Y[rows].astype(np.float64))
-    pairs = np.stack([rows[r], c], 1).astype(np.int64)
-    return Matches(pairs, Y[pairs[:, 0], pairs[:, 1]].astype(np.float64), Y, extra)
 
-
-def confident_hungarian(Y: np.ndarray, tau: float) -> Matches:
-    """Hungarian on every row, then matches with Y_ij < τ dropped: the only threshold a
-    matcher without covisibility handling can have (τ = 0 keeps them all)."""
-    m = hungarian(Y)
-    keep = m.confidence >= tau
-    return Matches(m.pairs[keep], m.confidence[keep], Y, m.extra)

@@ -11,7 +11,7 @@ Symbols follow the paper. For a pair of graphs G (n objects) and G' (n' objects)
   after the consensus steps (Eq. 10) or, as an option, before them;
 - Y = row-wise SoftMax(S) over the valid columns (Eq. 11 of the text);
 - non-covisible removal: row i is kept iff the population std of Y_i,: is ≥ θ; then Hungarian on
-  the kept rows (``decide``).
+  the kept rows (``coid.matchers.dmgm.decide``).
 
 Pairs are batched (``common.py``): both graphs of every pair run through Ψ as one flat PyG
 batch, then S, U, D, Y are dense [B, n_max, n'_max] tensors with masks, so a pair's result never
@@ -22,35 +22,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 from torch_geometric.nn import TransformerConv
 
-from coid.data.types import FEATURE_DIM, Matches
-from coid.models.common import (
-    LOSSES,
-    Batch,
-    ModelConfig,
-    PairItem,
-    collate,
-    correspondence,
-    hungarian,
-    loss_mse,
-    loss_nll,
-    masked_softmax,
-    pair_item,
-    unpad,
-)
-from coid.models.consensus import INDICATOR_CHUNK, ConsensusMixin
+from coid.data.types import FEATURE_DIM
+from coid.models.common import Batch, ModelConfig, correspondence
+from coid.models.consensus import ConsensusMixin
 from coid.models.dense import DenseGraphs, dense_conv, dense_graphs
-
-# batching, losses and the indicator chunk moved to common.py / consensus.py (shared with the
-# baselines); they stay importable from here
-__all__ = ["DMGM", "DmgmConfig", "AttentionalGNN", "decide", "row_std", "Batch", "PairItem",
-           "pair_item", "collate", "unpad", "masked_softmax", "LOSSES", "loss_mse", "loss_nll",
-           "INDICATOR_CHUNK"]
 
 
 @dataclass
@@ -150,9 +130,6 @@ class DMGM(ConsensusMixin, nn.Module):
         H, Hp = self.embed(b)
         return (H @ Hp.transpose(1, 2)) * b.valid()
 
-    @staticmethod
-    def valid(b: Batch) -> torch.Tensor:
-        return b.valid()
 
     def gnss_term(self, b: Batch) -> torch.Tensor:
         """G [B, n, m] = 1 / max(|p_i - p'_j|, eps) (Eq. 9), 0 outside the valid block."""
@@ -174,19 +151,3 @@ class DMGM(ConsensusMixin, nn.Module):
         if G is not None and not cfg.gnss_in_consensus:
             S = S + G
         return {"S0": S0, "S": S, "Y": correspondence(S, b)}
-
-
-# --- decision -------------------------------------------------------------------------------
-def row_std(Y: np.ndarray) -> np.ndarray:
-    """[n] population standard deviation of each SoftMax row (over the valid columns)."""
-    return Y.std(axis=1) if Y.shape[1] else np.zeros(len(Y))
-
-
-def decide(Y: np.ndarray, theta: float) -> Matches:
-    """Non-covisible removal (row std ≥ θ keeps the row), then Hungarian on the kept rows.
-
-    Y is one pair's [n, m] SoftMax correspondence; confidence is Y_ij of each match.
-    """
-    s = row_std(Y)
-    keep = np.flatnonzero(s >= theta) if Y.shape[1] else np.zeros(0, np.int64)
-    return hungarian(Y, keep, {"row_std": s, "kept_rows": keep})

@@ -1,4 +1,4 @@
-"""``coid simulate`` and ``coid view``: parsers and commands, for coid.cli to wire in.
+"""``coid simulate``: its parser and command, for coid.cli to wire in.
 
 Cluster use: every shard (one run) depends only on the seed and its index, so a job array runs
 one shard per task, and one final call with the same settings writes the manifests::
@@ -17,7 +17,7 @@ import sys
 from coid.data.runs import parse_runs
 
 
-def add_simulate_parser(subparsers):
+def add_parser(subparsers):
     from coid.sim.scenes import SCENARIOS
 
     p = subparsers.add_parser(
@@ -102,26 +102,4 @@ def run_simulate(args) -> int:
                    only=_indices(args.only_shards), progress=not args.no_progress)
     res.pop("shards")
     print(json.dumps(res, indent=1))
-    return 0
-
-
-def add_view_parser(subparsers):
-    p = subparsers.add_parser("view", help="draw one pair's two views with its correspondences",
-                              description="The two rendered views of a pair side by side, "
-                              "ground-truth correspondences drawn (green), or a method's "
-                              "(green right, red wrong) with --method.")
-    p.add_argument("data", help="a pair file or shard directory")
-    p.add_argument("--pair", type=int, required=True, help="pair id")
-    p.add_argument("--out", default=None, help="PNG path (default: pair-<id>.png)")
-    p.add_argument("--method", default=None, help="draw this matcher's answer instead")
-    p.set_defaults(func=run_view)
-    return p
-
-
-def run_view(args) -> int:
-    from coid.sim.view import draw_pair
-
-    out = args.out or f"pair-{args.pair}.png"
-    draw_pair(args.data, args.pair, out, method=args.method)
-    print(out)
     return 0

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from coid.data.types import Observation
+from coid.observation.camera import assemble, crop_shape, resize_bilinear
+from coid.observation.hog import CROP, hog48
 from coid.sim import gnss
-from coid.sim.hog import CROP, hog48
-from coid.sim.observe import assemble, crop_shape, resize_bilinear
 from coid.sim.render import Camera, Frame, pixel_grid
 
 LUMA = np.array([0.2125, 0.7154, 0.0721], np.float32)
@@ -277,10 +277,3 @@ def observe_detections(frame: Frame, clean_pose: np.ndarray, dets: list[Detectio
                    depth_noise=cfg.depth_noise, rng=rng, meta=meta)
     obs.meta["boxes"] = np.array([d.box for d in dets]).reshape(-1, 4)
     return obs
-
-
-def sense(frame: Frame, clean_pose: np.ndarray, objects: dict[int, ObjectInfo], cfg: SensorConfig,
-          rng: np.random.Generator, meta: dict | None = None) -> Observation:
-    """Detect, then observe: one camera frame's observation."""
-    return observe_detections(frame, clean_pose, detect(frame, clean_pose, objects, cfg, rng),
-                              cfg, rng, meta)

@@ -1,4 +1,5 @@
-"""``coid train CONFIG.yaml [--set key=value ...] [--export PATH]``: the logic behind the command.
+"""``coid train CONFIG.yaml [--set key=value ...] [--export PATH]`` and ``coid fit-coid``: the
+logic behind the two commands.
 
 ``--set`` takes dotted keys into the config (``--set model.steps=0 --set epochs=30``); values are
 read as YAML scalars, so ``true``, ``1e-3`` and ``069-083`` mean what they look like.
@@ -54,7 +55,28 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="after training, write a shipped checkpoint (fp16, threshold fit on the "
                    "training runs)")
     p.set_defaults(func=run)
+
+    p = subparsers.add_parser("fit-coid", help="fit the coid matcher's learned parts on "
+                              "training runs")
+    p.add_argument("data")
+    p.add_argument("--runs", help="training runs, e.g. 069-083")
+    p.add_argument("--out", required=True, help="the weights file to write (.npz)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--drop-feature", action="append", metavar="NAME",
+                   help="an ablation: the MLPs ignore this candidate feature (repeatable; names "
+                   "in coid.matchers.scorer.FEATURES, e.g. s_app, hog_cos)")
+    p.set_defaults(func=run_fit_coid)
     return p
+
+
+def run_fit_coid(args) -> int:
+    from coid.data.npz import load
+    from coid.train.coid_fit import fit
+
+    drop = tuple(args.drop_feature or ())
+    print(json.dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed, drop=drop),
+                     indent=1))
+    return 0
 
 
 def run(args) -> int:
@@ -71,7 +93,7 @@ def run(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:  # python -m coid.train.cli CONFIG.yaml ... until cli.py wires it
+def main(argv=None) -> int:  # the torchrun entry: python -m coid.train.cli CONFIG.yaml ...
     parser = argparse.ArgumentParser(prog="coid")
     sub = parser.add_subparsers(required=True)
     add_parser(sub)

@@ -17,10 +17,11 @@ import time
 import numpy as np
 
 from coid.data.npz import PairSet
-from coid.eval.protocol import calibrate, progress
-from coid.match.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
-from coid.match.geometric import class_mask
-from coid.models.pair_scorer import FEATURES, cosine, embed
+from coid.data.progress import progress
+from coid.eval.protocol import calibrate
+from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
+from coid.matchers.geometric import class_mask
+from coid.matchers.scorer import FEATURES, cosine, embed
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
 

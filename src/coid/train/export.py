@@ -10,7 +10,7 @@ import torch
 
 from coid.data.npz import load
 from coid.eval.protocol import calibrate
-from coid.models.archs import arch_of, build, matcher_class
+from coid.matchers.registry import arch_matcher_class, arch_of, build_network
 from coid.models.checkpoint import FORMAT, load_checkpoint, save_atomic
 
 
@@ -19,14 +19,14 @@ def export(train_ckpt, dest, data=None, calib_runs: str | None = None, show: boo
     ck = load_checkpoint(train_ckpt)
     cfg = ck["train"]
     arch = arch_of(ck)
-    model = build(arch, ck["model"])
+    model = build_network(arch, ck["model"])
     model.load_state_dict(ck["state_dict"])
     # fit the threshold with the fp16-rounded weights, the ones that ship
     half = {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()}
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in half.items()})
     ps = load(data or cfg["data"])
     runs = calib_runs or cfg.get("calibrate_runs") or cfg["train_runs"]
-    fit = calibrate(matcher_class(arch)(model=model), ps.select(runs), show)
+    fit = calibrate(arch_matcher_class(arch)(model=model), ps.select(runs), show)
     key = model.cfg.threshold_key
     mcfg = dict(ck["model"], **{key: fit["threshold"]})
     metrics = {key: fit["threshold"], f"{key}_fit_runs": runs, f"{key}_fit_f1": fit["f1"],

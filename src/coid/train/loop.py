@@ -1,7 +1,8 @@
 """Training the networks: ``train(config)``, resumable and deterministic.
 
 A config is a dict (from YAML) of the ``TRAIN_DEFAULTS`` keys plus ``model:``, the fields of the
-config of ``arch`` (dmgm: DmgmConfig, the default; gcn-gm, dgmc, bdgm: see ``coid.models.archs``).
+config of ``arch`` (dmgm: DmgmConfig, the default; gcn-gm, dgmc, bdgm: the networks of
+``coid.matchers.registry``).
 Each epoch ends with ``<out>/last.pt`` written atomically (weights, optimizer, RNG states, history,
 config, code version), so a killed run restarted with the same command continues exactly where
 the last complete epoch left it. Under ``torchrun`` (WORLD_SIZE > 1) each process takes its share
@@ -23,8 +24,8 @@ import torch.distributed as dist
 from tqdm import tqdm
 
 from coid.data.npz import load
-from coid.eval import metrics
-from coid.models.archs import arch_of, check_arch, matcher_class, model_class
+from coid.eval.protocol import evaluate
+from coid.matchers.registry import arch_matcher_class, arch_of, check_arch, network_class
 from coid.models.checkpoint import FORMAT, code_version, load_checkpoint, save_atomic
 from coid.models.common import LOSSES, collate, pair_item
 
@@ -59,34 +60,33 @@ def merge_config(cfg: dict | None) -> dict:
     if unknown:
         raise ValueError(f"unknown training config keys {sorted(unknown)}")
     out = {**TRAIN_DEFAULTS, **cfg}
-    out["model"] = model_class(check_arch(out["arch"])).Config.from_dict(model).to_dict()
+    out["model"] = network_class(check_arch(out["arch"])).Config.from_dict(model).to_dict()
     return out
 
 
 def load_items(data, runs: str, model_cfg, max_pairs: int = 0):
+    """(pairs, their network inputs) of the runs ``runs``."""
     ps = (load(data) if isinstance(data, (str, os.PathLike)) else data).select(runs)
     pairs = list(ps.pairs())
     if max_pairs:
         pairs = pairs[:max_pairs]
-    return [pair_item(p, model_cfg) for p in pairs]
+    return pairs, [pair_item(p, model_cfg) for p in pairs]
 
 
 @torch.no_grad()
-def dev_f1(model, arch: str, items: list, threshold: float, batch: int = 256) -> dict:
-    """Pooled precision, recall, F1 on items at a fixed threshold, decided by the arch's matcher
-    (monitoring, not the protocol)."""
+def dev_f1(model, arch: str, pairs: list, items: list, threshold: float,
+           batch: int = 256) -> dict:
+    """Pooled precision, recall, F1 on the dev pairs at a fixed threshold, decided by the arch's
+    matcher through the evaluation engine (monitoring, never selection)."""
     was = model.training
-    matcher = matcher_class(arch)(model=model)  # puts the model in eval mode
-    counts = np.zeros(3, np.int64)
+    matcher = arch_matcher_class(arch)(model=model)  # puts the model in eval mode
+    prepared = []
     for i in range(0, len(items), batch):
-        b = collate(items[i:i + batch])
-        for prep, it in zip(matcher.outputs(b), items[i:i + batch], strict=True):
-            m = matcher.decide(prep, threshold)
-            gt = np.argwhere(it.y.numpy() > 0)
-            counts += (int(metrics.correct_flags(m.pairs, gt).sum()), len(m.pairs), len(gt))
+        prepared.extend(matcher.outputs(collate(items[i:i + batch])))
+    s = evaluate(matcher, pairs, threshold=threshold, n_boot=0, breakdown=False, show=False,
+                 prepared=prepared).summary
     model.train(was)
-    p, r, f = metrics.prf(*counts)
-    return {"precision": float(p), "recall": float(r), "f1": float(f)}
+    return {k: float(s[k]) for k in ("precision", "recall", "f1")}
 
 
 def _rng_state() -> dict:
@@ -132,14 +132,14 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
     if cfg["threads"]:
         torch.set_num_threads(int(cfg["threads"]))
     arch = cfg["arch"]
-    mcfg = model_class(arch).Config.from_dict(cfg["model"])
+    mcfg = network_class(arch).Config.from_dict(cfg["model"])
     src = data if data is not None else cfg["data"]
-    train_items = load_items(src, cfg["train_runs"], mcfg, cfg["max_pairs"])
-    dev_items = load_items(src, cfg["dev_runs"], mcfg, cfg["max_pairs"]) if cfg["dev_runs"] \
-        else []
+    _, train_items = load_items(src, cfg["train_runs"], mcfg, cfg["max_pairs"])
+    dev_pairs, dev_items = (load_items(src, cfg["dev_runs"], mcfg, cfg["max_pairs"])
+                            if cfg["dev_runs"] else ([], []))
 
     _seed(cfg["seed"])
-    model = model_class(arch)(mcfg)
+    model = network_class(arch)(mcfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
     out = Path(cfg["out"])
     ck_path = out / "last.pt"
@@ -180,7 +180,8 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
         if dev_items and rank == 0 and ((epoch + 1) % cfg["dev_every"] == 0
                                         or epoch + 1 == cfg["epochs"]):
             thr = getattr(mcfg, mcfg.threshold_key)
-            row.update({f"dev_{k}": v for k, v in dev_f1(model, arch, dev_items, thr).items()})
+            dev = dev_f1(model, arch, dev_pairs, dev_items, thr)
+            row.update({f"dev_{k}": v for k, v in dev.items()})
         spent += time.perf_counter() - t0
         row["seconds"] = spent
         history.append(row)

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.models import bdgm
-from coid.models.common import Batch, confident_hungarian, unpad
-from coid.models.net_matcher import NetworkMatcher
+from coid.data.types import Matches
+from coid.matchers.assign import confident_hungarian, hungarian
+from coid.matchers.network import NetworkMatcher
+from coid.models.common import Batch, unpad
 
 
 class GcnGmMatcher(NetworkMatcher):
@@ -28,42 +29,42 @@ class GcnGmMatcher(NetworkMatcher):
 
 
 class DgmcMatcher(GcnGmMatcher):
-    """DGMC; ``steps`` overrides K at inference."""
+    """DGMC; option ``steps`` overrides K at inference."""
 
     name = "dgmc"
     arch = "dgmc"
-
-    def __init__(self, checkpoint=None, threshold: float | None = None, steps: int | None = None,
-                 **kwargs):
-        self.steps = steps
-        super().__init__(checkpoint, threshold, **kwargs)
+    DEFAULTS = {**NetworkMatcher.DEFAULTS, "steps": None}
+    TYPES = {**NetworkMatcher.TYPES, "steps": int}
 
     def outputs(self, b: Batch) -> list[np.ndarray]:
-        return unpad(self.model(b, steps=self.steps)["Y"], b)
+        return unpad(self.model(b, steps=self.options["steps"])["Y"], b)
 
 
 class BdgmMatcher(NetworkMatcher):
-    """BDGM; ``samples`` overrides T at inference."""
+    """BDGM; option ``samples`` overrides T at inference."""
 
     name = "bdgm"
     arch = "bdgm"
     threshold_name = "u_max"
     default_threshold = 1.0
-
-    def __init__(self, checkpoint=None, threshold: float | None = None,
-                 samples: int | None = None, **kwargs):
-        self.samples = samples
-        super().__init__(checkpoint, threshold, **kwargs)
+    DEFAULTS = {**NetworkMatcher.DEFAULTS, "samples": None}
+    TYPES = {**NetworkMatcher.TYPES, "samples": int}
 
     def outputs(self, b: Batch) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per pair (Ȳ [n, m], row uncertainty [n])."""
-        out = self.model(b, samples=self.samples)
+        out = self.model(b, samples=self.options["samples"])
         U = out["U"].detach().float().numpy()
         return [(Y, U[k, :n]) for k, (Y, (n, _)) in enumerate(zip(unpad(out["Y"], b), b.sizes))]
 
     def decide(self, prepared, threshold: float):
         Y, U = prepared
-        return bdgm.decide(Y, U, threshold)
+        return bdgm_decide(Y, U, threshold)
 
     def grid(self) -> np.ndarray:
         return np.round(np.arange(0.0, 1.0001, 0.01), 3)
+
+
+def bdgm_decide(Y: np.ndarray, U: np.ndarray, u_max: float) -> Matches:
+    """Rows with uncertainty U_i > u_max removed, Hungarian on the rest of Ȳ."""
+    keep = np.flatnonzero(U <= u_max + 1e-9)
+    return hungarian(Y, keep, {"uncertainty": U, "kept_rows": keep})

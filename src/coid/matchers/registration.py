@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.match.assign import assign
+from coid.matchers.assign import assign
 
 
 def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):

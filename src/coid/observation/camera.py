@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coid.data.types import Observation
-from coid.sim.hog import CROP, hog48
+from coid.observation.hog import CROP, hog48
 
 
 @dataclass

@@ -14,8 +14,6 @@ from pathlib import Path
 
 import numpy as np
 
-SHIPPED = Path(__file__).resolve().parents[1] / "checkpoints" / "coid.npz"
-
 FEATURES = ("residual", "residual_norm", "row_margin", "col_margin", "s_app", "hog_cos",
             "same_class", "person_a", "large_a", "range_a", "range_b", "n_inliers", "n_a", "n_b")
 LARGE = (5, 7)  # bus, truck: their visible centres move most between viewpoints
@@ -80,8 +78,8 @@ class PairScorer:
     shared HOG metric; ``p_min`` the decision threshold fit with the weights (on training runs).
     """
 
-    def __init__(self, variant: str, path: str | Path | None = None):
-        self.path = Path(path) if path else SHIPPED
+    def __init__(self, variant: str, path: str | Path):
+        self.path = Path(path)
         with np.load(self.path) as z:
             w = {k: z[k] for k in z.files}
         self.embedding = (w["emb_w"], w["emb_b"])

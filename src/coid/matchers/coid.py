@@ -1,6 +1,6 @@
 """coid's own matcher: explicit relative-pose estimation with learned similarity.
 
-1. Appearance: a learned metric on HOG (``models.pair_scorer.embed``).
+1. Appearance: a learned metric on HOG (``scorer.embed``).
 2. Relative pose: with GNSS (``coid``), the translation that the most class-consistent candidates
    agree on in the world frame; without (``coid-nognss``), 2-point rigid hypotheses in the
    bird's-eye plane scored by their soft one-to-one support (optionally, the best few re-ranked
@@ -8,8 +8,8 @@
    is penalised).
 3. Match probability: an MLP on every candidate's residual after alignment, its ambiguity (margin
    to the next-best partner), appearance, classes and ranges.
-4. Refinement (off by default, see ``DEFAULTS``): the pose refit by weighted Procrustes on the
-   probable matches, and 3. again.
+4. Refinement (off by default; the model card says why): the pose refit by weighted Procrustes
+   on the probable matches, and 3. again.
 5. Decision: Hungarian on -logit(p) clipped at -logit(p_min), i.e. the one-to-one assignment with
    dustbins that maximises the summed log-odds; confidence = p.
 
@@ -21,10 +21,10 @@ from __future__ import annotations
 import numpy as np
 
 from coid.data.types import Matches, Pair
-from coid.match.assign import assign
-from coid.match.base import Matcher
-from coid.match.geometric import class_mask
-from coid.match.registration import (
+from coid.matchers.assign import assign
+from coid.matchers.base import Matcher
+from coid.matchers.geometric import class_mask
+from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
     residuals,
@@ -33,38 +33,30 @@ from coid.match.registration import (
     translation_consensus,
     unexplained_in_view,
 )
-from coid.models.pair_scorer import PairScorer, as_float32, candidate_features, embed
+from coid.matchers.registry import shipped_weights
+from coid.matchers.scorer import PairScorer, as_float32, candidate_features, embed
 
+# Why each default is what it is (the measurements) is in the model card, checkpoints/coid.md.
 DEFAULTS = {
     "inlier": 3.0,  # soft-support radius of pose hypotheses (m)
     "candidate_radius": 8.0,  # GNSS: pairs closer than this hypothesise a correction (m)
     "prior_sigma": 6.0,  # GNSS: weak prior on the correction's size (m)
-    "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1)); 0 won on
-    # held-out training runs (0.853 against 0.840 for 1 and 0.639 for 3)
-    # weighted-Procrustes refinement rounds. 0 won both halves of a two-fold split of runs
-    # 069-083 (weights fit on one half, evaluated on the other): F1 0.928 / 0.986 (coid),
-    # 0.814 / 0.892 (coid-nognss), 0.875 / 0.964 (-track) against 0.919 / 0.986,
-    # 0.786 / 0.890 and 0.824 / 0.955 with one round
-    "refine": 0,
-    # no GNSS: the best `hypotheses` distinct poses by support are re-ranked by support
-    # + prior bonus - visibility_weight * (objects each pose puts inside the other camera's
-    # view, within visibility_range, with no partner there); 1 (the default) = support alone.
-    # With 8 it won on runs 069-083 (poses off by >= 3 m: 260 of 2,105 against 360; F1 on a
-    # two-fold split 0.845 / 0.913 against 0.814 / 0.892) but lost on dev run 087, where the
-    # two vehicles drive one behind the other: the leader hides what the follower would see,
-    # and this visibility test knows no occlusion (wrong poses 245 against 90 there).
+    "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1))
+    "refine": 0,  # weighted-Procrustes refinement rounds
+    # no GNSS: the best `hypotheses` distinct poses by support are re-ranked by support + prior
+    # bonus - visibility_weight * (objects each pose puts inside the other camera's view, within
+    # visibility_range, with no partner there); 1 = support alone
     "hypotheses": 1,
     "visibility_weight": 0.5,
     "visibility_range": 30.0,  # m
     "fov_deg": 120.0,  # the cameras' horizontal field of view (the CAD data's)
-    # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track); the values
-    # were chosen on runs 069-083 (weight 1-4, width 1-6 m and gap 3-10 frames tried there)
+    # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track)
     "track": False,
     "track_max_gap": 5,  # frames; a longer gap starts the track afresh
     "pose_prior_weight": 2.0,  # bonus, in inlier counts, of a hypothesis agreeing with the prior
     "pose_prior_sigma": 3.0,  # metres of displacement over which the bonus fades
     "prior_pose": None,  # a given prior {"yaw_deg", "t"} (a live stack passes the last answer)
-    # "truth": the pose fit on the ground-truth correspondences instead of estimated — a
+    # "truth": the pose fit on the ground-truth correspondences instead of estimated, a
     # diagnostic bound (what the scorer reaches when the pose is right), never a result
     "pose": "estimate",
 }
@@ -80,24 +72,20 @@ class CoidMatcher(Matcher):
     variant = "gnss"
     threshold_name = "p_min"
     needs_world = True
-    default_options: dict = {}
+    DEFAULTS = DEFAULTS
+    TYPES = {"prior_pose": dict}
+    CHOICES = {"pose": ("estimate", "truth")}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
-        self.scorer = PairScorer(self.variant, checkpoint)
+        self.scorer = PairScorer(self.variant, checkpoint or shipped_weights(self.name))
         self.default_threshold = self.scorer.p_min
         super().__init__(threshold, **options)
-        unknown = set(options) - set(DEFAULTS)
-        if unknown:
-            raise ValueError(f"unknown {self.name} options {sorted(unknown)}; "
-                             f"known: {', '.join(DEFAULTS)}")
-        self.cfg = {**DEFAULTS, **self.default_options, **options}
         self._track: dict[str, tuple] = {}  # run -> (frame, (R, t)) of its last estimate
 
-    @classmethod
-    def available(cls) -> bool:
-        from coid.models.pair_scorer import SHIPPED
-
-        return SHIPPED.exists()
+    def with_options(self, **options) -> CoidMatcher:
+        new = super().with_options(**options)
+        new._track = {}  # a copy keeps no track of the original's runs
+        return new
 
     def grid(self):
         return np.concatenate([np.arange(0.05, 0.95, 0.05), [0.95, 0.97, 0.99]])
@@ -110,11 +98,12 @@ class CoidMatcher(Matcher):
         return pair.a.bev.astype(np.float64), pair.b.bev.astype(np.float64)
 
     def initial_pose(self, a, b, allowed, s_app, prior=None):
-        return self.pose_hypotheses(a, b, allowed, s_app, prior, int(self.cfg["hypotheses"]))[0]
+        k = int(self.options["hypotheses"])
+        return self.pose_hypotheses(a, b, allowed, s_app, prior, k)[0]
 
     def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1) -> list:
         """Up to k distinct poses [(R, t, n_inliers), ...], the best first."""
-        c = self.cfg
+        c = self.options
         if self.variant == "gnss":
             return [translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
                                           c["prior_sigma"])]
@@ -140,16 +129,16 @@ class CoidMatcher(Matcher):
         and the frame gap is short; else None."""
         if self.variant == "gnss":  # GNSS errors are drawn afresh each frame: nothing to carry
             return None
-        if self.cfg["prior_pose"] is not None:
-            return pose_matrix(self.cfg["prior_pose"])
-        if not self.cfg["track"] or not str(pair.frame).isdigit():
+        if self.options["prior_pose"] is not None:
+            return pose_matrix(self.options["prior_pose"])
+        if not self.options["track"] or not str(pair.frame).isdigit():
             return None
         last = self._track.get(pair.run)
         gap = int(pair.frame) - last[0] if last else None
-        return last[1] if gap is not None and 0 < gap <= self.cfg["track_max_gap"] else None
+        return last[1] if gap is not None and 0 < gap <= self.options["track_max_gap"] else None
 
     def remember(self, pair: Pair, r, t, n_matches: int) -> None:
-        if self.cfg["track"] and str(pair.frame).isdigit() and n_matches >= 2:
+        if self.options["track"] and str(pair.frame).isdigit() and n_matches >= 2:
             self._track[pair.run] = (int(pair.frame), (r, t))
 
     def features(self, pair, a, b, r, t, n_in, s_app, hog) -> np.ndarray:
@@ -186,10 +175,10 @@ class CoidMatcher(Matcher):
         a, b = self.planes(pair)
         allowed = class_mask(pair)
         r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair))
-        if self.cfg["pose"] == "truth":
+        if self.options["pose"] == "truth":
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog)
-        for _ in range(int(self.cfg["refine"])):
+        for _ in range(int(self.options["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
             if len(i) < 2:
                 break
@@ -225,6 +214,7 @@ class CoidNoGnssMatcher(CoidMatcher):
     name = "coid-nognss"
     variant = "nognss"
     needs_world = False
+    takes_prior_pose = True
 
 
 class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
@@ -232,7 +222,7 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     previous frame's own estimate (causal: never a later frame, never the ground truth)."""
 
     name = "coid-nognss-track"
-    default_options = {"track": True}
+    DEFAULTS = {**DEFAULTS, "track": True}
 
 
 def pose_matrix(pose: dict):

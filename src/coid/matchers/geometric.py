@@ -17,9 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 from coid.data.types import Pair
-from coid.match.base import CostMatcher
-from coid.match.registration import residuals, rigid_two_point, translation_consensus
-from coid.models.pair_scorer import cosine
+from coid.matchers.base import CostMatcher
+from coid.matchers.registration import residuals, rigid_two_point, translation_consensus
+from coid.matchers.scorer import cosine
 
 
 def class_mask(pair: Pair) -> np.ndarray:
@@ -66,21 +66,23 @@ class HogMatcher(CostMatcher):
 
 
 class GnssConsensusMatcher(CostMatcher):
-    """Options: ``candidate_radius`` (m), ``inlier`` (m), ``rotate`` (also fit yaw)."""
+    """Options: ``candidate_radius`` (m), ``inlier`` (m), ``prior_sigma`` (m), ``rotate`` (also
+    fit yaw)."""
 
     name = "gnss-consensus"
     default_threshold = 3.4
     needs_world = True
+    DEFAULTS = {**CostMatcher.DEFAULTS, "candidate_radius": 8.0, "inlier": 3.0,
+                "prior_sigma": 6.0, "rotate": False}
 
     def cost(self, pair):
         a = pair.a.world_xy.astype(np.float64)
         b = pair.b.world_xy.astype(np.float64)
         allowed = class_mask(pair)
         r, t, n_in = translation_consensus(
-            a, b, allowed, candidate_radius=self.options.get("candidate_radius", 8.0),
-            inlier=self.options.get("inlier", 3.0),
-            prior_sigma=self.options.get("prior_sigma", 6.0),
-            rotate=self.options.get("rotate", False))
+            a, b, allowed, candidate_radius=self.options["candidate_radius"],
+            inlier=self.options["inlier"], prior_sigma=self.options["prior_sigma"],
+            rotate=self.options["rotate"])
         cost = np.where(allowed, residuals(a, b, r, t), np.inf)
         return cost, pose_extra(r, t, n_in, "world x-y correction")
 
@@ -93,13 +95,14 @@ class GeometricNoGnssMatcher(CostMatcher):
 
     name = "geometric-nognss"
     default_threshold = 3.7
+    DEFAULTS = {**CostMatcher.DEFAULTS, "inlier": 3.0, "length_tol": 1.5}
 
     def cost(self, pair):
         a = pair.a.bev.astype(np.float64)
         b = pair.b.bev.astype(np.float64)
         allowed = class_mask(pair)
-        r, t, n_in = rigid_two_point(a, b, allowed, inlier=self.options.get("inlier", 3.0),
-                                     length_tol=self.options.get("length_tol", 1.5))
+        r, t, n_in = rigid_two_point(a, b, allowed, inlier=self.options["inlier"],
+                                     length_tol=self.options["length_tol"])
         cost = np.where(allowed, residuals(a, b, r, t), np.inf)
         return cost, pose_extra(r, t, n_in, "bird's-eye a -> b")
 

@@ -1,0 +1,174 @@
+"""Subcommands of the evaluation layer: ``coid evaluate``, ``table``, ``pose-errors``,
+``report`` and ``view``. Each runs through the one engine, ``coid.eval.protocol.evaluate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from coid.data.cli import add_data_args, open_data
+from coid.data.types import DataError
+from coid.matchers.cli import add_method_args, matcher_from_args
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("evaluate", help="precision, recall, F1, AUC of one method")
+    add_data_args(p)
+    p.add_argument("--method", required=True)
+    add_method_args(p)
+    p.add_argument("--batch-average", action="store_true",
+                   help="also report P/R/F1 averaged over batches of 500 pairs (authors' code)")
+    p.add_argument("--save-predictions", metavar="FILE", help="every pair's matches, JSON lines")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_evaluate)
+
+    p = sub.add_parser("table", help="one Markdown row per method")
+    add_data_args(p)
+    p.add_argument("--method", action="append", help="methods to include (default: all)")
+    add_method_args(p)
+    p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
+    p.set_defaults(func=run_table)
+
+    p = sub.add_parser("pose-errors", help="pairs whose estimated relative pose is off by more "
+                       "than --tol metres from the ground-truth pose, per run")
+    add_data_args(p, calibration=False)
+    p.add_argument("--method", required=True)
+    add_method_args(p)
+    p.add_argument("--tol", type=float, default=3.0, help="metres (default 3)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run_pose_errors)
+
+    _add_report_parser(sub)
+
+    p = sub.add_parser("view", help="draw one pair's two views with its correspondences",
+                       description="The two rendered views of a pair side by side, "
+                       "ground-truth correspondences drawn (green), or a method's "
+                       "(green right, red wrong) with --method.")
+    p.add_argument("data", help="a pair file or shard directory")
+    p.add_argument("--pair", type=int, required=True, help="pair id")
+    p.add_argument("--out", default=None, help="PNG path (default: pair-<id>.png)")
+    p.add_argument("--method", default=None, help="draw this matcher's answer instead")
+    p.set_defaults(func=run_view)
+
+
+def run_evaluate(args) -> int:
+    from coid.eval.predictions import save_predictions
+    from coid.eval.protocol import evaluate
+    from coid.eval.tables import describe, to_json
+
+    data, calib = open_data(args)
+    ev = evaluate(matcher_from_args(args.method, args), data, calib, args.threshold,
+                  batch_average=args.batch_average)
+    if args.save_predictions:
+        save_predictions(args.save_predictions, ev.outcomes)
+    print(to_json(ev.summary) if args.json else describe(ev.summary))
+    return 0
+
+
+def run_table(args) -> int:
+    from coid.eval.protocol import evaluate
+    from coid.eval.tables import JSON_KEYS, markdown_table
+    from coid.matchers.registry import available_methods
+
+    data, calib = open_data(args)
+    names = args.method or available_methods()
+    summaries = [evaluate(matcher_from_args(n, args), data, calib, args.threshold).summary
+                 for n in names]
+    if args.json:
+        print(json.dumps([{k: s[k] for k in JSON_KEYS if k in s} for s in summaries]))
+    else:
+        print(f"data: {data.source}, runs {summaries[0]['runs']}; threshold: "
+              f"{summaries[0]['threshold_source']}\n")
+        print(markdown_table(summaries))
+    return 0
+
+
+def run_pose_errors(args) -> int:
+    from coid.data.npz import load
+    from coid.eval.pose import pose_errors
+
+    counts = pose_errors(matcher_from_args(args.method, args),
+                         load(args.data).select(args.runs).pairs(), args.tol)
+    if args.json:
+        print(json.dumps(counts))
+        return 0
+    for run, row in sorted(counts.items(), key=lambda kv: (kv[0] == "all", kv[0])):
+        print(f"{run}\t{row['wrong']} of {row['pairs']} pairs with the pose off by >= {args.tol} m"
+              f"\t(true pose, medians: |yaw| {row['true_yaw_deg']:.0f} deg, "
+              f"distance {row['true_distance_m']:.1f} m)")
+    return 0
+
+
+def _levels(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated metres, got {text!r}") from None
+    if any(v < 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"noise levels must be >= 0, got {text!r}")
+    return vals
+
+
+def _add_report_parser(sub) -> None:
+    p = sub.add_parser("report", help="the paper's experiments as one Markdown and HTML report",
+                       description="Table II, PR curves, depth- and GNSS-noise studies, threshold "
+                       "study, qualitative figures, runtime and reliability diagrams, written to "
+                       "OUT/report.md and OUT/report.html (needs the plot extra: matplotlib).")
+    add_data_args(p)
+    p.add_argument("--method", action="append", help="methods to include (repeatable; default: "
+                   "every available method)")
+    p.add_argument("--out", required=True, help="directory to write the report into")
+    p.add_argument("--seed", type=int, default=0, help="noise draws and the qualitative pairs")
+    p.add_argument("--depth-levels", type=_levels, metavar="M,M,...",
+                   help="depth noise σ along the camera rays, metres (default: 0,0.1,0.25,0.5,"
+                   "0.75,1)")
+    p.add_argument("--gnss-levels", type=_levels, metavar="M,M,...",
+                   help="GNSS noise σ per vehicle and axis, metres (default: 0,0.6,1.2,1.8,2.4,3)")
+    p.add_argument("--yaw-per-m", type=float, default=0.2 / 1.2, metavar="DEG",
+                   help="yaw noise σ per metre of GNSS σ, degrees (default: the paper's 0.2 deg "
+                   "at 1.2 m)")
+    p.add_argument("--sweep-method", action="append", metavar="NAME",
+                   help="run the noise studies for these methods only (repeatable; default: all; "
+                   "leave slow networks out here on a small machine)")
+    p.add_argument("--sweep-max-pairs", type=int, default=400, metavar="N",
+                   help="pairs of the report data the noise studies use, evenly spaced "
+                   "(default: %(default)s; 0: all)")
+    p.add_argument("--qualitative", type=int, default=3, metavar="N",
+                   help="pairs to draw (default: %(default)s)")
+    p.add_argument("--qualitative-method", action="append", metavar="NAME",
+                   help="methods to draw them for (default: the best F1, and dmgm)")
+    p.add_argument("--n-boot", type=int, default=1000, help="bootstrap draws over runs")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_report)
+
+
+def run_report(args) -> int:
+    try:
+        from coid.eval.plots import require_matplotlib
+
+        require_matplotlib()
+    except ImportError as e:
+        raise DataError(str(e)) from None
+    from coid.eval.report import ReportOptions, build_report
+
+    data, calib = open_data(args)
+    levels = {k: v for k, v in (("depth_levels", args.depth_levels),
+                                ("gnss_levels", args.gnss_levels)) if v is not None}
+    opts = ReportOptions(methods=args.method, seed=args.seed, yaw_deg_per_m=args.yaw_per_m,
+                         sweep_methods=args.sweep_method, sweep_max_pairs=args.sweep_max_pairs,
+                         qualitative=args.qualitative, qualitative_methods=args.qualitative_method,
+                         n_boot=args.n_boot, threads=args.threads, show=not args.no_progress,
+                         **levels)
+    path = build_report(data, calib, args.out, opts)
+    print(f"wrote {path} and {path.with_suffix('.html')}")
+    return 0
+
+
+def run_view(args) -> int:
+    from coid.eval.view import draw_pair
+
+    out = args.out or f"pair-{args.pair}.png"
+    draw_pair(args.data, args.pair, out, method=args.method)
+    print(out)
+    return 0

@@ -1,0 +1,133 @@
+"""The matcher interface every method implements, learned or not.
+
+A matcher splits its work in two so that calibration is cheap: ``prepare(pair)`` does everything
+that does not depend on the decision threshold (costs, network outputs), ``decide(prepared, t)``
+turns that into one-to-one matches for threshold ``t`` (a gate in metres, a SoftMax-deviation
+θ, ...). The evaluation fits ``t`` on calibration data by scanning ``grid()``.
+
+Every matcher declares its options in ``DEFAULTS``; an unknown option, or a value of another
+type than its default's, is refused with one line (``OptionError``) naming the valid ones.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, ClassVar
+
+import numpy as np
+
+from coid.data.types import DataError, Matches, Pair
+from coid.matchers.assign import ASSIGNMENTS, gated_matches
+
+
+class OptionError(DataError):
+    """A matcher option that does not exist, or whose value has the wrong type or is not one of
+    the allowed choices."""
+
+
+def check_options(method: str, defaults: dict, options: dict, types: dict | None = None,
+                  choices: dict | None = None) -> dict:
+    """``defaults`` overlaid with ``options``, each checked against its default's type (an int
+    passes for a float; a None default takes None or ``types[key]``) and ``choices``."""
+    unknown = sorted(set(options) - set(defaults))
+    if unknown:
+        known = ", ".join(sorted(defaults)) or "none"
+        raise OptionError(f"method '{method}' has no option {', '.join(map(repr, unknown))}; "
+                          f"its options: {known}")
+    out = dict(defaults)
+    for key, value in options.items():
+        want = type(defaults[key]) if defaults[key] is not None else (types or {}).get(key)
+        if value is not None or defaults[key] is not None:
+            if want is not None and not _is(value, want):
+                raise OptionError(f"method '{method}': option '{key}' takes "
+                                  f"{_type_name(want)}, got {value!r}")
+        allowed = (choices or {}).get(key)
+        if allowed is not None and value not in allowed:
+            raise OptionError(f"method '{method}': option '{key}' is one of "
+                              f"{', '.join(map(str, allowed))}, got {value!r}")
+        out[key] = float(value) if want is float else value
+    return out
+
+
+def _is(value, want) -> bool:
+    if want is bool:
+        return isinstance(value, (bool, np.bool_))
+    if want in (int, float) and isinstance(value, (bool, np.bool_)):
+        return False
+    if want is float:
+        return isinstance(value, (int, float, np.integer, np.floating))
+    if want is int:
+        return isinstance(value, (int, np.integer))
+    return isinstance(value, want)
+
+
+def _type_name(want) -> str:
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string",
+            dict: "an object"}.get(want, want.__name__)
+
+
+class Matcher:
+    name = "matcher"
+    threshold_name = "gate"
+    default_threshold = 1.0
+    needs_world = False  # needs world positions (a GNSS pose)
+    needs_features = False
+    takes_prior_pose = False  # coid.match(..., prior_pose=...) is accepted
+    DEFAULTS: ClassVar[dict] = {}
+    TYPES: ClassVar[dict] = {}  # the type of each option whose default is None
+    CHOICES: ClassVar[dict] = {}  # the allowed values of a string option
+
+    def __init__(self, threshold: float | None = None, **options):
+        self.threshold = self.default_threshold if threshold is None else float(threshold)
+        self.options = check_options(self.name, self.DEFAULTS, options, self.TYPES, self.CHOICES)
+
+    def with_options(self, **options) -> Matcher:
+        """A copy with these options changed (checked as the constructor checks them); weights
+        and other loaded state are shared."""
+        new = copy.copy(self)
+        new.options = check_options(self.name, self.DEFAULTS, {**self.options, **options},
+                                    self.TYPES, self.CHOICES)
+        return new
+
+    def check(self, pair: Pair) -> None:
+        if self.needs_world and (pair.a.pos_world is None or pair.b.pos_world is None):
+            raise DataError(f"method '{self.name}' needs world positions (a GNSS pose) "
+                            "on both sides")
+
+    def prepare(self, pair: Pair) -> Any:
+        raise NotImplementedError
+
+    def prepare_many(self, pairs: list[Pair]) -> list:
+        """``prepare`` of several pairs; networks override it to run them as one padded batch."""
+        return [self.prepare(p) for p in pairs]
+
+    def decide(self, prepared: Any, threshold: float) -> Matches:
+        raise NotImplementedError
+
+    def grid(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def match(self, pair: Pair, threshold: float | None = None) -> Matches:
+        self.check(pair)
+        return self.decide(self.prepare(pair), self.threshold if threshold is None else threshold)
+
+
+class CostMatcher(Matcher):
+    """A matcher that prepares an [n, m] cost (inf = forbidden) and gates a clipped Hungarian.
+
+    Option ``assignment``: ``clipped`` (the gate inside the Hungarian) or ``filter-after``."""
+
+    DEFAULTS: ClassVar[dict] = {"assignment": "clipped"}
+    CHOICES: ClassVar[dict] = {"assignment": ASSIGNMENTS}
+
+    def cost(self, pair: Pair) -> tuple[np.ndarray, dict]:
+        raise NotImplementedError
+
+    def prepare(self, pair: Pair):
+        if len(pair.a) == 0 or len(pair.b) == 0:
+            return np.zeros((len(pair.a), len(pair.b))), {}
+        return self.cost(pair)
+
+    def decide(self, prepared, threshold: float) -> Matches:
+        cost, extra = prepared
+        return gated_matches(cost, threshold, self.options["assignment"], extra)
