@@ -28,8 +28,8 @@ def test_import_contract_kept():
 
 
 def test_ruff_clean():
-    r = subprocess.run([_tool("ruff"), "check", "src", "tests"], cwd=ROOT, capture_output=True,
-                       text=True)
+    r = subprocess.run([_tool("ruff"), "check", "--no-cache", "src", "tests"], cwd=ROOT,
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
 
 

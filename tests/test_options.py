@@ -122,3 +122,31 @@ def test_the_cli_refuses_a_wrong_type_in_one_line(capsys, pairs_file):
     code = main(["evaluate", pairs_file, "--method", "gnss-consensus", "--option", "rotate=2"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "'rotate' takes true or false" in err
+
+
+def test_the_api_refuses_a_bad_threshold_or_prior_pose_in_one_line():
+    pair = make_pair()
+    a, b = ({"pos": o.pos.tolist(), "pos_world": o.pos_world.tolist()} for o in (pair.a, pair.b))
+    with pytest.raises(DataError, match="threshold must be a number"):
+        coid.match(a, b, "gnss", threshold="x")
+    with pytest.raises(DataError, match="prior_pose must be"):
+        coid.match(a, b, "coid-nognss", prior_pose={"yaw_deg": "a", "t": [0, 0]})
+    with pytest.raises(DataError, match="takes no prior_pose"):
+        coid.match(a, b, "gnss", prior_pose={"yaw_deg": 0, "t": [0, 0]})
+
+
+def test_coid_without_features_says_what_is_missing():
+    pair = make_pair()
+    a, b = ({"pos": o.pos.tolist(), "pos_world": o.pos_world.tolist()} for o in (pair.a, pair.b))
+    if "coid" not in available_methods():
+        pytest.skip("no shipped coid weights")
+    with pytest.raises(DataError, match="needs 'features'"):
+        coid.match(a, b, "coid")
+
+
+def test_a_network_refuses_a_batch_size_below_one():
+    _usable("dmgm")
+    with pytest.raises(OptionError, match="batch_size"):
+        get_matcher("dmgm", batch_size=0)
+    with pytest.raises(OptionError, match="batch_size"):
+        get_matcher("dmgm").with_options(batch_size=0)

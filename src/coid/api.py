@@ -2,7 +2,7 @@
 
 An observation in JSON (one vehicle, n objects)::
 
-    {"features": [[...], ...],   # n x 900 HOG rows (needed by hog, dmgm, dmgm-nognss)
+    {"features": [[...], ...],   # n x 900 HOG rows (needed by hog, coid*, the networks)
      "pos": [[x, y, z], ...],    # n x 3 camera frame, metres: x right, y down, z forward
      "pos_world": [[x, y, z], ...],  # optional: n x 3 world frame through the GNSS pose
      "label": [2, 0, ...],       # optional: COCO class ids
@@ -98,17 +98,18 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
     if method is None:
         method = DEFAULT_METHOD if a.pos_world is not None and b.pos_world is not None \
             else DEFAULT_NO_WORLD
+    if threshold is not None and not _is_number(threshold):
+        raise DataError(f"threshold must be a number, got {threshold!r}")
     m = _matcher(method, checkpoint)
     pair = Pair(a, b)
     m.check(pair)
-    if m.needs_features and (a.features.shape[1] == 0 or b.features.shape[1] == 0):
-        raise DataError(f"method '{method}' needs 'features' on both sides")
     if prior_pose is not None:
         if not m.takes_prior_pose:
             raise DataError(f"method '{method}' takes no prior_pose; coid-nognss does")
-        if not isinstance(prior_pose, dict) or not {"yaw_deg", "t"} <= set(prior_pose):
-            raise DataError("prior_pose must be an object with 'yaw_deg' and 't' [x, z]")
+        _check_prior_pose(prior_pose)
         options["prior_pose"] = prior_pose
+    if m.needs_features and (a.features.shape[1] == 0 or b.features.shape[1] == 0):
+        raise DataError(f"method '{method}' needs 'features' on both sides")
     if options:
         m = m.with_options(**options)
     res = m.match(pair, threshold)
@@ -120,6 +121,20 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
     if "relative_pose" in res.extra:
         out["relative_pose"] = res.extra["relative_pose"]
     return out
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) \
+        and bool(np.isfinite(v))
+
+
+def _check_prior_pose(prior_pose) -> None:
+    ok = isinstance(prior_pose, dict) and {"yaw_deg", "t"} <= set(prior_pose)
+    if ok:
+        t = np.asarray(prior_pose["t"], dtype=object).ravel()
+        ok = _is_number(prior_pose["yaw_deg"]) and len(t) == 2 and all(_is_number(v) for v in t)
+    if not ok:
+        raise DataError("prior_pose must be an object with a number 'yaw_deg' and 't' [x, z]")
 
 
 def read_observation(path: str) -> Observation:

@@ -195,6 +195,20 @@ class PairSet:
         sizes = np.diff(self.array("graph_ptr")).reshape(-1, 2)
         return sizes[self.index]
 
+    def pair_images(self, k: int) -> tuple[Path | None, Path | None]:
+        """The rendered frames of pair ``k``'s two views (a global pair index), each None where
+        the data stores none or the file is missing."""
+        paths = (self.image_path(2 * k), self.image_path(2 * k + 1))
+        return tuple(p if p is not None and p.exists() else None for p in paths)
+
+    def position_of(self, pair_id: int) -> int:
+        """The global index of the pair with id ``pair_id``."""
+        ids = self.array("pair_id") if self.has("pair_id") else np.arange(self.n_pairs_total)
+        hit = np.flatnonzero(ids == pair_id)
+        if len(hit) == 0:
+            self._fail(f"no pair with id {pair_id} (ids {ids.min()}..{ids.max()})")
+        return int(hit[0])
+
     def image_path(self, g: int) -> Path | None:
         """The rendered frame of graph ``g`` (a global graph index), or None where the data
         stores none. ``image_ref`` is relative to the shard file that holds the graph."""

@@ -23,6 +23,18 @@ def pixels(obs, w: int, h: int) -> np.ndarray:
     return np.stack([w / 2 + f * obs.pos[:, 0] / z, h / 2 + f * obs.pos[:, 1] / z], 1)
 
 
+def match_lines(pred, gt, missed: bool = True) -> list[tuple[int, int, str, str]]:
+    """(i, j, colour, linestyle) of each predicted match, green when a true correspondence and
+    red when not, and (with ``missed``) orange dashed for each true one not predicted."""
+    truth = {(int(i), int(j)) for i, j in gt}
+    pred = [(int(i), int(j)) for i, j in pred]
+    lines = [(i, j, RIGHT if (i, j) in truth else WRONG, "-") for i, j in pred]
+    if missed:
+        found = set(pred)
+        lines += [(i, j, MISSED, "--") for i, j in sorted(truth) if (i, j) not in found]
+    return lines
+
+
 def two_views(fig, axes, pair: Pair, images=(None, None), lines=(), matched=None,
               labels: str = "index", size=CANVAS) -> list[tuple[int, int, bool]]:
     """Draw vehicle a's view on ``axes[0]`` and b's on ``axes[1]``.

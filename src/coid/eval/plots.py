@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from coid.data.types import CLASS_NAMES
-from coid.eval.draw import CANVAS, MISSED, RIGHT, WRONG, two_views
+from coid.eval.draw import CANVAS, MISSED, RIGHT, WRONG, match_lines, two_views
 
 DPI = 110
 PAPER = "#555555"
@@ -187,10 +187,8 @@ def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
     bev = fig.add_subplot(gs[:, 1])
     truth = {(int(i), int(j)) for i, j in outcome.gt}
     pred = [(int(i), int(j)) for i, j in outcome.pred]
-    found = set(pred)
-    missed = [p for p in sorted(truth) if p not in found]
-    lines = [(i, j, RIGHT if (i, j) in truth else WRONG, "-") for i, j in pred]
-    lines += [(i, j, MISSED, "--") for i, j in missed]
+    lines = match_lines(pred, outcome.gt)
+    missed = [(i, j) for i, j, _, ls in lines if ls == "--"]
     drawn = two_views(fig, views, pair, images, lines,
                       matched=({i for i, _ in pred}, {j for _, j in pred}), size=size)
     for ax, obs, side, (w, h, rendered) in zip(views, (pair.a, pair.b), "ab", drawn):

@@ -137,13 +137,14 @@ def check_disjoint(report: PairSet, calib: PairSet) -> None:
 
 def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None = None,
              threshold: float | None = None, *, batch_average: bool = False, n_boot: int = 1000,
-             breakdown: bool = True, show: bool = True, bar=None, keep: bool = False,
-             prepared: list | None = None) -> Evaluation:
+             breakdown: bool = True, seed: int = 0, show: bool = True, bar=None,
+             keep: bool = False, prepared: list | None = None) -> Evaluation:
     """Fit (or take) the threshold, run the matcher on ``data`` and summarise it.
 
-    ``n_boot`` 0 skips the intervals and ``breakdown`` False the per-class, per-range and
-    per-encounter rates (a training loop's quick check); ``keep`` keeps the prepared outputs;
-    ``prepared`` gives them for ``data`` (a list of pairs then), computed by the caller.
+    ``n_boot`` 0 skips the intervals (drawn with ``seed``) and ``breakdown`` False the
+    per-class, per-range and per-encounter rates (a training loop's quick check); ``keep`` keeps
+    the prepared outputs; ``prepared`` gives them for ``data`` (a list of pairs then), computed
+    by the caller.
     """
     fit = None
     if threshold is not None:
@@ -169,7 +170,7 @@ def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None
     spent += time.perf_counter() - t0
     outcomes = [outcome(pair, m, breakdown) for pair, m in zip(pairs, decided)]
     summary = summarize(outcomes, n_boot=n_boot, batch_average=batch_average,
-                        breakdown=breakdown)
+                        breakdown=breakdown, seed=seed)
     runs = sorted({p.run for p in pairs}) if isinstance(data, list) else data.runs()
     summary.update({"method": matcher.name, "threshold_name": matcher.threshold_name,
                     "threshold": float(threshold), "threshold_source": source,
@@ -181,7 +182,7 @@ def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None
 
 
 def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool = False,
-              breakdown: bool = True) -> dict:
+              breakdown: bool = True, seed: int = 0) -> dict:
     counts = counts_of(outcomes)
     p, r, f = metrics.pooled(counts)
     conf = np.concatenate([o.confidence for o in outcomes]) if outcomes else np.zeros(0)
@@ -195,7 +196,7 @@ def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool =
            "auc_all_entries": metrics.average_precision_all_entries(all_s, all_y)}
     if n_boot:
         runs = np.array([o.run for o in outcomes])
-        out["ci95"] = metrics.bootstrap_runs(counts, runs, n_boot)
+        out["ci95"] = metrics.bootstrap_runs(counts, runs, n_boot, seed)
     if batch_average:
         bp, br, bf = metrics.batch_averaged(counts)
         out["batch_averaged"] = {"precision": bp, "recall": br, "f1": bf}

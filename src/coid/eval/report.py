@@ -37,7 +37,6 @@ from coid.eval.sections import (
     Context,
     document,
 )
-from coid.matchers.base import Matcher
 from coid.matchers.registry import available_methods, get_matcher
 
 
@@ -75,16 +74,6 @@ class MethodResult:
     extra: dict = field(default_factory=dict)
 
 
-def threshold_label(m: Matcher) -> str:
-    unit = getattr(m, "threshold_unit", None)
-    if unit:
-        return f"{m.threshold_name} ({unit})"
-    if m.name == "hog":
-        return "gate (HOG cosine distance)"
-    return {"theta": "θ (SoftMax row std)", "p_min": "p_min (match probability)",
-            "gate": "gate (m)"}.get(m.threshold_name, m.threshold_name)
-
-
 def _set_threads(threads):
     """torch's CPU threads, where a learned method has imported torch."""
     torch = sys.modules.get("torch")
@@ -97,7 +86,7 @@ def run_method(name: str, data: PairSet, calib: PairSet | None, opts: ReportOpti
     m = get_matcher(name)
     _set_threads(opts.threads)
     grid = np.asarray(m.grid(), np.float64)
-    ev = evaluate(m, data, calib, n_boot=opts.n_boot, breakdown=True, bar=bar, keep=True)
+    ev = evaluate(m, data, calib, n_boot=opts.n_boot, seed=opts.seed, bar=bar, keep=True)
     calib_curve = None
     if ev.fit is not None:
         calib_curve = studies.threshold_curve(ev.fit["counts"], ev.fit["runs"], grid,
@@ -114,7 +103,7 @@ def run_method(name: str, data: PairSet, calib: PairSet | None, opts: ReportOpti
                                  min(opts.n_boot, 500), opts.seed)
     rel = studies.reliability(conf, corr, runs, n_boot=opts.n_boot, seed=opts.seed)
     lat = studies.latency_ms(m, ev.pairs, threshold)
-    res = MethodResult(name, m.threshold_name, threshold_label(m), m.needs_world, ev.summary,
+    res = MethodResult(name, m.threshold_name, m.threshold_label, m.needs_world, ev.summary,
                        outcomes, report_curve, calib_curve, lat, auc_ci, rel)
     if noise is not None and (opts.sweep_methods is None or name in opts.sweep_methods):
         res.depth = _sweep(m, threshold, noise.depth, bar, "depth noise", opts)

@@ -202,10 +202,8 @@ def qualitative(doc: Document, c: Context) -> None:
             k = int(c.data.index[i])
             pair = c.data.pair(k)
             o = c.results[name].outcomes[i]
-            images = [c.data.image_path(g) for g in (2 * k, 2 * k + 1)]
-            images = tuple(p if p is not None and p.exists() else None for p in images)
             f = plots.qualitative(pair, o, name, c.figs / f"pair_{name}_{pair.pair_id}.png",
-                                  images, camera_centres(pair))
+                                  c.data.pair_images(k), camera_centres(pair))
             doc.figure(f, f"{name} on pair {pair.pair_id}: {int(o.correct.sum())} correct, "
                           f"{int((~o.correct).sum())} wrong, {len(o.gt)} true")
 

@@ -69,6 +69,7 @@ def _type_name(want) -> str:
 class Matcher:
     name = "matcher"
     threshold_name = "gate"
+    threshold_label = "gate (m)"  # the threshold as a figure's axis names it
     default_threshold = 1.0
     needs_world = False  # needs world positions (a GNSS pose)
     needs_features = False

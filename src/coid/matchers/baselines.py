@@ -19,6 +19,7 @@ class GcnGmMatcher(NetworkMatcher):
     name = "gcn-gm"
     arch = "gcn-gm"
     threshold_name = "tau"
+    threshold_label = "tau"
     default_threshold = 0.0
 
     def decide(self, prepared: np.ndarray, threshold: float):
@@ -46,6 +47,7 @@ class BdgmMatcher(NetworkMatcher):
     name = "bdgm"
     arch = "bdgm"
     threshold_name = "u_max"
+    threshold_label = "u_max"
     default_threshold = 1.0
     DEFAULTS = {**NetworkMatcher.DEFAULTS, "samples": None}
     TYPES = {**NetworkMatcher.TYPES, "samples": int}

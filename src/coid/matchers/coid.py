@@ -71,7 +71,9 @@ class CoidMatcher(Matcher):
     name = "coid"
     variant = "gnss"
     threshold_name = "p_min"
+    threshold_label = "p_min (match probability)"
     needs_world = True
+    needs_features = True
     DEFAULTS = DEFAULTS
     TYPES = {"prior_pose": dict}
     CHOICES = {"pose": ("estimate", "truth")}

@@ -24,6 +24,7 @@ class DmgmMatcher(NetworkMatcher):
     name = "dmgm"
     arch = "dmgm"
     threshold_name = "theta"
+    threshold_label = "θ (SoftMax row std)"
     default_threshold = 0.11
     needs_world = True
     DEFAULTS = {**NetworkMatcher.DEFAULTS, "steps": None}

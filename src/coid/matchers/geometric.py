@@ -55,6 +55,7 @@ class GnssMatcher(CostMatcher):
 
 class HogMatcher(CostMatcher):
     name = "hog"
+    threshold_label = "gate (HOG cosine distance)"
     default_threshold = 0.38
     needs_features = True
 

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from coid.data.types import DataError, Pair
-from coid.matchers.base import Matcher
+from coid.matchers.base import Matcher, OptionError
 from coid.matchers.registry import arch_of, build_network, shipped_weights
 from coid.models.checkpoint import load_checkpoint
 from coid.models.common import Batch, collate, pair_item, unpad
@@ -60,6 +60,17 @@ class NetworkMatcher(Matcher):
         self.needs_world = bool(getattr(self.cfg, "gnss", False))
         stored = getattr(self.cfg, self.cfg.threshold_key)
         super().__init__(stored if threshold is None else threshold, **options)
+        self._apply()
+
+    def with_options(self, **options) -> NetworkMatcher:
+        new = super().with_options(**options)
+        new._apply()
+        return new
+
+    def _apply(self) -> None:
+        if self.options["batch_size"] < 1:
+            raise OptionError(f"method '{self.name}': option 'batch_size' must be >= 1, got "
+                              f"{self.options['batch_size']}")
         if self.options["threads"]:
             torch.set_num_threads(self.options["threads"])
 

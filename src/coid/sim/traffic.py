@@ -45,12 +45,9 @@ class Demand:
     # with the parked cars, these give CAD's objects per view (median 9, 90th percentile 13-14)
     vehicles_per_hour: tuple[float, float] = (250.0, 600.0)  # per approach
     pedestrians: tuple[int, int] = (6, 16)  # on the sidewalks at any time
-    # Encounters (`coid info` on CAD's validation split): 31 % of its pairs on the same arm
-    # (relative heading near 0, a median 4 m apart), 53 % crossing (near 90), 16 % opposite (near
-    # 180). They set what appearance can do: HOG matches what both cameras see from one side
-    # (same-arm F1 0.54-0.63 on CAD, 0.02-0.08 crossing; docs/sim.md). Each CAD run is one
-    # encounter (2 same-arm, 12 crossing and 4 opposite of 18), so its pair mix is a sample of
-    # few encounters; these round shares lie between its run mix and its pair mix.
+    # Encounters: how the two CAVs meet sets what appearance can do (HOG matches what both
+    # cameras see from one side). The shares are round numbers between CAD's run mix and its pair
+    # mix, since each CAD run is one encounter; the counts are in docs/sim.md.
     same_share: float = 0.3  # the two CAVs on one arm: side by side on two lanes, else in a file
     opposite_share: float = 0.2  # from opposite arms; the rest from crossing arms
     pedestrian_radius: float = 35.0  # m along their edge from the junction, where they appear

@@ -146,7 +146,7 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
                 w, b = (e.astype(np.float32) for e in fold_emb[k])
                 write(out, {**weights, "emb_w": w, "emb_b": b})
                 # round 2 sees the poses after one refinement round: more varied residuals than
-                # inference (refine 0) gives, which fit held-out runs better (see match/coid.py)
+                # inference (refine 0) gives (why: the model card, checkpoints/coid.md)
                 x, y = collect(cls(checkpoint=out, refine=1), fold_pairs[k], use_scorer, show)
                 xs.append(x)
                 ys.append(y)
