@@ -57,7 +57,6 @@ class Evaluation:
     pairs: list[Pair]
     prepared: list | None = None
     fit: dict | None = None  # fit_threshold's answer on the calibration data
-    seconds: float = 0.0  # spent preparing and deciding the report pairs
 
 
 def outcome(pair: Pair, m, with_encounter: bool = True) -> Outcome:
@@ -178,7 +177,7 @@ def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None
                     "data": getattr(data, "source", "<pairs>"), "runs": runs_text(runs)})
     if fit is not None:
         summary["calibration_f1"] = fit["f1"]
-    return Evaluation(summary, outcomes, pairs, prepared if keep else None, fit, spent)
+    return Evaluation(summary, outcomes, pairs, prepared if keep else None, fit)
 
 
 def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool = False,

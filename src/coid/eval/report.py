@@ -27,8 +27,8 @@ from tqdm import tqdm
 from coid.data.noise import NoiseSets, subset
 from coid.data.npz import PairSet
 from coid.data.types import DataError
-from coid.eval import metrics, plots, studies
-from coid.eval.protocol import check_disjoint, counts_of, evaluate, scan
+from coid.eval import plots, studies
+from coid.eval.protocol import check_disjoint, evaluate, scan
 from coid.eval.sections import (
     DEPTH_LEVELS,
     GNSS_LEVELS,
@@ -124,13 +124,10 @@ def _sweep(m, threshold, sets: dict, bar, what, opts) -> dict:
     """F1 and its 95 % interval over runs at every noise level, the threshold fixed."""
     out = {"levels": [], "f1": [], "lo": [], "hi": []}
     for level in sorted(sets):
-        ev = evaluate(m, sets[level], threshold=threshold, n_boot=0, breakdown=False, bar=bar)
-        counts, runs = counts_of(ev.outcomes), np.array([o.run for o in ev.outcomes])
-        _, rc = metrics.per_run(counts, runs)
-        lo, hi = metrics.bootstrap_prf(rc, opts.n_boot, opts.seed)
-        f = float(metrics.prf_arrays(counts.sum(0))[2])
-        for k, v in zip(("levels", "f1", "lo", "hi"), (float(level), f, float(lo[2]),
-                                                      float(hi[2]))):
+        s = evaluate(m, sets[level], threshold=threshold, n_boot=opts.n_boot, seed=opts.seed,
+                     breakdown=False, bar=bar).summary
+        lo, hi = s["ci95"]["f1"]
+        for k, v in zip(("levels", "f1", "lo", "hi"), (float(level), s["f1"], lo, hi)):
             out[k].append(v)
     return out
 

@@ -81,10 +81,6 @@ def shipped_weights(name: str) -> Path:
     return CHECKPOINTS / weights
 
 
-def matcher_class(name: str) -> type[Matcher]:
-    return resolve(method(name).matcher)
-
-
 def available_methods() -> list[str]:
     """The learning-free methods, and the learned ones whose dependencies and weights exist."""
     names = []
