@@ -37,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _log_to_stderr()
     try:
         code = args.func(args)
     except DataError as e:
@@ -47,6 +48,22 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     return int(code or 0)
+
+
+def _log_to_stderr() -> None:
+    """The library logs to the ``coid`` logger (an embedding application routes or silences
+    it); the command prints its warnings on standard error, one line each."""
+    import logging
+
+    class Stderr(logging.Handler):  # today's sys.stderr, not the one at first use
+        def emit(self, record):
+            print(f"coid: {record.getMessage()}", file=sys.stderr)
+
+    log = logging.getLogger("coid")
+    if not any(type(h).__name__ == "Stderr" for h in log.handlers):
+        log.addHandler(Stderr())
+        log.setLevel(logging.INFO)
+        log.propagate = False
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ def add_parser(sub) -> None:
                    help="also report P/R/F1 averaged over batches of 500 pairs (authors' code)")
     p.add_argument("--save-predictions", metavar="FILE", help="every pair's matches, JSON lines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_evaluate)
 
     p = sub.add_parser("table", help="one Markdown row per method")
@@ -27,6 +28,7 @@ def add_parser(sub) -> None:
     p.add_argument("--method", action="append", help="methods to include (default: all)")
     add_method_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_table)
 
     p = sub.add_parser("pose-errors", help="pairs whose estimated relative pose is off by more "
@@ -54,28 +56,31 @@ def add_parser(sub) -> None:
 def run_evaluate(args) -> int:
     from coid.eval.predictions import save_predictions
     from coid.eval.protocol import evaluate
-    from coid.eval.tables import describe, to_json
+    from coid.eval.tables import describe, to_json, warn_intervals
 
     data, calib = open_data(args)
     ev = evaluate(matcher_from_args(args.method, args), data, calib, args.threshold,
-                  batch_average=args.batch_average)
+                  batch_average=args.batch_average, show=not args.no_progress)
     if args.save_predictions:
         save_predictions(args.save_predictions, ev.outcomes)
+    warn_intervals(ev.summary)
     print(to_json(ev.summary) if args.json else describe(ev.summary))
     return 0
 
 
 def run_table(args) -> int:
+    from coid.data.jsonio import dumps
     from coid.eval.protocol import evaluate
-    from coid.eval.tables import JSON_KEYS, markdown_table
+    from coid.eval.tables import JSON_KEYS, markdown_table, warn_intervals
     from coid.matchers.registry import available_methods
 
     data, calib = open_data(args)
     names = args.method or available_methods()
-    summaries = [evaluate(matcher_from_args(n, args), data, calib, args.threshold).summary
-                 for n in names]
+    summaries = [evaluate(matcher_from_args(n, args), data, calib, args.threshold,
+                          show=not args.no_progress).summary for n in names]
+    warn_intervals(summaries[0])
     if args.json:
-        print(json.dumps([{k: s[k] for k in JSON_KEYS if k in s} for s in summaries]))
+        print(dumps([{k: s[k] for k in JSON_KEYS if k in s} for s in summaries]))
     else:
         print(f"data: {data.source}, runs {summaries[0]['runs']}; threshold: "
               f"{summaries[0]['threshold_source']}\n")

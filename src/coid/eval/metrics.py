@@ -8,7 +8,13 @@ correlated, so the run is the unit of resampling.
 
 from __future__ import annotations
 
+import logging
+import math
+
 import numpy as np
+
+log = logging.getLogger("coid")
+MIN_RUNS_FOR_CI = 5  # below it the resamples are few: 4 runs give only 35 distinct ones
 
 
 def correct_flags(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -73,10 +79,25 @@ def bootstrap_prf(run_counts: np.ndarray, n_boot: int = 1000, seed: int = 0):
     return lo, hi
 
 
+def interval_note(n_runs: int) -> str | None:
+    """Why an interval over ``n_runs`` runs is missing or rough, or None where it is neither: one
+    run has a single resample (an interval of zero width says nothing), and n runs have only
+    C(2n-1, n) distinct ones."""
+    if n_runs < 2:
+        return f"n/a ({n_runs} run{'s' if n_runs != 1 else ''})"
+    if n_runs < MIN_RUNS_FOR_CI:
+        return (f"{n_runs} runs: only {math.comb(2 * n_runs - 1, n_runs)} distinct resamples, "
+                "the interval is rough")
+    return None
+
+
 def bootstrap_runs(counts: np.ndarray, runs: np.ndarray, n_boot: int = 1000, seed: int = 0):
     """95 % intervals of (precision, recall, F1) of [P, 3] per-pair counts, whole runs
-    resampled; a dict name -> (low, high)."""
+    resampled; a dict name -> (low, high), or None with fewer than two runs (see
+    ``interval_note``)."""
     _, rc = per_run(np.asarray(counts).reshape(-1, 3), np.asarray(runs))
+    if rc.shape[-2] < 2:
+        return None
     lo, hi = bootstrap_prf(rc, n_boot, seed)
     return {k: (float(lo[i]), float(hi[i])) for i, k in enumerate(("precision", "recall", "f1"))}
 

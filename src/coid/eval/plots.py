@@ -57,9 +57,10 @@ def pr_curves(curves: dict[str, dict], path: Path) -> Path:
     col = _colours(list(curves))
     fig, ax = plt.subplots(figsize=(6.4, 5.2))
     for name, c in curves.items():
-        lo, hi = c["auc_ci"]
+        ci = (f"[{c['auc_ci'][0]:.3f}, {c['auc_ci'][1]:.3f}]" if c["auc_ci"]
+              else c.get("ci_note", "n/a"))
         ax.plot(c["recall"], c["precision"], color=col[name], lw=1.6,
-                label=f"{name}  AUC {c['auc']:.3f} [{lo:.3f}, {hi:.3f}]")
+                label=f"{name}  AUC {c['auc']:.3f} {ci}")
         ax.plot(*c["op"], "o", color=col[name], ms=5)
     ax.set_xlabel("recall (fraction of true correspondences)")
     ax.set_ylabel("precision (fraction of retrieved matches)")

@@ -172,6 +172,7 @@ def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None
                         breakdown=breakdown, seed=seed)
     runs = sorted({p.run for p in pairs}) if isinstance(data, list) else data.runs()
     summary.update({"method": matcher.name, "threshold_name": matcher.threshold_name,
+                    "threshold_label": matcher.threshold_label,
                     "threshold": float(threshold), "threshold_source": source,
                     "pairs_per_s": len(pairs) / spent if spent > 0 else float("inf"),
                     "data": getattr(data, "source", "<pairs>"), "runs": runs_text(runs)})
@@ -196,6 +197,9 @@ def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool =
     if n_boot:
         runs = np.array([o.run for o in outcomes])
         out["ci95"] = metrics.bootstrap_runs(counts, runs, n_boot, seed)
+        note = metrics.interval_note(len(set(runs.tolist())))
+        if note:
+            out["ci95_note"] = note
     if batch_average:
         bp, br, bf = metrics.batch_averaged(counts)
         out["batch_averaged"] = {"precision": bp, "recall": br, "f1": bf}

@@ -14,7 +14,6 @@ content, figures embedded) and ``OUT/report.json`` (every number). Same seed, sa
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -24,8 +23,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from coid.data.jsonio import dumps
 from coid.data.noise import NoiseSets, subset
 from coid.data.npz import PairSet
+from coid.data.progress import disabled_by_env
 from coid.data.types import DataError
 from coid.eval import plots, studies
 from coid.eval.protocol import check_disjoint, evaluate, scan
@@ -126,7 +127,7 @@ def _sweep(m, threshold, sets: dict, bar, what, opts) -> dict:
     for level in sorted(sets):
         s = evaluate(m, sets[level], threshold=threshold, n_boot=opts.n_boot, seed=opts.seed,
                      breakdown=False, bar=bar).summary
-        lo, hi = s["ci95"]["f1"]
+        lo, hi = s["ci95"]["f1"] if s["ci95"] else (float("nan"), float("nan"))
         for k, v in zip(("levels", "f1", "lo", "hi"), (float(level), s["f1"], lo, hi)):
             out[k].append(v)
     return out
@@ -157,30 +158,23 @@ def build_report(data: PairSet, calib: PairSet | None, out: str | os.PathLike,
     total = len(names) * (len(data) + (len(calib) if calib is not None else 0)) + \
         len(sweep_names) * n_levels * len(sub)
     results: dict[str, MethodResult] = {}
-    with tqdm(total=total, desc="coid report", unit="pair", disable=not opts.show,
-              dynamic_ncols=True, mininterval=0.5) as bar:
+    with tqdm(total=total, desc="coid report", unit="pair",
+              disable=not opts.show or disabled_by_env(), dynamic_ncols=True,
+              mininterval=0.5) as bar:
         for name in names:
             results[name] = run_method(name, data, calib, opts, bar, noise)
     elapsed = time.perf_counter() - started
     doc = document(Context(data, calib, opts, results, noise, sub, figs, elapsed))
     (out / "report.md").write_text(doc.markdown(out))
     (out / "report.html").write_text(doc.html())
-    (out / "report.json").write_text(json.dumps(_numbers(results, noise, opts, elapsed),
-                                                indent=1, default=_plain))
+    (out / "report.json").write_text(dumps(_numbers(results, noise, opts, elapsed), indent=1))
     return out / "report.md"
-
-
-def _plain(v):
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    raise TypeError(type(v))
 
 
 def _numbers(results, noise, opts, elapsed) -> dict:
     keys = ("n_pairs", "n_truth", "precision", "recall", "f1", "auc", "auc_all_entries", "ci95",
-            "threshold", "threshold_name", "threshold_source", "pairs_per_s", "calibration_f1")
+            "ci95_note", "threshold", "threshold_name", "threshold_source", "pairs_per_s",
+            "calibration_f1")
     return {"seed": opts.seed, "seconds": elapsed,
             "noise_notes": noise.notes if noise else {},
             "methods": {n: {"summary": {k: r.summary[k] for k in keys if k in r.summary},

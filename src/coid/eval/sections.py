@@ -54,8 +54,14 @@ def _r(v: float) -> str:
 
 
 def _ci(s: dict, key: str) -> str:
+    if not s.get("ci95"):
+        return f"{s[key]:.3f} ({s.get('ci95_note', 'n/a')})"
     lo, hi = s["ci95"][key]
     return f"{s[key]:.3f} ({lo:.3f}-{hi:.3f})"
+
+
+def _auc_ci(auc: float, ci, note: str) -> str:
+    return f"{auc:.3f} ({ci[0]:.3f}-{ci[1]:.3f})" if ci else f"{auc:.3f} ({note})"
 
 
 def _nearest(levels, x):
@@ -82,7 +88,7 @@ def table_ii(doc: Document, c: Context) -> None:
     for r in c.results.values():
         s = r.summary
         rows.append([f"`{r.name}`", _ci(s, "precision"), _ci(s, "recall"), _ci(s, "f1"),
-                     f"{s['auc']:.3f} ({r.auc_ci[0]:.3f}-{r.auc_ci[1]:.3f})",
+                     _auc_ci(s["auc"], r.auc_ci, s.get("ci95_note", "n/a")),
                      _r(s["auc_all_entries"]), f"{s['threshold']:.3g}",
                      f"{s['pairs_per_s']:,.0f}"])
     doc.para("Precision, recall and F1 with their 95 % intervals over runs; AUC is the average "
@@ -102,6 +108,7 @@ def pr_curves(doc: Document, c: Context) -> None:
         corr = np.concatenate([o.correct for o in r.outcomes])
         p, rec, ap = metrics.pr_curve(conf, corr, r.summary["n_truth"])
         curves[r.name] = {"precision": p, "recall": rec, "auc": ap, "auc_ci": r.auc_ci,
+                          "ci_note": r.summary.get("ci95_note", "n/a"),
                           "op": (r.summary["recall"], r.summary["precision"])}
     f = plots.pr_curves(curves, c.figs / "pr_curves.png")
     doc.para("All methods on one plot (paper Fig. 5a: AUC 0.79 for DMGM, 0.64 for DGMC, 0.60 "

@@ -26,11 +26,13 @@ def threshold_curve(counts: np.ndarray, runs: np.ndarray, grid: np.ndarray,
 
 
 def ap_interval(confidence: list[np.ndarray], correct: list[np.ndarray], n_truth: np.ndarray,
-                runs: np.ndarray, n_boot: int = 1000, seed: int = 0) -> tuple[float, float]:
-    """95 % interval of the average precision (AUC), runs resampled; one entry per pair."""
+                runs: np.ndarray, n_boot: int = 1000,
+                seed: int = 0) -> tuple[float, float] | None:
+    """95 % interval of the average precision (AUC), runs resampled; one entry per pair; None
+    with fewer than two runs (one run has a single resample)."""
     names, inv = np.unique(runs, return_inverse=True)
-    if len(names) == 0:
-        return 0.0, 0.0
+    if len(names) < 2:
+        return None
     conf = [np.concatenate([confidence[i] for i in np.flatnonzero(inv == k)] or [np.zeros(0)])
             for k in range(len(names))]
     corr = [np.concatenate([correct[i] for i in np.flatnonzero(inv == k)] or [np.zeros(0, bool)])

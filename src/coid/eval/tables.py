@@ -2,29 +2,35 @@
 
 from __future__ import annotations
 
-import json
+import logging
 
-import numpy as np
+from coid.data.jsonio import dumps
+
+log = logging.getLogger("coid")
 
 # keys of the one-line JSON a scripted caller reads (coid evaluate --json)
 JSON_KEYS = ("method", "n_pairs", "precision", "recall", "f1", "auc", "auc_all_entries",
              "threshold", "threshold_name", "threshold_source", "pairs_per_s", "ci95",
-             "batch_averaged", "by_class", "by_range", "by_encounter", "calibration_f1", "data",
-             "runs")
+             "ci95_note", "batch_averaged", "by_class", "by_range", "by_encounter",
+             "calibration_f1", "data", "runs")
 
 
 def to_json(summary: dict) -> str:
-    return json.dumps({k: summary[k] for k in JSON_KEYS if k in summary}, default=_plain)
+    return dumps({k: summary[k] for k in JSON_KEYS if k in summary})
 
 
-def _plain(v):
-    if isinstance(v, np.generic):
-        return v.item()
-    raise TypeError(type(v))
+def warn_intervals(summary: dict) -> None:
+    """One warning where the summary's intervals are missing or rough (few runs)."""
+    note = summary.get("ci95_note")
+    if note:
+        what = f"no 95 % interval over runs: {note}" if summary.get("ci95") is None else note
+        log.warning("warning: %s: %s", summary["method"], what)
 
 
 def _ci(summary: dict, key: str) -> str:
-    ci = summary.get("ci95", {}).get(key)
+    if "ci95" in summary and summary["ci95"] is None:
+        return f" {summary.get('ci95_note', 'n/a')}"
+    ci = (summary.get("ci95") or {}).get(key)
     return f" [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else ""
 
 
@@ -37,7 +43,8 @@ def describe(s: dict) -> str:
         f"{s['threshold_name']:<11} {s['threshold']:.4g}  ({s['threshold_source']})",
         f"precision   {s['precision']:.4f}{_ci(s, 'precision')}",
         f"recall      {s['recall']:.4f}{_ci(s, 'recall')}",
-        f"F1          {s['f1']:.4f}{_ci(s, 'f1')}   (95 % bootstrap over runs)",
+        f"F1          {s['f1']:.4f}{_ci(s, 'f1')}"
+        + ("   (95 % bootstrap over runs)" if s.get("ci95") else ""),
         f"AUC         {s['auc']:.4f}  (retrieved matches ranked by confidence; "
         f"every score entry ranked, as the authors did: {s['auc_all_entries']:.4f})",
         f"speed       {s['pairs_per_s']:.0f} pairs/s",
@@ -54,14 +61,25 @@ def describe(s: dict) -> str:
     return "\n".join(lines)
 
 
+def _threshold(s: dict) -> str:
+    """The threshold with its unit: ``gate 7.75 m``, ``p_min 0.35``."""
+    label = s.get("threshold_label", s["threshold_name"])
+    name, _, unit = label.partition(" (")
+    unit = unit.rstrip(")")
+    value = f"{s['threshold']:.3g}"
+    return f"{name} {value} m" if unit == "m" else f"{name} {value}" + (f" ({unit})" if unit
+                                                                        else "")
+
+
 def markdown_table(summaries: list[dict]) -> str:
     head = ("| method | precision | recall | F1 | F1 95 % CI | AUC | threshold | pairs/s |\n"
             "|---|---|---|---|---|---|---|---|")
     rows = []
     for s in summaries:
-        ci = s.get("ci95", {}).get("f1")
-        ci_text = f"{ci[0]:.3f}-{ci[1]:.3f}" if ci else ""
+        ci = (s.get("ci95") or {}).get("f1")
+        ci_text = f"{ci[0]:.3f}-{ci[1]:.3f}" if ci else s.get("ci95_note", "") if \
+            "ci95" in s else ""
         rows.append(f"| {s['method']} | {s['precision']:.3f} | {s['recall']:.3f} | {s['f1']:.3f} "
-                    f"| {ci_text} | {s['auc']:.3f} | {s['threshold_name']} {s['threshold']:.3g} "
+                    f"| {ci_text} | {s['auc']:.3f} | {_threshold(s)} "
                     f"| {s['pairs_per_s']:.0f} |")
     return "\n".join([head, *rows])

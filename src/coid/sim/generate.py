@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from coid.data import npz
+from coid.data.progress import disabled_by_env
 from coid.data.types import Pair
 
 SPLITS = ("train", "val", "test")
@@ -361,7 +362,7 @@ def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] |
     stats = []
     t0 = time.perf_counter()
     total = sum(s.n_pairs for s in todo)
-    with tqdm(total=total, desc="simulate", unit="pair", disable=not progress,
+    with tqdm(total=total, desc="simulate", unit="pair", disable=not progress or disabled_by_env(),
               dynamic_ncols=True) as bar:
         if workers <= 1:
             for s in todo:

@@ -24,6 +24,7 @@ import torch.distributed as dist
 from tqdm import tqdm
 
 from coid.data.npz import load
+from coid.data.progress import disabled_by_env
 from coid.eval.protocol import evaluate
 from coid.matchers.registry import arch_matcher_class, arch_of, check_arch, network_class
 from coid.models.checkpoint import FORMAT, code_version, load_checkpoint, save_atomic
@@ -157,7 +158,7 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
     writer = _writer(cfg, rank)
     bs = int(cfg["batch_size"])
     bar = tqdm(range(start, cfg["epochs"]), initial=start, total=cfg["epochs"], desc="train",
-               disable=not cfg["progress"] or rank > 0, dynamic_ncols=True)
+               disable=not cfg["progress"] or rank > 0 or disabled_by_env(), dynamic_ncols=True)
     done = 0
     for epoch in bar:
         t0 = time.perf_counter()
