@@ -2,7 +2,7 @@
 # Re-implemented from the description of Gao et al. 2021: a spline GNN matcher with Monte-Carlo
 # dropout, rows of high predictive uncertainty removed; no GNSS.
 arch: bdgm
-data: ../shared/data/cad/cad-val.npz
+data: ../../../../shared/data/cad/cad-val.npz  # relative to this file
 train_runs: "069-083"
 dev_runs: "084-087"   # reported, never used to select anything
 epochs: 50

@@ -1,7 +1,7 @@
 # DGMC as shipped (coid train src/coid/configs/dgmc.yaml --export src/coid/checkpoints/dgmc.pt).
 # Fey et al. 2020, dense variant: spline psi_1 -> S0, K consensus steps with psi_2 and phi; no GNSS.
 arch: dgmc
-data: ../shared/data/cad/cad-val.npz
+data: ../../../../shared/data/cad/cad-val.npz  # relative to this file
 train_runs: "069-083"
 dev_runs: "084-087"   # reported, never used to select anything
 epochs: 20            # an epoch costs 3x GCN-GM's (10 consensus steps): ~15 min on 1 thread

@@ -1,6 +1,6 @@
 # DMGM as shipped (coid train src/coid/configs/dmgm.yaml --export src/coid/checkpoints/dmgm.pt).
 # The paper's hyperparameters except where noted.
-data: ../shared/data/cad/cad-val.npz
+data: ../../../../shared/data/cad/cad-val.npz  # relative to this file
 train_runs: "069-080"
 # θ is fit on training runs the network never saw: fit on its own training runs it discards most
 # dev matches (the network is over-confident there), see src/coid/checkpoints/dmgm.md

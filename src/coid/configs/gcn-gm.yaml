@@ -1,7 +1,7 @@
 # GCN-GM as shipped (coid train src/coid/configs/gcn-gm.yaml --export src/coid/checkpoints/gcn-gm.pt).
 # SplineCNN (Fey et al. 2018) over the Delaunay graph, S = H H'ᵀ, SoftMax, Hungarian; no GNSS.
 arch: gcn-gm
-data: ../shared/data/cad/cad-val.npz
+data: ../../../../shared/data/cad/cad-val.npz  # relative to this file
 train_runs: "069-083"
 dev_runs: "084-087"   # reported, never used to select anything
 epochs: 50

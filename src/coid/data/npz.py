@@ -21,14 +21,15 @@ from pathlib import Path
 import numpy as np
 
 from coid.data.runs import select_runs
-from coid.data.types import FEATURE_DIM, DataError, Observation, Pair
+from coid.data.types import CLASS_NAMES, FEATURE_DIM, DataError, Observation, Pair
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 OBJECT_ARRAYS = ("x", "pos", "pos_world", "pix", "label", "actor_id", "pos_world_clean")
 GRAPH_ARRAYS = ("graph_name", "gnss_pose", "clean_pose", "image_ref")
 PAIR_ARRAYS = ("pair_id", "pair_run")
-FINITE_ARRAYS = ("pos", "pos_world", "x", "pix", "pos_world_clean")
+FINITE_ARRAYS = ("pos", "pos_world", "x", "pix", "pos_world_clean", "actor_id")
+UNKNOWN_LABEL = -1  # a detection without a class (the authors' importer writes it)
 
 
 def _npz_shapes(path: Path) -> dict[str, tuple]:
@@ -98,6 +99,8 @@ class PairSet:
         if n_graphs < 0 or n_graphs % 2:
             self._fail(f"graph_ptr has {g1} entries: expected 2 graphs per pair, plus one")
         ptr = self.array("graph_ptr")
+        if ptr.dtype.kind not in "iu":
+            self._fail(f"graph_ptr holds {ptr.dtype} values: expected integer row offsets")
         n = self.shapes["pos"][0]
         if n_graphs and (ptr[0] != 0 or ptr[-1] != n or (np.diff(ptr) < 0).any()):
             self._fail(f"graph_ptr does not partition the {n} object rows")
@@ -119,6 +122,32 @@ class PairSet:
             if name in self.shapes and self.shapes[name][0] != n_graphs // 2:
                 self._fail(f"array '{name}' has {self.shapes[name][0]} rows "
                            f"for {n_graphs // 2} pairs")
+
+        self._validate_objects()
+
+    def _validate_objects(self):
+        """Classes among the known ones; actor ids whole numbers, unique within each graph
+        (a repeated id would make a wrong ground truth)."""
+        if self.has("label"):
+            bad = np.setdiff1d(self.array("label"), [*CLASS_NAMES, UNKNOWN_LABEL])
+            if len(bad):
+                known = ", ".join(f"{k} ({v})" for k, v in CLASS_NAMES.items())
+                self._fail(f"array 'label' holds classes {bad[:5].tolist()} outside the known "
+                           f"ones: {known}, or {UNKNOWN_LABEL} for none")
+        if not self.has("actor_id"):
+            return
+        ids = self.array("actor_id")
+        if ids.dtype.kind == "f" and (ids != np.round(ids)).any():
+            self._fail("array 'actor_id' holds values that are not whole numbers")
+        ptr = self.array("graph_ptr")
+        graph = np.repeat(np.arange(len(ptr) - 1), np.diff(ptr))
+        order = np.lexsort((ids, graph))
+        same = (graph[order][1:] == graph[order][:-1]) & (ids[order][1:] == ids[order][:-1])
+        if same.any():
+            g = int(graph[order][1:][same][0])
+            name = f" ('{self.array('graph_name')[g]}')" if self.has("graph_name") else ""
+            self._fail(f"graph {g}{name} (pair {g // 2}) repeats actor id "
+                       f"{ids[order][1:][same][0].item()}: ids must be unique within a graph")
 
     # -- pairs ------------------------------------------------------------------------------
     @property
@@ -250,7 +279,13 @@ def load(path: str | os.PathLike, feature_dim: int | None = FEATURE_DIM) -> Pair
     except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
         why = f"{type(e).__name__}: {e}"
         raise DataError(f"{path}: not a readable .npz pair file ({why})") from None
-    return PairSet(arrays, str(path), feature_dim, shapes)
+    return _nonempty(PairSet(arrays, str(path), feature_dim, shapes))
+
+
+def _nonempty(ps: PairSet) -> PairSet:
+    if ps.n_pairs_total == 0:
+        raise DataError(f"{ps.source}: holds no pair")
+    return ps
 
 
 def _load_dir(path: Path, feature_dim) -> PairSet:
@@ -261,10 +296,20 @@ def _load_dir(path: Path, feature_dim) -> PairSet:
         shards = json.loads(mf.read_text())["shards"]
     except (ValueError, KeyError, TypeError) as e:
         raise DataError(f"{mf}: not a shard manifest ({e})") from None
+    if not isinstance(shards, list) or not all(isinstance(s, str) and s for s in shards):
+        raise DataError(f"{mf}: 'shards' must be a list of file names")
     if not shards:
         raise DataError(f"{mf}: lists no shard")
+    repeated = sorted({s for s in shards if shards.count(s) > 1})
+    if repeated:
+        raise DataError(f"{mf}: lists shard {repeated[0]!r} more than once")
     parts = [load(path / s, feature_dim) for s in shards]
-    return concat(parts, str(path), feature_dim)
+    for s, part in zip(shards[1:], parts[1:]):
+        differ = set(part.shapes) ^ set(parts[0].shapes)
+        if differ:
+            raise DataError(f"{mf}: shard {s!r} and {shards[0]!r} hold different arrays "
+                            f"({', '.join(sorted(differ))})")
+    return _nonempty(concat(parts, str(path), feature_dim))
 
 
 def concat(parts: list[PairSet], source: str, feature_dim=FEATURE_DIM) -> PairSet:

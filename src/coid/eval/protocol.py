@@ -113,7 +113,13 @@ def fit_threshold(matcher: Matcher, pairs: list[Pair], prepared: list) -> dict:
     """Scan the matcher's grid on calibration pairs; the argmax of pooled F1 wins (the first on
     ties). Also returns the per-pair counts [T, P, 3] and runs, for the report's bands."""
     grid = np.asarray(matcher.grid(), np.float64)
-    counts = scan(matcher, prepared, [p.ground_truth() for p in pairs], grid)
+    gts = [p.ground_truth() for p in pairs]
+    if not sum(len(g) for g in gts):
+        runs = runs_text(sorted({p.run for p in pairs}))
+        raise DataError(f"the calibration runs ({runs}) hold no true correspondence: a "
+                        "threshold cannot be fit on them; calibrate on runs with covisible "
+                        "objects, or give --threshold")
+    counts = scan(matcher, prepared, gts, grid)
     f1s = metrics.prf_arrays(counts.sum(1))[:, 2]
     best = int(np.argmax(f1s))
     return {"threshold": float(grid[best]), "f1": float(f1s[best]), "grid": grid.tolist(),
@@ -127,11 +133,23 @@ def calibrate(matcher: Matcher, calib: PairSet, show: bool = True, bar=None) -> 
 
 
 def check_disjoint(report: PairSet, calib: PairSet) -> None:
+    """Refuse calibration data that shares runs with the report data: the same file, or
+    another holding the same pairs (a copy, compared by content)."""
     same = Path(report.source).resolve() == Path(calib.source).resolve()
     shared = set(report.runs()) & set(calib.runs())
+    if shared and not same:
+        common = _fingerprints(report, shared) & _fingerprints(calib, shared)
+        same = bool(common)
     if same and shared:
         raise DataError(f"calibration and report data share runs {sorted(shared)}: a threshold "
                         "must be fit on data the reported figure is not computed on")
+
+
+def _fingerprints(ps: PairSet, runs: set) -> set[bytes]:
+    """The bytes of each pair's positions, for the selected pairs of ``runs``."""
+    pos, ptr, run_of = ps.array("pos"), ps.array("graph_ptr"), ps.pair_runs()
+    return {np.ascontiguousarray(pos[ptr[2 * k]:ptr[2 * k + 2]]).tobytes()
+            for k in ps.index if run_of[k] in runs}
 
 
 def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None = None,
@@ -146,7 +164,11 @@ def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None
     by the caller.
     """
     fit = None
+    if not len(data):
+        raise DataError(f"{getattr(data, 'source', 'the report data')}: holds no pair")
     if threshold is not None:
+        if not np.isfinite(threshold):
+            raise DataError(f"threshold {threshold}: must be a finite number")
         source = "given"
     elif calib is not None:
         if isinstance(data, PairSet):

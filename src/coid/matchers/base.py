@@ -79,6 +79,9 @@ class Matcher:
     CHOICES: ClassVar[dict] = {}  # the allowed values of a string option
 
     def __init__(self, threshold: float | None = None, **options):
+        if threshold is not None and not (_is(threshold, float) and np.isfinite(threshold)):
+            raise OptionError(f"method '{self.name}': threshold must be a finite number, "
+                              f"got {threshold!r}")
         self.threshold = self.default_threshold if threshold is None else float(threshold)
         self.options = check_options(self.name, self.DEFAULTS, options, self.TYPES, self.CHOICES)
 

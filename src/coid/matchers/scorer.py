@@ -10,12 +10,16 @@ Weights live in one ``.npz`` (``coid/checkpoints/coid.npz`` is shipped), loaded 
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from coid.data.types import DataError
+
 FEATURES = ("residual", "residual_norm", "row_margin", "col_margin", "s_app", "hog_cos",
             "same_class", "person_a", "large_a", "range_a", "range_b", "n_inliers", "n_a", "n_b")
+COMPLETE = "meta"  # written last by coid fit-coid: a file without it was never finished
 LARGE = (5, 7)  # bus, truck: their visible centres move most between viewpoints
 
 
@@ -71,6 +75,23 @@ def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, 
     return np.stack(feats, axis=2).astype(np.float32)
 
 
+def read_weights(path: Path) -> dict:
+    """The arrays of a coid weights file, refused in one line where it is unreadable or was
+    never finished (no ``meta``, the completeness marker)."""
+    if not path.is_file():
+        raise DataError(f"{path}: no such weights file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            w = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+        raise DataError(f"{path}: not a readable coid weights file ({type(e).__name__}: {e})") \
+            from None
+    if COMPLETE not in w and "emb_w" in w:
+        raise DataError(f"{path}: an unfinished coid weights file (no '{COMPLETE}' record: the "
+                        "fit that wrote it was stopped); fit it again with coid fit-coid")
+    return w
+
+
 class PairScorer:
     """Weights of one variant (``gnss`` or ``nognss``) from a coid weights file.
 
@@ -78,12 +99,16 @@ class PairScorer:
     shared HOG metric; ``p_min`` the decision threshold fit with the weights (on training runs).
     """
 
-    def __init__(self, variant: str, path: str | Path):
-        self.path = Path(path)
-        with np.load(self.path) as z:
-            w = {k: z[k] for k in z.files}
-        self.embedding = (w["emb_w"], w["emb_b"])
+    def __init__(self, variant: str, path: str | Path | dict):
+        self.path = Path(path) if not isinstance(path, dict) else Path("<memory>")
+        w = path if isinstance(path, dict) else read_weights(self.path)
         pre = f"{variant}_"
+        need = ["emb_w", "emb_b", pre + "feat_mu", pre + "feat_sd", pre + "n_layers"]
+        if any(k not in w for k in need):
+            missing = ", ".join(k for k in need if k not in w)
+            raise DataError(f"{self.path}: not a coid weights file (no {missing}); "
+                            "a network's checkpoint goes with its own method")
+        self.embedding = (w["emb_w"], w["emb_b"])
         self.mu, self.sd = w[pre + "feat_mu"], w[pre + "feat_sd"]
         self.layers = [(w[f"{pre}w{i}"], w[f"{pre}b{i}"]) for i in range(int(w[pre + "n_layers"]))]
         self.p_min = float(w[pre + "p_min"]) if pre + "p_min" in w else 0.5

@@ -8,7 +8,11 @@ read as YAML scalars, so ``true``, ``1e-3`` and ``069-083`` mean what they look 
 from __future__ import annotations
 
 import argparse
-import json
+import os
+from pathlib import Path
+
+from coid.data.jsonio import dumps
+from coid.data.types import DataError
 
 
 def apply_sets(cfg: dict, sets: list[str]) -> dict:
@@ -16,13 +20,20 @@ def apply_sets(cfg: dict, sets: list[str]) -> dict:
 
     for item in sets or []:
         key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set {item!r}: expected key=value")
+        if not sep or not key or "" in key.split("."):
+            raise DataError(f"--set {item!r}: expected key=value (dotted for model keys: "
+                            "model.steps=0)")
         node = cfg
         *parents, leaf = key.split(".")
         for p in parents:
             node = node.setdefault(p, {})
-        parsed = yaml.safe_load(value)
+            if not isinstance(node, dict):
+                raise DataError(f"--set {item!r}: '{p}' is not a section of the config")
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            raise DataError(f"--set {item!r}: the value is not a YAML scalar "
+                            f"({str(e).splitlines()[0]})") from None
         if isinstance(parsed, str):  # YAML 1.1 reads 1e-4 (no dot) as a string
             try:
                 parsed = float(parsed)
@@ -40,9 +51,20 @@ def load_config(path: str | None, sets: list[str] | None = None) -> dict:
 
     cfg = {}
     if path:
-        with open(path) as f:
-            cfg = yaml.safe_load(f) or {}
-    return merge_config(apply_sets(cfg, sets))
+        try:
+            with open(path) as f:
+                cfg = yaml.safe_load(f) or {}
+        except OSError as e:
+            raise DataError(f"{path}: cannot be read ({e.strerror})") from None
+        except yaml.YAMLError as e:
+            raise DataError(f"{path}: not YAML ({' '.join(str(e).split())})") from None
+        if not isinstance(cfg, dict):
+            raise DataError(f"{path}: a training config is a mapping of keys, got "
+                            f"{type(cfg).__name__}")
+        if isinstance(cfg.get("data"), str) and not Path(cfg["data"]).is_absolute():
+            # the config's data path is relative to the config, wherever it is run from
+            cfg["data"] = os.path.normpath(Path(path).parent / cfg["data"])
+    return merge_config(apply_sets(cfg, sets), where=path or "the training config")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -74,8 +96,8 @@ def run_fit_coid(args) -> int:
     from coid.train.coid_fit import fit
 
     drop = tuple(args.drop_feature or ())
-    print(json.dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed, drop=drop),
-                     indent=1))
+    print(dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed, drop=drop),
+                indent=1))
     return 0
 
 
@@ -83,13 +105,17 @@ def run(args) -> int:
     from coid.train.loop import train
 
     cfg = load_config(args.config, args.set)
+    if cfg["epochs"] == 0:
+        raise DataError("epochs 0: nothing to train, and no checkpoint would be written")
     result = train(cfg)
-    print(json.dumps({"checkpoint": result["checkpoint"], "seconds": result["seconds"],
-                      "last": result["history"][-1] if result["history"] else None}))
+    if not Path(result["checkpoint"]).is_file():
+        raise DataError(f"no checkpoint was written at {result['checkpoint']}")
+    print(dumps({"checkpoint": result["checkpoint"], "seconds": result["seconds"],
+                 "last": result["history"][-1] if result["history"] else None}))
     if getattr(args, "export", None):
         from coid.train.export import export
 
-        print(json.dumps(export(result["checkpoint"], args.export, show=False)))
+        print(dumps(export(result["checkpoint"], args.export, show=False)))
     return 0
 
 

@@ -12,12 +12,15 @@ Needs torch (the ``nn`` extra); the result is a small ``.npz`` read by numpy alo
 from __future__ import annotations
 
 import json
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 
 from coid.data.npz import PairSet
 from coid.data.progress import progress
+from coid.data.types import DataError
 from coid.eval.protocol import calibrate
 from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
@@ -114,15 +117,35 @@ def init_mlp(n_features: int) -> dict:
 
 
 def write(path, weights: dict):
-    np.savez(path, **weights)
+    """Write atomically: ``path`` is either absent (or the old file) or the whole new one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    with open(tmp, "wb") as f:  # a handle: np.savez would append .npz to a bare name
+        np.savez(f, **weights)
+    os.replace(tmp, path)
+
+
+def check_fit_inputs(data: PairSet, drop: tuple) -> None:
+    """Refuse, in one line, what the fit cannot use, before any work."""
+    unknown = sorted(set(drop) - set(FEATURES))
+    if unknown:
+        raise DataError(f"--drop-feature {', '.join(unknown)}: no such candidate feature; "
+                        f"known: {', '.join(FEATURES)}")
+    runs = data.runs()
+    if len(runs) < 2:
+        raise DataError(f"fit-coid cross-fits over two folds of whole runs: it needs at least "
+                        f"2 runs, {data.source} selects {len(runs)} ({', '.join(runs)})")
+    if not any(len(p.ground_truth()) for p in data.pairs()):
+        raise DataError(f"{data.source}: the training runs hold no true correspondence")
 
 
 def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple = ()) -> dict:
+    """Fit and write the weights to ``out``; the file appears only when complete (with its
+    ``meta`` record, the completeness marker the loader checks)."""
     import torch
 
-    unknown = set(drop) - set(FEATURES)
-    if unknown:
-        raise ValueError(f"unknown features {sorted(unknown)}; known: {', '.join(FEATURES)}")
+    check_fit_inputs(data, tuple(drop))
     torch.set_num_threads(1)  # the models are tiny: threads only add synchronisation
     t0 = time.time()
     pairs = list(data.pairs())
@@ -144,18 +167,18 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
             xs, ys = [], []
             for k in range(2):
                 w, b = (e.astype(np.float32) for e in fold_emb[k])
-                write(out, {**weights, "emb_w": w, "emb_b": b})
+                scratch = {**weights, "emb_w": w, "emb_b": b}  # in memory: out stays unwritten
                 # round 2 sees the poses after one refinement round: more varied residuals than
                 # inference (refine 0) gives (why: the model card, checkpoints/coid.md)
-                x, y = collect(cls(checkpoint=out, refine=1), fold_pairs[k], use_scorer, show)
+                x, y = collect(cls(checkpoint=scratch, refine=1), fold_pairs[k], use_scorer,
+                               show)
                 xs.append(x)
                 ys.append(y)
             x, y = np.concatenate(xs), np.concatenate(ys)
             weights.update({f"{v}_{k}": val
                             for k, val in train_mlp(x, y, seed=seed, drop=drop).items()})
             report[f"{v}_round{rnd}_samples"] = int(len(y))
-        write(out, weights)
-        fitted = calibrate(cls(checkpoint=out), data, show)
+        fitted = calibrate(cls(checkpoint=dict(weights)), data, show)
         weights[f"{v}_p_min"] = np.float64(fitted["threshold"])
         report[f"{v}_p_min"] = fitted["threshold"]
         report[f"{v}_train_f1"] = fitted["f1"]

@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from coid.data.npz import load
 from coid.data.progress import disabled_by_env
+from coid.data.types import DataError
 from coid.eval.protocol import evaluate
 from coid.matchers.registry import arch_matcher_class, arch_of, check_arch, network_class
 from coid.models.checkpoint import FORMAT, code_version, load_checkpoint, save_atomic
@@ -53,15 +54,34 @@ TRAIN_DEFAULTS = {
 }
 
 
-def merge_config(cfg: dict | None) -> dict:
-    """Defaults, overlaid with ``cfg``; unknown keys are refused."""
+def merge_config(cfg: dict | None, where: str = "the training config") -> dict:
+    """Defaults, overlaid with ``cfg``; unknown keys, and values of another type than the
+    default's, are refused (DataError, one line)."""
     cfg = copy.deepcopy(cfg or {})
     model = cfg.pop("model", {}) or {}
     unknown = set(cfg) - set(TRAIN_DEFAULTS)
     if unknown:
-        raise ValueError(f"unknown training config keys {sorted(unknown)}")
+        raise DataError(f"{where}: unknown training config keys {sorted(unknown)}; known: "
+                        f"{', '.join(TRAIN_DEFAULTS)}, model")
+    for key, value in cfg.items():
+        want = type(TRAIN_DEFAULTS[key])
+        ok = isinstance(value, want) and not (want is not bool and isinstance(value, bool))
+        if want is float and isinstance(value, int) and not isinstance(value, bool):
+            ok = True
+        if not ok:
+            raise DataError(f"{where}: '{key}' takes {want.__name__}, got {value!r}")
+        least = 1 if key in ("batch_size", "dev_every") else 0
+        if want in (int, float) and value < least:
+            raise DataError(f"{where}: '{key}' must be >= {least}, got {value}")
+    if cfg.get("loss", "mse") not in LOSSES:
+        raise DataError(f"{where}: loss {cfg['loss']!r} is one of {', '.join(LOSSES)}")
+    if not isinstance(model, dict):
+        raise DataError(f"{where}: 'model' is a mapping of the network's keys")
     out = {**TRAIN_DEFAULTS, **cfg}
-    out["model"] = network_class(check_arch(out["arch"])).Config.from_dict(model).to_dict()
+    try:
+        out["model"] = network_class(check_arch(out["arch"])).Config.from_dict(model).to_dict()
+    except (ValueError, TypeError) as e:
+        raise DataError(f"{where}: {e}") from None
     return out
 
 
