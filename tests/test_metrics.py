@@ -57,6 +57,8 @@ def test_bootstrap_over_runs_brackets_the_pooled_value():
     f = metrics.pooled(counts)[2]
     assert ci["f1"][0] <= f <= ci["f1"][1]
     assert ci["f1"][1] - ci["f1"][0] < 0.2
-    # a single run cannot vary
-    one = metrics.bootstrap_runs(counts, np.full(200, "x"), n_boot=50)
-    assert one["f1"][0] == pytest.approx(one["f1"][1])
+    # a single run has one resample: no interval, said so (never a zero-width one)
+    assert metrics.bootstrap_runs(counts, np.full(200, "x"), n_boot=50) is None
+    assert metrics.interval_note(1) == "n/a (1 run)"
+    assert "35 distinct resamples" in metrics.interval_note(4)
+    assert metrics.interval_note(5) is None

@@ -11,9 +11,9 @@ one shard per task, and one final call with the same settings writes the manifes
 
 from __future__ import annotations
 
-import json
 import sys
 
+from coid.data.jsonio import dumps
 from coid.data.runs import parse_runs
 
 
@@ -101,5 +101,5 @@ def run_simulate(args) -> int:
     res = generate(config_from_args(args), args.out, workers=args.workers,
                    only=_indices(args.only_shards), progress=not args.no_progress)
     res.pop("shards")
-    print(json.dumps(res, indent=1))
+    print(dumps(res, indent=1))
     return 0

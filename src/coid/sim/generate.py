@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import multiprocessing as mp
 import os
@@ -30,8 +31,9 @@ import numpy as np
 
 from coid.data import npz
 from coid.data.progress import disabled_by_env
-from coid.data.types import Pair
+from coid.data.types import DataError, Pair
 
+log = logging.getLogger("coid")
 SPLITS = ("train", "val", "test")
 # the paper's split: 60,260 / 3,747 / 5,462 pairs
 SPLIT_SHARES = (60260 / 69469, 3747 / 69469, 5462 / 69469)
@@ -326,10 +328,29 @@ def _single_threaded_children():
                 os.environ.pop(k, None)
 
 
+_QUEUE = None  # a worker's progress queue, set by _init_worker
+
+
+def _init_worker(queue, parent: int) -> None:
+    """A pool worker: report progress on ``queue``, and exit as soon as the parent is gone (a
+    killed parent must not leave workers writing the shards it had queued)."""
+    import threading
+
+    global _QUEUE
+    _QUEUE = queue
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def _worker(args):
-    spec, cfg, out, queue = args
+    spec, cfg, out = args
     try:
-        return run_shard(spec, cfg, out, queue)
+        return run_shard(spec, cfg, out, _QUEUE)
     except Exception as e:  # libsumo's exceptions do not pickle: send the parent their text
         raise RuntimeError(f"shard {spec.run} ({spec.scenario}): {type(e).__name__}: {e}") \
             from None
@@ -346,10 +367,16 @@ def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] |
     cfg_path = out / "config.json"
     body = cfg.to_json()
     if cfg_path.exists():
-        old = json.loads(cfg_path.read_text())
+        try:
+            old = json.loads(cfg_path.read_text())
+        except ValueError as e:
+            raise DataError(f"{cfg_path}: not a simulation config ({e})") from None
         if old != body:
-            raise ValueError(f"{out} holds data of other settings ({cfg_path}); use another "
-                             "directory or the same settings to resume")
+            differ = sorted(k for k in set(old) | set(body) if old.get(k) != body.get(k)) \
+                if isinstance(old, dict) else ["all"]
+            raise DataError(f"{out} holds data of other settings ({', '.join(differ)} differ, "
+                            f"see {cfg_path}); use another --out, or the same settings to "
+                            "resume")
     else:
         tmp = cfg_path.with_name(f"config.json.{os.getpid()}.partial")  # jobs may race here
         tmp.write_text(json.dumps(body, indent=1))
@@ -372,10 +399,10 @@ def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] |
             # another (Traffic closes the last one first), and pays the imports (Open3D, SUMO,
             # ~2.5 s) once, not once a shard; one BLAS/OpenMP thread each, as W workers use W cores
             ctx = mp.get_context("spawn")
-            with ctx.Manager() as mgr, _single_threaded_children():
-                q = mgr.Queue()
-                with ctx.Pool(workers) as pool:
-                    res = pool.imap_unordered(_worker, [(s, cfg, out, q) for s in todo])
+            with _single_threaded_children():
+                q = ctx.Queue()  # inherited through the initializer: no manager process
+                with ctx.Pool(workers, _init_worker, (q, os.getpid())) as pool:
+                    res = pool.imap_unordered(_worker, [(s, cfg, out) for s in todo])
                     pending = len(todo)
                     while pending:
                         try:
@@ -395,7 +422,15 @@ def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] |
     per = (lambda key: sum(st[key] for st in stats) / n) if n else (lambda key: 0.0)
     # cpu_s_per_pair: the process CPU time per pair, all included (imports, SUMO, street):
     # on W free cores, W / cpu_s_per_pair is the rate; wall figures depend on the machine's load
-    return {"shards_written": len(stats), "pairs_written": n, "wall_s": wall,
+    splits = {sp: sum(s.n_pairs for s in shards if s.split == sp) for sp in SPLITS}
+    empty = [sp for sp in SPLITS if not splits[sp]]
+    if empty:
+        log.warning("warning: %d run%s of %d pairs: %s written, no %s (each split holds whole "
+                    "runs; a run is --pairs-per-run pairs, and val/test need at least 3 runs)",
+                    len(shards), "s" if len(shards) > 1 else "", cfg.pairs_per_run,
+                    ", ".join(f"{sp}/ {k} pairs" for sp, k in splits.items() if k),
+                    " or ".join(f"{sp}/" for sp in empty))
+    return {"shards_written": len(stats), "pairs_written": n, "splits": splits, "wall_s": wall,
             "pairs_per_s": n / wall if wall > 0 and n else 0.0, "complete": complete,
             "cpu_s_per_pair": per("cpu_s"), "render_wall_s_per_pair": per("render_s"),
             "rays_per_pair": per("rays"), "shards": stats}
