@@ -43,13 +43,16 @@ def add_parser(sub) -> None:
     _add_report_parser(sub)
 
     p = sub.add_parser("view", help="draw one pair's two views with its correspondences",
-                       description="The two rendered views of a pair side by side, "
-                       "ground-truth correspondences drawn (green), or a method's "
-                       "(green right, red wrong) with --method.")
+                       description="A pair's two views (the rendered frames where the data "
+                       "has them) and a bird's-eye plot: the ground-truth correspondences, or "
+                       "with --method a matcher's (green right, red wrong, orange dashed "
+                       "missed; hollow: unmatched). Needs the plot extra (matplotlib).")
     p.add_argument("data", help="a pair file or shard directory")
     p.add_argument("--pair", type=int, required=True, help="pair id")
     p.add_argument("--out", default=None, help="PNG path (default: pair-<id>.png)")
     p.add_argument("--method", default=None, help="draw this matcher's answer instead")
+    p.add_argument("--threshold", type=float, default=None,
+                   help="the method's gate/θ (default: its stored one)")
     p.set_defaults(func=run_view)
 
 
@@ -174,6 +177,6 @@ def run_view(args) -> int:
     from coid.eval.view import draw_pair
 
     out = args.out or f"pair-{args.pair}.png"
-    draw_pair(args.data, args.pair, out, method=args.method)
+    draw_pair(args.data, args.pair, out, method=args.method, threshold=args.threshold)
     print(out)
     return 0

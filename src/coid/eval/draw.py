@@ -86,18 +86,23 @@ def two_views(fig, axes, pair: Pair, images=(None, None), lines=(), matched=None
 
 
 def camera_centres(pair: Pair):
-    """Each vehicle's camera position in the world x-y plane (from its GNSS pose, else a rigid
-    fit of its camera-frame positions onto its world positions), or None where unknown."""
+    """Each vehicle's camera in the world x-y plane as (centre [2], forward unit vector [2]),
+    from its GNSS pose, else a rigid fit of its camera-frame positions onto its world positions;
+    None where unknown."""
     from coid.data.perturb import procrustes
 
     out = []
     for o in (pair.a, pair.b):
         if o.gnss_pose is not None:
-            out.append(np.asarray(o.gnss_pose)[:2, 3])
+            rot, centre = np.asarray(o.gnss_pose)[:3, :3], np.asarray(o.gnss_pose)[:2, 3]
         elif o.pos_world is not None and len(o) >= 3:
             # CAD's cameras are level: fix the sign by the one the data has (det -1 on CAD)
             r_free, _ = procrustes(o.pos, o.pos_world)
-            out.append(procrustes(o.pos, o.pos_world, np.linalg.det(r_free))[1][:2])
+            rot, t = procrustes(o.pos, o.pos_world, np.linalg.det(r_free))
+            centre = t[:2]
         else:
             return None
+        forward = np.asarray(rot)[:2, 2]  # the camera's z axis (forward) in the world plane
+        norm = np.linalg.norm(forward)
+        out.append((np.asarray(centre, float), forward / norm if norm > 1e-9 else None))
     return out

@@ -172,6 +172,9 @@ def reliability(diagrams: dict[str, dict], path: Path) -> Path:
     return _save(fig, path)
 
 
+FOV_DEG = 120.0  # CAD's cameras (and the simulator's default)
+
+
 def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
                 centres=None, size=CANVAS) -> Path:
     """The two views one above the other (``draw.two_views``) and a bird's-eye plot of both
@@ -222,16 +225,25 @@ def _bev(ax, pair, pred, truth, missed, centres):
     ax.plot(a[:, 0], a[:, 1], "o", ms=6, mfc="none", mec="C0", mew=1.4, label="vehicle a")
     ax.plot(b[:, 0], b[:, 1], "^", ms=6, mfc="none", mec="C1", mew=1.4, label="vehicle b")
     if centres is not None and unit == "world":
-        for c, colour, name in zip(centres, ("C0", "C1"), ("a", "b")):
+        from matplotlib.patches import Wedge
+
+        for (c, forward), colour, name in zip(centres, ("C0", "C1"), ("a", "b")):
             ax.plot(c[0], c[1], "s", color=colour, ms=8)
-            ax.annotate(f"camera {name}", (c[0], c[1]), xytext=(4, 4),
+            if forward is not None:  # heading and the 120° field of view, 30 m deep
+                heading = np.degrees(np.arctan2(forward[1], forward[0]))
+                ax.add_patch(Wedge(c, 30.0, heading - FOV_DEG / 2, heading + FOV_DEG / 2,
+                                   color=colour, alpha=0.07, lw=0))
+                ax.annotate("", c + 6 * forward, c, arrowprops={"arrowstyle": "->",
+                                                                "color": colour, "lw": 1.4})
+            ax.annotate(f"camera {name}", (c[0], c[1]), xytext=(-8, -12), ha="right",
                         textcoords="offset points", fontsize=7, color=colour)
+    # labels beside the markers (6-point markers), a's up-left and b's down-right
     for k, (x, y) in enumerate(a):
-        ax.annotate(str(k), (x, y), xytext=(-9, 3), textcoords="offset points", fontsize=6.5,
-                    color="C0")
+        ax.annotate(str(k), (x, y), xytext=(-6, 5), ha="right", textcoords="offset points",
+                    fontsize=6.5, color="C0")
     for k, (x, y) in enumerate(b):
-        ax.annotate(str(k), (x, y), xytext=(4, -8), textcoords="offset points", fontsize=6.5,
-                    color="C1")
+        ax.annotate(str(k), (x, y), xytext=(6, -5), ha="left", va="top",
+                    textcoords="offset points", fontsize=6.5, color="C1")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(f"{unit} x (m)")
     ax.set_ylabel(f"{unit} y (m)" if unit == "world" else "camera z, forward (m)")

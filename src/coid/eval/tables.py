@@ -62,13 +62,17 @@ def describe(s: dict) -> str:
 
 
 def _threshold(s: dict) -> str:
-    """The threshold with its unit: ``gate 7.75 m``, ``p_min 0.35``."""
-    label = s.get("threshold_label", s["threshold_name"])
+    return threshold_text(s.get("threshold_label", s["threshold_name"]), s["threshold"])
+
+
+def threshold_text(label: str, value: float) -> str:
+    """A threshold with its unit, from the matcher's ``threshold_label``: ``gate 7.75 m``,
+    ``p_min 0.35 (match probability)``."""
     name, _, unit = label.partition(" (")
     unit = unit.rstrip(")")
-    value = f"{s['threshold']:.3g}"
-    return f"{name} {value} m" if unit == "m" else f"{name} {value}" + (f" ({unit})" if unit
-                                                                        else "")
+    if unit == "m":
+        return f"{name} {value:.3g} m"
+    return f"{name} {value:.3g}" + (f" ({unit})" if unit else "")
 
 
 def markdown_table(summaries: list[dict]) -> str:

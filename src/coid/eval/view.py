@@ -1,41 +1,47 @@
-"""``coid view``: a pair drawn, both views side by side (the rendered frames where the data has
-them), each detection a cross with its class, each correspondence a line between the views."""
+"""``coid view``: one pair drawn as the report's qualitative figures draw it (``plots.qualitative``:
+both views with filled matched and hollow unmatched objects, right, wrong and missed
+correspondences, and a bird's-eye plot of both vehicles' objects and cameras)."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
+import numpy as np
+
 from coid.data import npz
-from coid.eval.draw import RIGHT, match_lines, two_views
+from coid.data.types import Matches
+
+log = logging.getLogger("coid")
 
 
-def draw_pair(data, pair_id: int, out, method: str | None = None) -> Path:
-    import matplotlib
+def draw_pair(data, pair_id: int, out, method: str | None = None,
+              threshold: float | None = None) -> Path:
+    from coid.eval import plots
+    from coid.eval.draw import camera_centres
+    from coid.eval.protocol import outcome
+    from coid.eval.tables import threshold_text
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plots.require_matplotlib()
     ps = npz.load(data)
     k = ps.position_of(pair_id)
     pair = ps.pair(k)
+    images = ps.pair_images(k)
+    if images == (None, None):
+        log.warning("warning: %s stores no rendered frames for pair %d (coid simulate keeps them "
+                    "with --save-images): the views are drawn on blank canvases at the objects' "
+                    "pixel positions, beside the bird's-eye plot", ps.source, pair_id)
     gt = pair.ground_truth()
     if method is None:
-        lines = match_lines(gt, gt)
-        what = f"{len(gt)} ground-truth correspondences"
+        m = Matches(gt, np.ones(len(gt)), np.zeros((len(pair.a), len(pair.b))))
+        title = "ground truth"
     else:
         from coid.matchers.registry import get_matcher
 
-        lines = match_lines(get_matcher(method).match(pair).pairs, gt, missed=False)
-        ok = sum(c == RIGHT for _, _, c, _ in lines)
-        what = f"{method}: {ok} of {len(lines)} right, {len(gt)} true"
-    fig, axes = plt.subplots(1, 2, figsize=(16, 4.8), dpi=110)
-    two_views(fig, axes, pair, ps.pair_images(k), lines, labels="class")
-    for ax, obs, side in zip(axes, (pair.a, pair.b), "ab"):
-        ax.set_title(f"pair {pair.pair_id} run {pair.run} frame {pair.frame}: vehicle {side}, "
-                     f"{len(obs)} objects", fontsize=9)
-    fig.suptitle(what, fontsize=10)
-    fig.tight_layout()
-    out = Path(out)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+        matcher = get_matcher(method, threshold=threshold)
+        m = matcher.match(pair)
+        source = "given" if threshold is not None else "the method's stored default"
+        title = (f"{method}, {threshold_text(matcher.threshold_label, matcher.threshold)} "
+                 f"({source}; coid evaluate fits one on calibration runs)")
+    return plots.qualitative(pair, outcome(pair, m, with_encounter=False), title, Path(out),
+                             images, camera_centres(pair))
