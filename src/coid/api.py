@@ -8,7 +8,8 @@ An observation in JSON (one vehicle, n objects)::
      "label": [2, 0, ...],       # optional: COCO class ids
      "pix": [[u, v], ...]}       # optional: image centres, pixels
 
-The answer::
+Both are specified as JSON Schema in ``coid/data/schema/`` (observation.schema.json,
+answer.schema.json). The answer::
 
     {"method": "gnss-consensus", "threshold": 3.0,
      "matches": [{"a": 0, "b": 3, "confidence": 0.93}, ...],
@@ -21,7 +22,8 @@ import json
 
 import numpy as np
 
-from coid.data.types import FEATURE_DIM, DataError, Observation, Pair
+from coid.data.jsonio import answer, dumps
+from coid.data.types import CLASS_NAMES, FEATURE_DIM, DataError, Observation, Pair
 from coid.matchers.cli import parse_option
 from coid.matchers.registry import get_matcher
 
@@ -30,7 +32,22 @@ DEFAULT_NO_WORLD = "geometric-nognss"  # the best one that needs no world positi
 _MATCHERS: dict = {}
 
 
+def _numbers_only(v, integer: bool) -> bool:
+    """Whether ``v`` is a (nested) list of JSON numbers (whole ones with ``integer``): no
+    booleans, strings or nulls, which numpy would silently convert."""
+    if isinstance(v, (list, tuple)):
+        return all(_numbers_only(x, integer) for x in v)
+    if isinstance(v, np.ndarray):
+        return v.dtype.kind in ("iu" if integer else "iuf")
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        return False
+    return not integer or float(v).is_integer()
+
+
 def _array(d: dict, key: str, width: int | None, where: str, dtype=np.float32, rows=None):
+    if not _numbers_only(d[key], np.dtype(dtype).kind in "iu"):
+        kind = "whole numbers" if np.dtype(dtype).kind in "iu" else "numbers"
+        raise DataError(f"{where}: '{key}' must hold {kind} only (no booleans, strings or null)")
     try:
         a = np.asarray(d[key], dtype=dtype)
     except (ValueError, TypeError) as e:
@@ -68,8 +85,14 @@ def observation_from_dict(d: dict, where: str = "observation") -> Observation:
         opt["pix"] = _array(d, "pix", 2, where, rows=n)
     if "label" in d:
         opt["label"] = _array(d, "label", None, where, np.int16, rows=n)
+        bad = sorted(set(opt["label"].tolist()) - {*CLASS_NAMES, -1})
+        if bad:
+            raise DataError(f"{where}: 'label' holds classes {bad} outside the known ones "
+                            f"({', '.join(f'{k} {v}' for k, v in CLASS_NAMES.items())}, -1 none)")
     if "object_id" in d:
         opt["object_id"] = _array(d, "object_id", None, where, np.int64, rows=n)
+        if len(np.unique(opt["object_id"])) < n:
+            raise DataError(f"{where}: 'object_id' repeats an id: ids must be unique")
     return Observation(features=feats, pos=pos, **opt)
 
 
@@ -113,14 +136,8 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
     if options:
         m = m.with_options(**options)
     res = m.match(pair, threshold)
-    out = {"method": method, "threshold": float(m.threshold if threshold is None else threshold),
-           "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
-                       for (i, j), c in zip(res.pairs, res.confidence, strict=True)],
-           "non_covisible_a": sorted(set(range(len(a))) - {int(i) for i in res.pairs[:, 0]}),
-           "non_covisible_b": sorted(set(range(len(b))) - {int(j) for j in res.pairs[:, 1]})}
-    if "relative_pose" in res.extra:
-        out["relative_pose"] = res.extra["relative_pose"]
-    return out
+    return answer(method, m.threshold if threshold is None else threshold, res.pairs,
+                  res.confidence, len(a), len(b), res.extra.get("relative_pose"))
 
 
 def _is_number(v) -> bool:
@@ -168,5 +185,5 @@ def add_parser(subparsers):
 def run(args) -> int:
     out = match(read_observation(args.a), read_observation(args.b), args.method, args.threshold,
                 args.checkpoint, args.prior_pose, **dict(args.option))
-    print(json.dumps(out))
+    print(dumps(out))
     return 0

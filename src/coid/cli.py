@@ -24,10 +24,18 @@ COMMANDS = ("coid.data.cli",  # info, import-dmgm
             "coid.api")  # match
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse's errors in one line, as every other error (the usage is in --help)."""
+
+    def error(self, message):
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
     import importlib
 
-    ap = argparse.ArgumentParser(prog="coid", description="Correspondence identification "
+    ap = OneLineParser(prog="coid", description="Correspondence identification "
                                  "between two connected vehicles' observations.")
     sub = ap.add_subparsers(dest="command", required=True)
     for name in COMMANDS:

@@ -4,6 +4,7 @@ method's threshold on half of its runs, print the comparison table on the other 
 from __future__ import annotations
 
 from coid.data.npz import PairSet, from_pairs, save
+from coid.data.types import DataError
 from coid.eval.protocol import evaluate
 from coid.eval.tables import markdown_table
 from coid.matchers.registry import available_methods, get_matcher
@@ -11,11 +12,17 @@ from coid.sim.synthetic import generate_pairs
 
 
 def run_demo(n_pairs: int = 600, seed: int = 0, out: str | None = None) -> str:
+    if n_pairs < 1:
+        raise DataError(f"--pairs {n_pairs}: the demo needs pairs to compare methods on")
     arrays = from_pairs(generate_pairs(n_pairs, seed=seed))
     if out:
         save(out, arrays)
     data = PairSet(arrays, source=out or f"synthetic(seed={seed})")
     runs = data.runs()
+    if len(runs) < 2:
+        raise DataError(f"--pairs {n_pairs} makes {len(runs)} run: the demo fits thresholds on "
+                        "half of the runs and reports on the other half, so it needs at least "
+                        "2 runs: give more --pairs")
     half = max(1, len(runs) // 2)
     calib_spec, report_spec = ",".join(runs[:half]), ",".join(runs[half:])
     calib, report = data.select(calib_spec), data.select(report_spec)

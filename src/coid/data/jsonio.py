@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -27,3 +28,24 @@ def plain(v):
 def dumps(obj, **kwargs) -> str:
     """``json.dumps`` of ``plain(obj)``; it never writes NaN or Infinity."""
     return json.dumps(plain(obj), allow_nan=False, **kwargs)
+
+
+SCHEMAS = Path(__file__).resolve().parent / "schema"  # observation and answer, JSON Schema
+
+
+def answer(method: str, threshold: float, pairs, confidence, n_a: int, n_b: int,
+           relative_pose: dict | None = None, correct=None) -> dict:
+    """One pair's answer in the form of ``schema/answer.schema.json``: its matches, each with a
+    confidence (and, given ``correct``, whether it is a true one), and each side's objects left
+    unmatched (non-covisible)."""
+    rows = [{"a": int(i), "b": int(j), "confidence": float(c)}
+            for (i, j), c in zip(np.asarray(pairs).reshape(-1, 2), confidence, strict=True)]
+    if correct is not None:
+        for row, ok in zip(rows, correct, strict=True):
+            row["correct"] = bool(ok)
+    out = {"method": method, "threshold": float(threshold), "matches": rows,
+           "non_covisible_a": sorted(set(range(n_a)) - {r["a"] for r in rows}),
+           "non_covisible_b": sorted(set(range(n_b)) - {r["b"] for r in rows})}
+    if relative_pose is not None:
+        out["relative_pose"] = relative_pose
+    return out

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -82,7 +83,7 @@ class PairSet:
                 self._fail(f"has no array '{name}'")
             try:
                 a = np.asarray(self._arrays[name])
-            except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+            except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as e:
                 self._fail(f"array '{name}' cannot be read ({e})")
             if name in FINITE_ARRAYS and a.dtype.kind == "f" and not np.isfinite(a).all():
                 bad = int(np.argwhere(~np.isfinite(a).reshape(len(a), -1).all(1))[0, 0])

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from coid.data.cli import add_data_args, open_data
 from coid.data.types import DataError
@@ -65,7 +64,8 @@ def run_evaluate(args) -> int:
     ev = evaluate(matcher_from_args(args.method, args), data, calib, args.threshold,
                   batch_average=args.batch_average, show=not args.no_progress)
     if args.save_predictions:
-        save_predictions(args.save_predictions, ev.outcomes)
+        save_predictions(args.save_predictions, ev.outcomes, ev.summary["method"],
+                         ev.summary["threshold"])
     warn_intervals(ev.summary)
     print(to_json(ev.summary) if args.json else describe(ev.summary))
     return 0
@@ -92,13 +92,21 @@ def run_table(args) -> int:
 
 
 def run_pose_errors(args) -> int:
+    from coid.data.jsonio import dumps
     from coid.data.npz import load
     from coid.eval.pose import pose_errors
+    from coid.matchers.coid import CoidMatcher
 
-    counts = pose_errors(matcher_from_args(args.method, args),
-                         load(args.data).select(args.runs).pairs(), args.tol)
+    matcher = matcher_from_args(args.method, args)
+    if not isinstance(matcher, CoidMatcher):
+        raise DataError(f"method '{args.method}' estimates no relative pose; pose-errors takes "
+                        "coid, coid-nognss or coid-nognss-track")
+    counts = pose_errors(matcher, load(args.data).select(args.runs).pairs(), args.tol)
+    if not counts:
+        raise DataError(f"{args.data}: no pair has a defined true pose (it needs object ids "
+                        "and at least two true correspondences)")
     if args.json:
-        print(json.dumps(counts))
+        print(dumps(counts))
         return 0
     for run, row in sorted(counts.items(), key=lambda kv: (kv[0] == "all", kv[0])):
         print(f"{run}\t{row['wrong']} of {row['pairs']} pairs with the pose off by >= {args.tol} m"

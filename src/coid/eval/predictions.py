@@ -1,17 +1,26 @@
-"""``--save-predictions``: every pair's matches with confidences, one JSON object a line."""
+"""``--save-predictions``: every pair's answer (``coid/data/schema/answer.schema.json``, the
+form ``coid match`` prints), with its id, run, ground truth and each match's correctness, one JSON
+object a line, written atomically."""
 
 from __future__ import annotations
 
-from coid.data.jsonio import dumps
+import os
+from pathlib import Path
+
+from coid.data.jsonio import answer, dumps
 
 
-def save_predictions(path, outcomes) -> None:
-    with open(path, "w") as f:
+def save_predictions(path, outcomes, method: str, threshold: float) -> None:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".partial")
+    with open(tmp, "w") as f:
         for o in outcomes:
-            f.write(dumps({
-                "pair_id": o.pair_id, "run": o.run,
-                "matches": [[int(i), int(j), round(float(c), 6), bool(ok)]
-                            for (i, j), c, ok in zip(o.pred, o.confidence, o.correct)],
-                "ground_truth": o.gt.tolist(),
-                **({"extra": o.extra} if o.extra else {}),
-            }) + "\n")
+            extra = dict(o.extra)
+            row = {"pair_id": o.pair_id, "run": o.run,
+                   **answer(method, threshold, o.pred, o.confidence, *o.gt_matrix.shape,
+                            extra.pop("relative_pose", None), o.correct),
+                   "ground_truth": o.gt.tolist()}
+            if extra:
+                row["extra"] = extra
+            f.write(dumps(row) + "\n")
+    os.replace(tmp, path)

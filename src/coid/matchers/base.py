@@ -41,12 +41,25 @@ def check_options(method: str, defaults: dict, options: dict, types: dict | None
             if want is not None and not _is(value, want):
                 raise OptionError(f"method '{method}': option '{key}' takes "
                                   f"{_type_name(want)}, got {value!r}")
+        if not _finite(value):
+            raise OptionError(f"method '{method}': option '{key}' holds NaN or infinity")
         allowed = (choices or {}).get(key)
         if allowed is not None and value not in allowed:
             raise OptionError(f"method '{method}': option '{key}' is one of "
                               f"{', '.join(map(str, allowed))}, got {value!r}")
         out[key] = float(value) if want is float else value
     return out
+
+
+def _finite(value) -> bool:
+    """No NaN or infinity anywhere in an option's value (a number, list or dict)."""
+    if isinstance(value, dict):
+        return all(_finite(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return all(_finite(v) for v in value)
+    if isinstance(value, (float, np.floating)):
+        return bool(np.isfinite(value))
+    return True
 
 
 def _is(value, want) -> bool:
