@@ -277,7 +277,7 @@ def load(path: str | os.PathLike, feature_dim: int | None = FEATURE_DIM) -> Pair
     try:
         shapes = _npz_shapes(path)
         arrays = np.load(path, allow_pickle=False)
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as e:
         why = f"{type(e).__name__}: {e}"
         raise DataError(f"{path}: not a readable .npz pair file ({why})") from None
     return _nonempty(PairSet(arrays, str(path), feature_dim, shapes))
