@@ -1,9 +1,9 @@
 """Fault injection, part 1: malformed data files, options and JSON, fed to the command line.
 
-The rule every case checks (``refused``): no traceback, exit status 2, one line on standard
-error that names the problem. ``coid.cli.main`` runs in-process, so an exception other than the
-ones the command line turns into that line fails the test with its traceback. A new command
-inherits the rule by adding its cases here.
+The rule every case checks (``fault_rules.refused``): no traceback, exit status 2, one line on
+standard error that names the problem. ``coid.cli.main`` runs in-process, so an exception other
+than the ones the command line turns into that line fails the test with its traceback. A new
+command inherits the rule by adding its cases here.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import zipfile
 
 import numpy as np
 import pytest
+from fault_rules import refused, strict_json
 
 import coid
 from coid.cli import main
@@ -21,30 +22,6 @@ from coid.data.npz import from_pairs, load, save
 from coid.data.types import DataError
 from coid.matchers.registry import METHODS, available_methods, shipped_weights
 from conftest import make_pair
-
-
-def refused(capsys, *argv, match: str | None = None) -> str:
-    """Run ``coid ARGV``; assert it is refused by the rule above; the error line."""
-    capsys.readouterr()
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as e:  # argparse's own errors exit from inside parse_args
-        code = e.code
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.splitlines() if ln.strip() and ": warning:" not in ln]
-    assert code == 2, f"exit {code} for {argv}: {err}"
-    assert "Traceback" not in err
-    assert len(lines) == 1 and lines[0].startswith("coid"), err
-    if match is not None:
-        assert match in lines[0], lines[0]
-    return lines[0]
-
-
-def strict_json(text: str):
-    """json.loads that refuses NaN and Infinity, which are not JSON."""
-    def no(c):
-        raise AssertionError(f"not JSON: {c}")
-    return json.loads(text, parse_constant=no)
 
 
 @pytest.fixture(scope="module")

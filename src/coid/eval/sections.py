@@ -55,13 +55,13 @@ def _r(v: float) -> str:
 
 def _ci(s: dict, key: str) -> str:
     if not s.get("ci95"):
-        return f"{s[key]:.3f} ({s.get('ci95_note', 'n/a')})"
+        return f"{s[key]:.3f}, {s.get('ci95_note', 'n/a')}"
     lo, hi = s["ci95"][key]
     return f"{s[key]:.3f} ({lo:.3f}-{hi:.3f})"
 
 
 def _auc_ci(auc: float, ci, note: str) -> str:
-    return f"{auc:.3f} ({ci[0]:.3f}-{ci[1]:.3f})" if ci else f"{auc:.3f} ({note})"
+    return f"{auc:.3f} ({ci[0]:.3f}-{ci[1]:.3f})" if ci else f"{auc:.3f}, {note}"
 
 
 def _nearest(levels, x):

@@ -60,8 +60,9 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unreadable file is the same user error
-        raise DataError(f"{path}: not a readable DMGM checkpoint ({type(e).__name__}: {e})") \
-            from None
+        first = (str(e).strip().splitlines() or [""])[0]  # torch's own messages run long
+        raise DataError(f"{path}: not a readable DMGM checkpoint ({type(e).__name__}: "
+                        f"{first})") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         raise DataError(f"{path}: not a DMGM checkpoint (format {ck.get('format')!r})"
                         if isinstance(ck, dict) else f"{path}: not a DMGM checkpoint")
