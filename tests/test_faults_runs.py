@@ -186,7 +186,9 @@ def _alive(pid: int) -> bool:
 def test_simulate_workers_exit_when_the_parent_is_killed(tmp_path):
     pytest.importorskip("libsumo")
     pytest.importorskip("open3d")
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    import coid
+
+    env = {**os.environ, "PYTHONPATH": str(Path(coid.__file__).parents[1])}  # this coid
     proc = subprocess.Popen([sys.executable, "-m", "coid.cli", *SIM, "--pairs", "40",
                              "--pairs-per-run", "2", "--workers", "2", "--out", str(tmp_path)],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

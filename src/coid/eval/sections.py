@@ -111,10 +111,12 @@ def pr_curves(doc: Document, c: Context) -> None:
                           "ci_note": r.summary.get("ci95_note", "n/a"),
                           "op": (r.summary["recall"], r.summary["precision"])}
     f = plots.pr_curves(curves, c.figs / "pr_curves.png")
-    doc.para("All methods on one plot (paper Fig. 5a: AUC 0.79 for DMGM, 0.64 for DGMC, 0.60 "
-             "for BDGM). The retrieved matches of each method are taken by falling confidence; "
-             "recall counts every true correspondence, so each curve ends at its operating "
-             "point.")
+    doc.para("All methods on one plot. Here the retrieved matches of each method are taken by "
+             "falling confidence and recall counts every true correspondence, so each curve ends "
+             "at its operating point, and its AUC (coid's) is the average precision along it. "
+             "The paper's Fig. 5a figures (AUC 0.79 for DMGM, 0.64 for DGMC, 0.60 for BDGM) rank "
+             "every score-matrix entry instead, as the authors' code does: compare them with "
+             "Table II's 'AUC all' column, not with these curves.")
     doc.figure(f, "Precision-recall curves, AUC (95 % interval over runs) in the legend")
 
 

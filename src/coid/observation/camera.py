@@ -48,7 +48,8 @@ class Detections:
 
 
 def grey(rgb: np.ndarray) -> np.ndarray:
-    """ITU-R 601 luma in [0, 1] (what skimage.color.rgb2gray gives, up to its 709 weights)."""
+    """Luma in [0, 1] with the ITU-R BT.709 weights (0.2125, 0.7154, 0.0721), as
+    skimage.color.rgb2gray computes it (not BT.601's 0.299, 0.587, 0.114)."""
     x = rgb.astype(np.float64)
     if rgb.dtype == np.uint8:
         x = x / 255.0
