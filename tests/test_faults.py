@@ -157,6 +157,16 @@ def test_wrong_typed_option_values_are_refused(option, good, capsys):
             match="option")
 
 
+def test_a_nan_prior_pose_is_refused(good, capsys):
+    _usable("coid-nognss")
+    refused(capsys, "evaluate", good, "--method", "coid-nognss", "--option",
+            'prior_pose={"yaw_deg": NaN, "t": [0, 0]}', match="NaN")
+    pair = make_pair()
+    with pytest.raises(DataError, match="prior_pose"):
+        coid.match(pair.a, pair.b, "coid-nognss", prior_pose={"yaw_deg": float("nan"),
+                                                               "t": [0, 0]})
+
+
 def test_checkpoints_given_where_they_do_not_belong(tmp_path, good, capsys):
     refused(capsys, "evaluate", good, "--method", "gnss", "--checkpoint", good,
             match="learning-free")

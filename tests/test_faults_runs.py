@@ -222,3 +222,18 @@ def test_a_report_on_one_run_prints_no_interval_of_zero_width(one_run, tmp_path)
     numbers = strict_json((out / "report.json").read_text())
     s = numbers["methods"]["gnss"]["summary"]
     assert s["ci95"] is None and s["ci95_note"] == "n/a (1 run)"
+
+
+def test_import_dmgm_refuses_nan_actor_ids(tmp_path, capsys):
+    torch = pytest.importorskip("torch")
+    data = pytest.importorskip("torch_geometric.data")
+    for side in ("proc_s", "proc_t"):
+        d = tmp_path / "release" / side / "7"
+        d.mkdir(parents=True)
+        g = data.Data(x=torch.rand(3, 900), y=torch.tensor([1.0, 2.0, float("nan")]),
+                      pos=torch.rand(3, 3), pos_world=torch.rand(3, 3), norm=torch.rand(3, 2),
+                      label=torch.tensor([2, 2, 2]))
+        torch.save((g, None), d / "data.pt")
+    refused(capsys, "import-dmgm", tmp_path / "release", tmp_path / "out.npz",
+            match="actor ids (y) hold NaN")
+    assert not (tmp_path / "out.npz").exists()

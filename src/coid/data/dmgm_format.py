@@ -45,6 +45,9 @@ def read_graph(path: Path) -> dict[str, np.ndarray]:
     def arr(t, dtype):
         return np.ascontiguousarray(t.detach().cpu().numpy()).astype(dtype)
 
+    ids = arr(data.y, np.float64).reshape(-1)
+    if not np.isfinite(ids).all() or (ids != np.round(ids)).any():
+        raise DataError(f"{path}: actor ids (y) hold NaN, infinite or fractional values")
     out = {"x": arr(data.x, np.float16), "pos": arr(data.pos, np.float32),
            "pos_world": arr(data.pos_world, np.float32), "actor_id": arr(data.y, np.int64),
            "name": str(getattr(data, "name", path.parent.name))}
