@@ -134,7 +134,7 @@ def test_evaluate_json(npz, capsys, tmp_path):
     assert s["n_pairs"] == 3 and s["f1"] == 1.0
     assert s["threshold_source"].startswith("calibrated on runs 000,001,002")
     lines = preds.read_text().splitlines()
-    assert len(lines) == 3 and all(m[3] for m in json.loads(lines[0])["matches"])
+    assert len(lines) == 3 and all(m["correct"] for m in json.loads(lines[0])["matches"])
     code, out, _ = run_cli(capsys, "evaluate", npz, "--method", "gnss", "--json")
     assert json.loads(out)["threshold_source"] == "stored default"
 
