@@ -186,6 +186,19 @@ def test_pose_errors_and_demo_say_what_they_need(good, capsys):
     refused(capsys, "demo", "--pairs", "many", match="--pairs")  # argparse, in one line too
 
 
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--out", "x", "--pairs-per-run", "0"], ["simulate", "--out", "x", "--pairs", "-1"],
+    ["simulate", "--out", "x", "--width", "0"], ["simulate", "--out", "x", "--fov", "180"],
+    ["simulate", "--out", "x", "--gnss-xy", "nan"], ["bench", "--method", "gnss", "--batch", "0"],
+    ["bench", "--method", "gnss", "--threads", "-1"], ["report", "d", "--out", "x", "--n-boot",
+                                                        "-1"],
+    ["report", "d", "--out", "x", "--sweep-max-pairs", "-1"], ["pose-errors", "d", "--method",
+                                                               "coid", "--tol", "nan"],
+])
+def test_out_of_range_counts_and_sizes_are_refused(argv, capsys):
+    refused(capsys, *argv, match="argument --")
+
+
 # -- JSON in and out -------------------------------------------------------------------------
 OBS = {"pos": [[0, 1.5, 10], [2, 1.5, 12], [5, 1.5, 20]],
        "pos_world": [[0, 0, 0], [2, 0, 0], [5, 3, 0]], "label": [2, 2, 0]}

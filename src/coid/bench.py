@@ -104,12 +104,14 @@ def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoi
 
 
 def add_parser(subparsers):
+    from coid.data.cli import at_least
+
     p = subparsers.add_parser("bench", help="single-pair latency and batched pairs/s")
     p.add_argument("--method", required=True)
     p.add_argument("--checkpoint")
     p.add_argument("--data", help="time real pairs from this file (default: synthetic 9-object)")
-    p.add_argument("--batch", type=int, default=256)
-    p.add_argument("--threads", type=int, help="torch CPU threads")
+    p.add_argument("--batch", type=at_least(1), default=256)
+    p.add_argument("--threads", type=at_least(1), help="torch CPU threads")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
     return p

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from coid.data.cli import add_data_args, open_data
+from coid.data.cli import add_data_args, at_least, open_data
 from coid.data.types import DataError
 from coid.matchers.cli import add_method_args, matcher_from_args
 
@@ -35,7 +35,7 @@ def add_parser(sub) -> None:
     add_data_args(p, calibration=False)
     p.add_argument("--method", required=True)
     add_method_args(p)
-    p.add_argument("--tol", type=float, default=3.0, help="metres (default 3)")
+    p.add_argument("--tol", type=at_least(0.0, float), default=3.0, help="metres (default 3)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run_pose_errors)
 
@@ -140,21 +140,22 @@ def _add_report_parser(sub) -> None:
                    "0.75,1)")
     p.add_argument("--gnss-levels", type=_levels, metavar="M,M,...",
                    help="GNSS noise σ per vehicle and axis, metres (default: 0,0.6,1.2,1.8,2.4,3)")
-    p.add_argument("--yaw-per-m", type=float, default=0.2 / 1.2, metavar="DEG",
+    p.add_argument("--yaw-per-m", type=at_least(0.0, float), default=0.2 / 1.2, metavar="DEG",
                    help="yaw noise σ per metre of GNSS σ, degrees (default: the paper's 0.2 deg "
                    "at 1.2 m)")
     p.add_argument("--sweep-method", action="append", metavar="NAME",
                    help="run the noise studies for these methods only (repeatable; default: all; "
                    "leave slow networks out here on a small machine)")
-    p.add_argument("--sweep-max-pairs", type=int, default=400, metavar="N",
+    p.add_argument("--sweep-max-pairs", type=at_least(0), default=400, metavar="N",
                    help="pairs of the report data the noise studies use, evenly spaced "
                    "(default: %(default)s; 0: all)")
-    p.add_argument("--qualitative", type=int, default=3, metavar="N",
+    p.add_argument("--qualitative", type=at_least(0), default=3, metavar="N",
                    help="pairs to draw (default: %(default)s)")
     p.add_argument("--qualitative-method", action="append", metavar="NAME",
                    help="methods to draw them for (default: the best F1, and dmgm)")
-    p.add_argument("--n-boot", type=int, default=1000, help="bootstrap draws over runs")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
+    p.add_argument("--n-boot", type=at_least(1), default=1000, help="bootstrap draws over runs")
+    p.add_argument("--threads", type=at_least(0), default=1,
+                   help="torch CPU threads (default: 1; 0: torch's default)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_report)
 

@@ -18,6 +18,7 @@ from coid.data.runs import parse_runs
 
 
 def add_parser(subparsers):
+    from coid.data.cli import at_least
     from coid.sim.scenes import SCENARIOS
 
     p = subparsers.add_parser(
@@ -26,22 +27,27 @@ def add_parser(subparsers):
         "(needs the 'sim' extra). Resumable: run the same command again after a kill.")
     p.add_argument("--scenarios", default=",".join(SCENARIOS),
                    help=f"comma-separated, of: {', '.join(SCENARIOS)} (default: all)")
-    p.add_argument("--pairs", type=int, default=1000, help="pairs in all (default 1000)")
+    p.add_argument("--pairs", type=at_least(1), default=1000, help="pairs in all (default 1000)")
     p.add_argument("--out", required=True, help="output directory (shards, manifests, config)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--workers", type=at_least(1), default=1, help="worker processes (default 1)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--save-images", action="store_true",
                    help="also write both rendered frames of every pair as PNG (slow: every ray)")
-    p.add_argument("--pairs-per-run", type=int, default=100,
+    p.add_argument("--pairs-per-run", type=at_least(1), default=100,
                    help="pairs per episode; one episode is one run and one shard (default 100)")
-    p.add_argument("--width", type=int, default=1920)
-    p.add_argument("--height", type=int, default=1080)
-    p.add_argument("--fov", type=float, default=120.0, help="horizontal field of view, degrees")
-    p.add_argument("--depth-noise", type=float, default=0.0, help="m, standard deviation")
-    p.add_argument("--gnss-xy", type=float, default=1.2, help="m, standard deviation per axis")
-    p.add_argument("--gnss-yaw", type=float, default=0.2, help="degrees, standard deviation")
-    p.add_argument("--min-objects", type=int, default=5, help="objects per view, at least")
-    p.add_argument("--min-covisible", type=int, default=3, help="covisible per pair, at least")
+    p.add_argument("--width", type=at_least(16), default=1920)
+    p.add_argument("--height", type=at_least(16), default=1080)
+    p.add_argument("--fov", type=at_least(1.0, float, below=180.0), default=120.0,
+                   help="horizontal field of view, degrees")
+    p.add_argument("--depth-noise", type=at_least(0.0, float), default=0.0,
+                   help="m, standard deviation")
+    p.add_argument("--gnss-xy", type=at_least(0.0, float), default=1.2,
+                   help="m, standard deviation per axis")
+    p.add_argument("--gnss-yaw", type=at_least(0.0, float), default=0.2,
+                   help="degrees, standard deviation")
+    p.add_argument("--min-objects", type=at_least(0), default=5, help="objects per view, at least")
+    p.add_argument("--min-covisible", type=at_least(0), default=3,
+                   help="covisible per pair, at least")
     p.add_argument("--same-arm-share", type=float, default=0.3,
                    help="share of encounters with both CAVs on one arm, abreast or in a file "
                    "(default 0.3)")
