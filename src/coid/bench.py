@@ -104,7 +104,7 @@ def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoi
 
 
 def add_parser(subparsers):
-    from coid.data.cli import at_least
+    from coid.data.argtypes import at_least
 
     p = subparsers.add_parser("bench", help="single-pair latency and batched pairs/s")
     p.add_argument("--method", required=True)

@@ -7,23 +7,6 @@ import argparse
 import json
 
 
-def at_least(low, kind=int, below=None):
-    """An argparse type: a number of ``kind`` that is >= ``low`` (and < ``below`` where given),
-    refused in one line otherwise."""
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            what = "an integer" if kind is int else "a number"
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if not (value >= low) or (below is not None and not value < below):  # NaN fails too
-            bound = f">= {low}" + (f" and < {below}" if below is not None else "")
-            raise argparse.ArgumentTypeError(f"must be {bound}, got {text}")
-        return value
-    parse.__name__ = kind.__name__  # argparse names the type in its messages
-    return parse
-
-
 def add_data_args(p: argparse.ArgumentParser, calibration: bool = True) -> None:
     p.add_argument("data", help="a pair file (.npz) or a directory of shards with manifest.json")
     p.add_argument("--runs", help="run ids to use, e.g. 084-087 or 069,071-073")

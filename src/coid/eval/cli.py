@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import argparse
 
-from coid.data.cli import add_data_args, at_least, open_data
+from coid.data.argtypes import at_least
+from coid.data.cli import add_data_args, open_data
 from coid.data.types import DataError
 from coid.matchers.cli import add_method_args, matcher_from_args
 

@@ -18,7 +18,7 @@ from coid.data.runs import parse_runs
 
 
 def add_parser(subparsers):
-    from coid.data.cli import at_least
+    from coid.data.argtypes import at_least
     from coid.sim.scenes import SCENARIOS
 
     p = subparsers.add_parser(
