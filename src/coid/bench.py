@@ -7,11 +7,11 @@ same run: what the batched figure could reach if everything but the matmuls were
 
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
 
+from coid.data.jsonio import dumps
 from coid.data.types import Observation, Pair
 
 
@@ -121,7 +121,7 @@ def run(args) -> int:
     r = bench(args.method, args.batch, data=args.data, checkpoint=args.checkpoint,
               threads=args.threads)
     if args.json:
-        print(json.dumps({k: r[k] for k in ("method", "single_pair_ms", "batched_pairs_per_s",
+        print(dumps({k: r[k] for k in ("method", "single_pair_ms", "batched_pairs_per_s",
                                              "floor_pairs_per_s")}))
     else:
         floor = "n/a" if r["floor_pairs_per_s"] is None else f"{r['floor_pairs_per_s']:.0f}"

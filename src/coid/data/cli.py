@@ -4,7 +4,8 @@ every subcommand shares."""
 from __future__ import annotations
 
 import argparse
-import json
+
+from coid.data.jsonio import dumps
 
 
 def add_data_args(p: argparse.ArgumentParser, calibration: bool = True) -> None:
@@ -46,7 +47,7 @@ def run_info(args) -> int:
     from coid.data.stats import describe, render
 
     info = describe(load(args.data).select(args.runs))
-    print(json.dumps(info) if args.json else render(info))
+    print(dumps(info) if args.json else render(info))
     return 0
 
 

@@ -12,7 +12,6 @@ of every batch and DistributedDataParallel averages the gradients (gloo on CPU, 
 from __future__ import annotations
 
 import copy
-import json
 import os
 import random
 import time
@@ -23,6 +22,7 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
+from coid.data.jsonio import dumps
 from coid.data.npz import load
 from coid.data.progress import disabled_by_env
 from coid.data.types import DataError
@@ -213,7 +213,7 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
                          "seconds": spent, "metrics": row, "code_version": code_version()},
                         ck_path)
             with open(out / "history.jsonl", "a") as f:
-                f.write(json.dumps(row) + "\n")
+                f.write(dumps(row) + "\n")
             if writer:
                 for k, v in row.items():
                     if k != "epoch":
