@@ -195,7 +195,8 @@ def test_pose_errors_and_demo_say_what_they_need(good, capsys):
     ["report", "d", "--out", "x", "--sweep-max-pairs", "-1"], ["pose-errors", "d", "--method",
                                                                "coid", "--tol", "nan"],
 ])
-def test_out_of_range_counts_and_sizes_are_refused(argv, capsys):
+def test_out_of_range_counts_and_sizes_are_refused(argv, capsys, tmp_path):
+    argv = [str(tmp_path / a) if a in ("x", "d") else a for a in argv]  # nothing in the checkout
     refused(capsys, *argv, match="argument --")
 
 
