@@ -204,7 +204,10 @@ def test_simulate_workers_exit_when_the_parent_is_killed(tmp_path):
     deadline = time.time() + 20
     while time.time() < deadline and any(_alive(k) for k in kids):
         time.sleep(0.2)
-    assert not any(_alive(k) for k in kids), "workers outlived their parent"
+    left = [k for k in kids if _alive(k)]
+    for k in left:  # leave no orphan behind, even when the test fails
+        os.kill(k, signal.SIGKILL)
+    assert not left, "workers outlived their parent"
     written = len(list(tmp_path.glob("*/*.npz")))
     time.sleep(2)
     assert len(list(tmp_path.glob("*/*.npz"))) == written  # no shard written after
