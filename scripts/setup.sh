@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Creates .venv/ in the repository root and installs coid into it.
+# Creates .venv/ in the repository root and installs coid (distribution coid-perception) and
+# the networks' weights (coid-models, from models/) into it.
 # The CPU build of torch is installed first (pinned), so that no CUDA build is pulled in;
 # pyproject.toml itself declares ranges. Usage: scripts/setup.sh [EXTRAS], e.g. "nn,train,dev".
 set -euo pipefail
@@ -17,4 +18,6 @@ if [[ ",$extras," == *",sim,"* ]] && ! ldconfig -p | grep -q libusb-1.0; then
   sudo_=""; [ "$(id -u)" = 0 ] || sudo_="sudo"
   $sudo_ apt-get update -qq && $sudo_ apt-get install -y -qq libusb-1.0-0 >/dev/null
 fi
+# the networks' weights (*.pt): their own distribution, coid-models, built from models/
+.venv/bin/python -m pip install -q -e ./models
 .venv/bin/python -m pip install -q -e ".[${extras}]"

@@ -50,8 +50,12 @@ def test_registry_targets_resolve_in_their_layers():
             net = resolve(m.network)
             assert _layer(net.__module__) == "models", (name, net.__module__)
             assert hasattr(net, "Config") and cls.arch == name.removesuffix("-nognss")
-        if m.learned:
-            assert shipped_weights(name).parent.name == "checkpoints"
+        if m.learned:  # coid's own weights in core, the networks' in coid_models
+            home = "coid_models" if m.network is not None else "checkpoints"
+            assert shipped_weights(name).parent.name == home
+            assert shipped_weights(name).exists(), name
+        if m.geometry_weights is not None:
+            assert shipped_weights(name, appearance=False).exists(), name
         else:
             assert isinstance(m.matcher, type), "learning-free matchers are imported eagerly"
 

@@ -22,7 +22,7 @@ import json
 import numpy as np
 
 from coid.data.types import FEATURE_DIM, DataError, Observation, Pair
-from coid.matchers.cli import parse_option
+from coid.matchers.cli import method_help, parse_option
 from coid.matchers.registry import get_matcher
 
 DEFAULT_METHOD = "gnss-consensus"  # the best shipped method on the CAD dev runs (see README)
@@ -108,12 +108,11 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
             raise DataError(f"method '{method}' takes no prior_pose; coid-nognss does")
         _check_prior_pose(prior_pose)
         options["prior_pose"] = prior_pose
-    if m.needs_features and (a.features.shape[1] == 0 or b.features.shape[1] == 0):
-        raise DataError(f"method '{method}' needs 'features' on both sides")
     if options:
         m = m.with_options(**options)
+    threshold = m.threshold_for(pair) if threshold is None else threshold
     res = m.match(pair, threshold)
-    out = {"method": method, "threshold": float(m.threshold if threshold is None else threshold),
+    out = {"method": method, "threshold": float(threshold),
            "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
                        for (i, j), c in zip(res.pairs, res.confidence, strict=True)],
            "non_covisible_a": sorted(set(range(len(a))) - {int(i) for i in res.pairs[:, 0]}),
@@ -152,8 +151,8 @@ def add_parser(subparsers):
     p = subparsers.add_parser("match", help="match two observations given as JSON files")
     p.add_argument("a", help="observation of vehicle a (JSON, see README)")
     p.add_argument("b", help="observation of vehicle b")
-    p.add_argument("--method", help=f"default: {DEFAULT_METHOD}, or {DEFAULT_NO_WORLD} "
-                   "without world positions")
+    p.add_argument("--method", help=method_help(f"default: {DEFAULT_METHOD}, or "
+                                                f"{DEFAULT_NO_WORLD} without world positions; "))
     p.add_argument("--threshold", type=float)
     p.add_argument("--checkpoint")
     p.add_argument("--option", type=parse_option, action="append", default=[],

@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from coid.data.types import Observation, Pair
+from coid.matchers.cli import method_help
 
 
 def synthetic_pairs(n_pairs: int, n: int = 9, seed: int = 0) -> list[Pair]:
@@ -105,7 +106,7 @@ def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoi
 
 def add_parser(subparsers):
     p = subparsers.add_parser("bench", help="single-pair latency and batched pairs/s")
-    p.add_argument("--method", required=True)
+    p.add_argument("--method", required=True, help=method_help())
     p.add_argument("--checkpoint")
     p.add_argument("--data", help="time real pairs from this file (default: synthetic 9-object)")
     p.add_argument("--batch", type=int, default=256)

@@ -1,16 +1,18 @@
 """The ``coid`` command line: it only wires each layer's subcommands.
 
 Every subcommand lives beside the code it runs and owns its ``add_parser`` and its run
-function. Every data or option problem is one line on standard error naming the file or the
-option and the problem, exit status 2. Progress bars go to standard error so that ``--json``
-output stays clean.
+function. Every data or option problem, and a missing optional extra (torch, matplotlib, SUMO,
+PyYAML, ...), is one line on standard error naming the problem and the fix, exit status 2.
+Progress bars go to standard error so that ``--json`` output stays clean.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
+from coid.data.extras import missing_extra_message
 from coid.data.types import DataError
 
 # (module, in the order the help lists them); each module is imported only to build its parser,
@@ -21,12 +23,16 @@ COMMANDS = ("coid.data.cli",  # info, import-dmgm
             "coid.sim.cli",  # simulate
             "coid.demo",  # demo
             "coid.bench",  # bench
-            "coid.api")  # match
+            "coid.api",  # match
+            "coid.matchers.cli")  # methods
+
+
+# modules a command imports only once under way (after its progress bar, or in workers):
+# imported first, so that a missing extra is one line and nothing before it
+PREFLIGHT = {"simulate": ("sumolib", "libsumo")}
 
 
 def build_parser() -> argparse.ArgumentParser:
-    import importlib
-
     ap = argparse.ArgumentParser(prog="coid", description="Correspondence identification "
                                  "between two connected vehicles' observations.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -38,9 +44,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        for module in PREFLIGHT.get(args.command, ()):
+            importlib.import_module(module)
         code = args.func(args)
     except DataError as e:
         print(f"coid: error: {e}", file=sys.stderr)
+        return 2
+    except ImportError as e:
+        line = missing_extra_message(e, args.command)
+        if line is None:
+            raise
+        print(f"coid: error: {line}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         return 0

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coid.data.extras import install_hint
 from coid.data.types import DataError
 
 
@@ -20,18 +21,19 @@ def _safe_classes():
     try:
         from torch_geometric.data.data import Data, DataEdgeAttr, DataTensorAttr
         from torch_geometric.data.storage import GlobalStorage
-    except ImportError as e:
-        raise DataError("import-dmgm needs torch and torch_geometric "
-                        "(pip install 'coid[nn]')") from e
+    except ImportError as e:  # before any `import torch`, so that this line is what one sees
+        raise DataError(f"import-dmgm needs the 'nn' extra (torch, torch_geometric; no module "
+                        f"{e.name!r}): {install_hint('nn')}") from None
     return [Data, DataEdgeAttr, DataTensorAttr, GlobalStorage]
 
 
 def read_graph(path: Path) -> dict[str, np.ndarray]:
     """One authors' ``data.pt`` as arrays in coid's per-object layout."""
+    classes = _safe_classes()
     import torch
 
     try:
-        with torch.serialization.safe_globals(_safe_classes()):
+        with torch.serialization.safe_globals(classes):
             obj = torch.load(path, weights_only=True, map_location="cpu")
     except Exception as e:  # the loader raises many types on a foreign or broken file
         why = f"{type(e).__name__}: {str(e)[:200]}"

@@ -3,8 +3,10 @@
 Layout (see the CAD data README): graph ``g`` owns object rows ``graph_ptr[g]:graph_ptr[g+1]``;
 pair ``k`` is graph ``2k`` (vehicle a, CAD's s) and graph ``2k+1`` (vehicle b, CAD's t).
 
-Required: ``graph_ptr`` [G+1], ``x`` [N, d], ``pos`` [N, 3].
-Optional per object: ``pos_world``, ``pix``, ``label``, ``actor_id``, ``pos_world_clean``.
+Required: ``graph_ptr`` [G+1], ``pos`` [N, 3].
+Optional per object: ``x`` [N, d] (appearance features; absent or of width 0 for geometry-only
+data, which every method but ``hog`` and the networks takes), ``pos_world``, ``pix``, ``label``,
+``actor_id``, ``pos_world_clean``.
 Optional per graph: ``graph_name``, ``gnss_pose`` [G, 4, 4], ``clean_pose`` [G, 4, 4],
 ``image_ref`` (path of the rendered frame, relative to the file).
 Optional per pair: ``pair_id``, ``pair_run``. Scalar: ``format_version``, ``source``.
@@ -90,7 +92,7 @@ class PairSet:
         return self._cache[name]
 
     def _validate_layout(self, feature_dim):
-        for name in ("graph_ptr", "x", "pos"):
+        for name in ("graph_ptr", "pos"):
             if name not in self.shapes:
                 self._fail(f"missing array '{name}': not a coid/CAD pair file")
         (g1,) = self.shapes["graph_ptr"]
@@ -107,10 +109,10 @@ class PairSet:
         for name, width in (("pos", 3), ("pos_world", 3), ("pix", 2), ("pos_world_clean", 3)):
             if name in self.shapes and tuple(self.shapes[name][1:]) != (width,):
                 self._fail(f"array '{name}' has shape {self.shapes[name]}, expected [N, {width}]")
-        xs = self.shapes["x"]
+        xs = self.shapes.get("x", (n, 0))
         if len(xs) != 2:
             self._fail(f"features 'x' have shape {xs}, expected [N, d]")
-        if feature_dim is not None and xs[1] != feature_dim:
+        if feature_dim is not None and xs[1] not in (feature_dim, 0):
             self._fail(f"features 'x' are {xs[1]} wide, expected {feature_dim}")
         for name in GRAPH_ARRAYS:
             if name in self.shapes and self.shapes[name][0] != n_graphs:
@@ -173,7 +175,8 @@ class PairSet:
         if self.has("image_ref"):
             meta["image"] = str(self.array("image_ref")[g])
         return Observation(
-            features=self.array("x")[s], pos=self.array("pos")[s], pos_world=rows("pos_world"),
+            features=self.array("x")[s] if self.has("x") else np.zeros((s.stop - s.start, 0)),
+            pos=self.array("pos")[s], pos_world=rows("pos_world"),
             pix=rows("pix"), label=rows("label"), object_id=rows("actor_id"),
             gnss_pose=graph("gnss_pose"), clean_pose=graph("clean_pose"),
             pos_world_clean=rows("pos_world_clean"), meta=meta)

@@ -40,7 +40,7 @@ def describe(ps: PairSet) -> dict:
            "n_objects": int(sizes.sum()), "runs": ps.runs(),
            "objects_per_graph": spread(sizes.ravel()), "covisible_per_pair": spread(covisible),
            "range_m": spread(np.concatenate(ranges) if ranges else []),
-           "feature_dim": int(ps.shapes["x"][1])}
+           "feature_dim": int(ps.shapes.get("x", (0, 0))[1])}
     if world_err:
         out["world_error_of_true_matches_m"] = spread(np.concatenate(world_err))
     if labels:

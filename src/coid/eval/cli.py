@@ -8,13 +8,13 @@ import json
 
 from coid.data.cli import add_data_args, open_data
 from coid.data.types import DataError
-from coid.matchers.cli import add_method_args, matcher_from_args
+from coid.matchers.cli import add_method_args, matcher_from_args, method_help
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="precision, recall, F1, AUC of one method")
     add_data_args(p)
-    p.add_argument("--method", required=True)
+    p.add_argument("--method", required=True, help=method_help())
     add_method_args(p)
     p.add_argument("--batch-average", action="store_true",
                    help="also report P/R/F1 averaged over batches of 500 pairs (authors' code)")
@@ -24,7 +24,8 @@ def add_parser(sub) -> None:
 
     p = sub.add_parser("table", help="one Markdown row per method")
     add_data_args(p)
-    p.add_argument("--method", action="append", help="methods to include (default: all)")
+    p.add_argument("--method", action="append",
+                   help=method_help("repeatable, default: all installed; "))
     add_method_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
     p.set_defaults(func=run_table)
@@ -32,7 +33,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("pose-errors", help="pairs whose estimated relative pose is off by more "
                        "than --tol metres from the ground-truth pose, per run")
     add_data_args(p, calibration=False)
-    p.add_argument("--method", required=True)
+    p.add_argument("--method", required=True, help=method_help())
     add_method_args(p)
     p.add_argument("--tol", type=float, default=3.0, help="metres (default 3)")
     p.add_argument("--json", action="store_true")
@@ -47,7 +48,8 @@ def add_parser(sub) -> None:
     p.add_argument("data", help="a pair file or shard directory")
     p.add_argument("--pair", type=int, required=True, help="pair id")
     p.add_argument("--out", default=None, help="PNG path (default: pair-<id>.png)")
-    p.add_argument("--method", default=None, help="draw this matcher's answer instead")
+    p.add_argument("--method", default=None,
+                   help=method_help("draw this matcher's answer instead: "))
     p.set_defaults(func=run_view)
 
 
@@ -115,8 +117,8 @@ def _add_report_parser(sub) -> None:
                        "study, qualitative figures, runtime and reliability diagrams, written to "
                        "OUT/report.md and OUT/report.html (needs the plot extra: matplotlib).")
     add_data_args(p)
-    p.add_argument("--method", action="append", help="methods to include (repeatable; default: "
-                   "every available method)")
+    p.add_argument("--method", action="append",
+                   help=method_help("repeatable, default: every available method; "))
     p.add_argument("--out", required=True, help="directory to write the report into")
     p.add_argument("--seed", type=int, default=0, help="noise draws and the qualitative pairs")
     p.add_argument("--depth-levels", type=_levels, metavar="M,M,...",

@@ -72,7 +72,9 @@ class Matcher:
     threshold_label = "gate (m)"  # the threshold as a figure's axis names it
     default_threshold = 1.0
     needs_world = False  # needs world positions (a GNSS pose)
-    needs_features = False
+    needs_features = False  # needs appearance features (HOG) on both sides
+    uses_features = False  # reads them where both sides have them, works without
+    uses_labels = False  # reads class labels where given (a class mismatch is never matched)
     takes_prior_pose = False  # coid.match(..., prior_pose=...) is accepted
     DEFAULTS: ClassVar[dict] = {}
     TYPES: ClassVar[dict] = {}  # the type of each option whose default is None
@@ -94,6 +96,14 @@ class Matcher:
         if self.needs_world and (pair.a.pos_world is None or pair.b.pos_world is None):
             raise DataError(f"method '{self.name}' needs world positions (a GNSS pose) "
                             "on both sides")
+        if self.needs_features and not all(o.features.ndim == 2 and o.features.shape[1] > 0
+                                           for o in (pair.a, pair.b)):
+            raise DataError(f"method '{self.name}' needs appearance features ('features', the "
+                            "pair file's 'x') on both sides")
+
+    def threshold_for(self, pair: Pair) -> float:
+        """The threshold ``match`` uses for this pair when given none."""
+        return self.threshold
 
     def prepare(self, pair: Pair) -> Any:
         raise NotImplementedError
@@ -110,7 +120,8 @@ class Matcher:
 
     def match(self, pair: Pair, threshold: float | None = None) -> Matches:
         self.check(pair)
-        return self.decide(self.prepare(pair), self.threshold if threshold is None else threshold)
+        return self.decide(self.prepare(pair),
+                           self.threshold_for(pair) if threshold is None else threshold)
 
 
 class CostMatcher(Matcher):

@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from coid.data.extras import install_hint
 from coid.matchers.base import Matcher
-from coid.matchers.registry import get_matcher
+from coid.matchers.registry import get_matcher, method_names, needs
 
 
 def parse_option(text: str) -> tuple[str, object]:
@@ -19,6 +20,11 @@ def parse_option(text: str) -> tuple[str, object]:
         return key, json.loads(value)
     except ValueError:
         return key, value
+
+
+def method_help(prefix: str = "") -> str:
+    """``--method``'s help: the methods, and where to see what each needs."""
+    return f"{prefix}one of {', '.join(method_names())} (coid methods: what each needs)"
 
 
 def add_method_args(p: argparse.ArgumentParser) -> None:
@@ -39,3 +45,31 @@ def matcher_from_args(name: str, args) -> Matcher:
     if getattr(args, "checkpoint", None):
         kwargs["checkpoint"] = args.checkpoint
     return get_matcher(name, **kwargs)
+
+
+def needs_lines() -> list[str]:
+    """One line per method: what it needs of each observation, and of the install."""
+    lines = []
+    for name in method_names():
+        n = needs(name)
+        text = f"{name:<18} needs {', '.join(n['inputs'])}"
+        if not n["known"]:
+            text += " (the rest shows once its extra is installed)"
+        if n["optional"]:
+            text += f"; reads {', '.join(n['optional'])} where given"
+        if n["extra"]:
+            text += f"; the '{n['extra']}' extra"
+        lines.append(text)
+    return lines
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("methods", help="list the methods and what each needs")
+    p.set_defaults(func=run_methods)
+
+
+def run_methods(args) -> int:
+    print("\n".join(needs_lines()))
+    print(f"(an extra installs with {install_hint('EXTRA')}; 'features' are HOG rows, 'x' in a "
+          "pair file)")
+    return 0

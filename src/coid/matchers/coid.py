@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.data.types import Matches, Pair
+from coid.data.types import DataError, Matches, Observation, Pair
 from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
 from coid.matchers.geometric import class_mask
@@ -73,14 +73,18 @@ class CoidMatcher(Matcher):
     threshold_name = "p_min"
     threshold_label = "p_min (match probability)"
     needs_world = True
-    needs_features = True
+    uses_features = True  # where both sides have them; else the geometry-only weights
+    uses_labels = True
     DEFAULTS = DEFAULTS
     TYPES = {"prior_pose": dict}
     CHOICES = {"pose": ("estimate", "truth")}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
+        self.checkpoint = checkpoint
         self.scorer = PairScorer(self.variant, checkpoint or shipped_weights(self.name))
+        self.geometry_scorer = None if self.scorer.uses_appearance else self.scorer
         self.default_threshold = self.scorer.p_min
+        self.threshold_given = threshold is not None
         super().__init__(threshold, **options)
         self._track: dict[str, tuple] = {}  # run -> (frame, (R, t)) of its last estimate
 
@@ -88,6 +92,27 @@ class CoidMatcher(Matcher):
         new = super().with_options(**options)
         new._track = {}  # a copy keeps no track of the original's runs
         return new
+
+    def scorer_for(self, pair: Pair) -> PairScorer:
+        """The weights for this pair: the appearance-reading ones where both sides have HOG
+        features, else the geometry-only ones (the shipped ``coid-noapp.npz``), whose MLP has
+        no appearance input at all."""
+        if has_features(pair.a) and has_features(pair.b):
+            return self.scorer
+        if self.geometry_scorer is None:
+            if self.checkpoint is not None:
+                raise DataError(
+                    f"method '{self.name}': checkpoint {self.checkpoint} reads appearance "
+                    "features, and a side of this pair has none; give a geometry-only one "
+                    "(coid fit-coid ... --drop-feature s_app --drop-feature hog_cos) or none")
+            self.geometry_scorer = PairScorer(self.variant,
+                                              shipped_weights(self.name, appearance=False))
+        return self.geometry_scorer
+
+    def threshold_for(self, pair: Pair) -> float:
+        if self.threshold_given:
+            return self.threshold
+        return self.scorer_for(pair).p_min
 
     def grid(self):
         return np.concatenate([np.arange(0.05, 0.95, 0.05), [0.95, 0.97, 0.99]])
@@ -109,7 +134,7 @@ class CoidMatcher(Matcher):
         if self.variant == "gnss":
             return [translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
                                           c["prior_sigma"])]
-        weight = np.exp(c["appearance_weight"] * (s_app - 1.0))
+        weight = None if s_app is None else np.exp(c["appearance_weight"] * (s_app - 1.0))
         poses = rigid_two_point_poses(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight,
                                       prior=prior, prior_weight=c["pose_prior_weight"],
                                       prior_sigma=c["pose_prior_sigma"], k=k)
@@ -143,49 +168,63 @@ class CoidMatcher(Matcher):
         if self.options["track"] and str(pair.frame).isdigit() and n_matches >= 2:
             self._track[pair.run] = (int(pair.frame), (r, t))
 
-    def features(self, pair, a, b, r, t, n_in, s_app, hog) -> np.ndarray:
-        """[n, m, F] candidate features after the pose (R, t) (what the MLP reads)."""
+    def features(self, pair, a, b, r, t, n_in, s_app, hog, names=None) -> np.ndarray:
+        """[n, m, F] candidate features after the pose (R, t): those of ``names`` (default: the
+        ones the shipped scorer reads), what the MLP reads."""
         return candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
                                   pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
-                                  np.linalg.norm(pair.b.bev, axis=1), n_in)
+                                  np.linalg.norm(pair.b.bev, axis=1), n_in,
+                                  names or self.scorer.features)
 
-    def probabilities(self, pair, a, b, r, t, n_in, s_app, hog):
-        return self.scorer.probability(self.features(pair, a, b, r, t, n_in, s_app, hog))
+    def probabilities(self, pair, a, b, r, t, n_in, s_app, hog, scorer=None):
+        scorer = scorer or self.scorer
+        return scorer.probability(self.features(pair, a, b, r, t, n_in, s_app, hog,
+                                                scorer.features))
 
-    def appearance(self, pairs: list[Pair]) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(s_app, hog cosine) [n, m] of each pair; the HOG of all pairs is converted and
-        embedded in one pass (float16 -> float32 and small matrix products dominate otherwise)."""
+    def appearance(self, pairs: list[Pair]) -> list[tuple[np.ndarray | None, np.ndarray]]:
+        """(s_app, hog cosine) [n, m] of each pair (s_app None without a learned metric); the
+        HOG of all pairs is converted and embedded in one pass (float16 -> float32 and small
+        matrix products dominate otherwise)."""
+        if not pairs:
+            return []
         obs = [o for p in pairs for o in (p.a, p.b)]
         f = as_float32(np.concatenate([o.features for o in obs]))
-        e = embed(f, *self.scorer.embedding)
+        e = embed(f, *self.scorer.embedding) if self.scorer.embedding is not None else None
         f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
         ends = np.cumsum([len(o) for o in obs])
-        e_parts, f_parts = np.split(e, ends[:-1]), np.split(f, ends[:-1])
-        return [(e_parts[2 * k] @ e_parts[2 * k + 1].T, f_parts[2 * k] @ f_parts[2 * k + 1].T)
-                for k in range(len(pairs))]
+        f_parts = np.split(f, ends[:-1])
+        e_parts = np.split(e, ends[:-1]) if e is not None else None
+        return [(e_parts[2 * k] @ e_parts[2 * k + 1].T if e_parts is not None else None,
+                 f_parts[2 * k] @ f_parts[2 * k + 1].T) for k in range(len(pairs))]
 
     def prepare(self, pair: Pair):
         return self.prepare_many([pair])[0]
 
     def prepare_many(self, pairs: list[Pair]) -> list:
-        return [self.prepare_one(p, *app) for p, app in zip(pairs, self.appearance(pairs))]
+        scorers = [self.scorer_for(p) for p in pairs]
+        reads = [k for k, s in enumerate(scorers) if s.uses_appearance]
+        app = dict(zip(reads, self.appearance([pairs[k] for k in reads])))
+        return [self.prepare_one(p, *app.get(k, (None, None)), scorer=s)
+                for k, (p, s) in enumerate(zip(pairs, scorers))]
 
-    def prepare_one(self, pair: Pair, s_app: np.ndarray, hog: np.ndarray):
+    def prepare_one(self, pair: Pair, s_app: np.ndarray | None, hog: np.ndarray | None,
+                    scorer: PairScorer | None = None):
         n, m = len(pair.a), len(pair.b)
         if n == 0 or m == 0:
             return np.zeros((n, m)), {}
+        scorer = scorer or self.scorer
         a, b = self.planes(pair)
         allowed = class_mask(pair)
         r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair))
         if self.options["pose"] == "truth":
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
-        p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog)
+        p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer)
         for _ in range(int(self.options["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
             if len(i) < 2:
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
-            p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog)
+            p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog, scorer)
         pose = pose_estimate(a, b, p, r, t, self.variant)
         self.remember(pair, r, t, pose["n_matches"])
         return p, {"relative_pose": pose}
@@ -225,6 +264,10 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
 
     name = "coid-nognss-track"
     DEFAULTS = {**DEFAULTS, "track": True}
+
+
+def has_features(obs: Observation) -> bool:
+    return obs.features is not None and obs.features.ndim == 2 and obs.features.shape[1] > 0
 
 
 def pose_matrix(pose: dict):

@@ -70,6 +70,7 @@ class GnssConsensusMatcher(CostMatcher):
     """Options: ``candidate_radius`` (m), ``inlier`` (m), ``prior_sigma`` (m), ``rotate`` (also
     fit yaw)."""
 
+    uses_labels = True
     name = "gnss-consensus"
     default_threshold = 3.4
     needs_world = True
@@ -94,6 +95,7 @@ class GnssConsensusMatcher(CostMatcher):
 class GeometricNoGnssMatcher(CostMatcher):
     """Options: ``inlier`` (m), ``length_tol`` (m)."""
 
+    uses_labels = True
     name = "geometric-nognss"
     default_threshold = 3.7
     DEFAULTS = {**CostMatcher.DEFAULTS, "inlier": 3.0, "length_tol": 1.5}

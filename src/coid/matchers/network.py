@@ -14,7 +14,7 @@ import torch
 
 from coid.data.types import DataError, Pair
 from coid.matchers.base import Matcher, OptionError
-from coid.matchers.registry import arch_of, build_network, shipped_weights
+from coid.matchers.registry import arch_of, build_network, installed_weights
 from coid.models.checkpoint import load_checkpoint
 from coid.models.common import Batch, collate, pair_item, unpad
 
@@ -51,7 +51,7 @@ class NetworkMatcher(Matcher):
 
     def __init__(self, checkpoint=None, threshold: float | None = None, model=None, **options):
         if model is None:
-            model, ck = load_network(checkpoint or shipped_weights(self.name), self.arch)
+            model, ck = load_network(checkpoint or installed_weights(self.name), self.arch)
             self.checkpoint_info = {k: ck.get(k) for k in ("metrics", "code_version")}
         else:
             model, self.checkpoint_info = model.eval(), {}

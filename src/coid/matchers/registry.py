@@ -8,9 +8,11 @@ name of the method it was written for: ``dmgm``, ``gcn-gm``, ``dgmc``, ``bdgm``.
 from __future__ import annotations
 
 import importlib
+import importlib.resources
 from dataclasses import dataclass
 from pathlib import Path
 
+from coid.data.extras import install_hint
 from coid.data.types import DataError
 from coid.matchers.base import Matcher
 from coid.matchers.geometric import (
@@ -20,14 +22,19 @@ from coid.matchers.geometric import (
     HogMatcher,
 )
 
-CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
+CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"  # coid's own: *.npz, cards
+MODELS_PACKAGE = "coid_models"  # the networks' weights: distribution coid-models (models/)
+# a source checkout run without installing coid-models (PYTHONPATH=src) finds them here
+CHECKOUT_MODELS = Path(__file__).resolve().parents[3] / "models" / MODELS_PACKAGE
 
 
 @dataclass(frozen=True)
 class Method:
     matcher: type | str  # the class, or "module:Class" where it needs torch
     network: str | None = None  # "module:Class" of the nn.Module, for networks
-    weights: str | None = None  # file name of the shipped weights in coid/checkpoints/
+    weights: str | None = None  # file name of the shipped weights (see shipped_weights)
+    # coid*: the weights for input without appearance features (their MLP reads none)
+    geometry_weights: str | None = None
 
     @property
     def learned(self) -> bool:
@@ -39,9 +46,12 @@ METHODS: dict[str, Method] = {
     "hog": Method(HogMatcher),
     "gnss-consensus": Method(GnssConsensusMatcher),
     "geometric-nognss": Method(GeometricNoGnssMatcher),
-    "coid": Method("coid.matchers.coid:CoidMatcher", weights="coid.npz"),
-    "coid-nognss": Method("coid.matchers.coid:CoidNoGnssMatcher", weights="coid.npz"),
-    "coid-nognss-track": Method("coid.matchers.coid:CoidNoGnssTrackMatcher", weights="coid.npz"),
+    "coid": Method("coid.matchers.coid:CoidMatcher", weights="coid.npz",
+                   geometry_weights="coid-noapp.npz"),
+    "coid-nognss": Method("coid.matchers.coid:CoidNoGnssMatcher", weights="coid.npz",
+                          geometry_weights="coid-noapp.npz"),
+    "coid-nognss-track": Method("coid.matchers.coid:CoidNoGnssTrackMatcher", weights="coid.npz",
+                                geometry_weights="coid-noapp.npz"),
     "dmgm": Method("coid.matchers.dmgm:DmgmMatcher", "coid.models.dmgm:DMGM", "dmgm.pt"),
     "dmgm-nognss": Method("coid.matchers.dmgm:DmgmNoGnssMatcher", "coid.models.dmgm:DMGM",
                           "dmgm-nognss.pt"),
@@ -73,12 +83,50 @@ def method(name: str) -> Method:
     return METHODS[name]
 
 
-def shipped_weights(name: str) -> Path:
-    """The path of the weights shipped for method ``name`` (it may not be installed)."""
-    weights = method(name).weights
+def shipped_weights(name: str, appearance: bool = True) -> Path:
+    """The path of the weights shipped for method ``name`` (it may not be installed): coid's
+    own in ``coid/checkpoints/``, a network's in the ``coid_models`` package. ``appearance``
+    False: the weights for input without appearance features (coid*)."""
+    m = method(name)
+    weights = m.weights if appearance else m.geometry_weights
     if weights is None:
-        raise DataError(f"method {name!r} is learning-free: it has no weights")
-    return CHECKPOINTS / weights
+        raise DataError(f"method {name!r} is learning-free: it has no weights" if appearance
+                        else f"method {name!r} has no weights for input without features")
+    if m.network is None:
+        return CHECKPOINTS / weights
+    try:
+        return Path(str(importlib.resources.files(MODELS_PACKAGE).joinpath(weights)))
+    except ModuleNotFoundError:
+        return CHECKOUT_MODELS / weights
+
+
+def installed_weights(name: str) -> Path:
+    """``shipped_weights(name)``, refused in one line naming the fix where not installed."""
+    path = shipped_weights(name)
+    if not path.exists():
+        raise DataError(f"method '{name}' needs its weights {path.name} from the coid-models "
+                        f"distribution (the 'nn' extra's): {install_hint('nn')}")
+    return path
+
+
+def needs(name: str) -> dict:
+    """What method ``name`` needs of its input and install: ``inputs`` (required observation
+    keys), ``optional`` (read where present), ``extra`` (None for the core install)."""
+    m = method(name)
+    extra = "nn" if m.network else None
+    try:
+        cls = resolve(m.matcher)
+    except ImportError:
+        cls = None
+    inputs, optional = ["pos"], []
+    if cls is not None:
+        if cls.uses_labels:
+            optional.append("label")
+        if cls.needs_world:
+            inputs.append("pos_world")
+        (inputs if cls.needs_features else optional if cls.uses_features else []).append(
+            "features")
+    return {"inputs": inputs, "optional": optional, "extra": extra, "known": cls is not None}
 
 
 def available_methods() -> list[str]:

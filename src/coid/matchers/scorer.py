@@ -45,10 +45,15 @@ def cosine(fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
     return fa @ fb.T
 
 
-def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, n_inliers):
-    """[n, m, F] features of every candidate (i, j), in the order of ``FEATURES``.
+APPEARANCE = ("s_app", "hog_cos")  # the features that need HOG on both sides
 
-    res: [n, m] bird's-eye residual after alignment (m); range_*: distance from each camera.
+
+def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, n_inliers,
+                       names=FEATURES):
+    """[n, m, F] features of every candidate (i, j), those of ``names`` in that order.
+
+    res: [n, m] bird's-eye residual after alignment (m); range_*: distance from each camera;
+    s_app, hog_cos: [n, m], or None where ``names`` holds neither (geometry-only scorers).
     """
     n, m = res.shape
     big = 1e3
@@ -62,28 +67,41 @@ def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, 
                           sorted_col[:1, :])
     sigma = np.sqrt(0.5 ** 2 + (0.03 * np.maximum(range_a[:, None], range_b[None, :])) ** 2)
     ones = np.ones((n, m), np.float32)
-    feats = [r, r / sigma, np.minimum(second_row - r, 20.0), np.minimum(second_col - r, 20.0),
-             s_app, hog_cos, (label_a[:, None] == label_b[None, :]) * ones,
-             (label_a == 0)[:, None] * ones,
-             ((label_a == LARGE[0]) | (label_a == LARGE[1]))[:, None] * ones,
-             range_a[:, None] / 50 * ones, range_b[None, :] / 50 * ones,
-             n_inliers / 10 * ones, n / 10 * ones, m / 10 * ones]
-    return np.stack(feats, axis=2).astype(np.float32)
+    make = {"residual": lambda: r, "residual_norm": lambda: r / sigma,
+            "row_margin": lambda: np.minimum(second_row - r, 20.0),
+            "col_margin": lambda: np.minimum(second_col - r, 20.0),
+            "s_app": lambda: s_app, "hog_cos": lambda: hog_cos,
+            "same_class": lambda: (label_a[:, None] == label_b[None, :]) * ones,
+            "person_a": lambda: (label_a == 0)[:, None] * ones,
+            "large_a": lambda: ((label_a == LARGE[0]) | (label_a == LARGE[1]))[:, None] * ones,
+            "range_a": lambda: range_a[:, None] / 50 * ones,
+            "range_b": lambda: range_b[None, :] / 50 * ones,
+            "n_inliers": lambda: n_inliers / 10 * ones, "n_a": lambda: n / 10 * ones,
+            "n_b": lambda: m / 10 * ones}
+    return np.stack([make[f]() for f in names], axis=2).astype(np.float32)
 
 
 class PairScorer:
     """Weights of one variant (``gnss`` or ``nognss``) from a coid weights file.
 
-    ``probability(feats)`` maps [..., F] candidate features to (0, 1); ``embedding`` is the
-    shared HOG metric; ``p_min`` the decision threshold fit with the weights (on training runs).
+    ``probability(feats)`` maps [..., F] candidate features to (0, 1), F those of ``features``
+    (all of ``FEATURES`` where the file names none; a geometry-only file, fit with
+    ``--drop-feature s_app --drop-feature hog_cos``, reads neither appearance feature);
+    ``embedding`` is the shared HOG metric, or None where no feature reads it; ``p_min`` the
+    decision threshold fit with the weights (on training runs).
     """
 
     def __init__(self, variant: str, path: str | Path):
         self.path = Path(path)
         with np.load(self.path) as z:
             w = {k: z[k] for k in z.files}
-        self.embedding = (w["emb_w"], w["emb_b"])
         pre = f"{variant}_"
+        if pre + "n_layers" not in w:
+            raise ValueError(f"{self.path}: not a coid weights file (no '{pre}n_layers')")
+        self.features = (tuple(str(f) for f in w[pre + "features"]) if pre + "features" in w
+                         else FEATURES)
+        self.embedding = (w["emb_w"], w["emb_b"]) if "emb_w" in w else None
+        self.uses_appearance = any(f in APPEARANCE for f in self.features)
         self.mu, self.sd = w[pre + "feat_mu"], w[pre + "feat_sd"]
         self.layers = [(w[f"{pre}w{i}"], w[f"{pre}b{i}"]) for i in range(int(w[pre + "n_layers"]))]
         self.p_min = float(w[pre + "p_min"]) if pre + "p_min" in w else 0.5

@@ -18,10 +18,11 @@ import numpy as np
 
 from coid.data.npz import PairSet
 from coid.data.progress import progress
+from coid.data.types import DataError
 from coid.eval.protocol import calibrate
 from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
-from coid.matchers.scorer import FEATURES, cosine, embed
+from coid.matchers.scorer import APPEARANCE, FEATURES, cosine, embed
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
 
@@ -56,31 +57,32 @@ def collect(matcher: CoidMatcher, pairs, use_scorer: bool, show=True):
         if len(pair.a) == 0 or len(pair.b) == 0:
             continue
         a, b = matcher.planes(pair)
-        w, bias = matcher.scorer.embedding
-        # per side, as the shipped weights were fit (a stacked product rounds differently)
-        s_app = embed(pair.a.features, w, bias) @ embed(pair.b.features, w, bias).T
-        hog = cosine(pair.a.features, pair.b.features)
+        names = matcher.scorer.features
+        s_app = hog = None  # a geometry-only fit reads no appearance
+        if matcher.scorer.embedding is not None:
+            w, bias = matcher.scorer.embedding
+            # per side, as the shipped weights were fit (a stacked product rounds differently)
+            s_app = embed(pair.a.features, w, bias) @ embed(pair.b.features, w, bias).T
+        if "hog_cos" in names:
+            hog = cosine(pair.a.features, pair.b.features)
         if use_scorer:
             p, extra = matcher.prepare(pair)
             pose = extra["relative_pose"]
             (r, t), n_in = pose_matrix(pose), pose["n_matches"]
         else:
             r, t, n_in = matcher.initial_pose(a, b, class_mask(pair), s_app)
-        feats = matcher.features(pair, a, b, r, t, n_in, s_app, hog)
-        xs.append(feats.reshape(-1, len(FEATURES)))
+        feats = matcher.features(pair, a, b, r, t, n_in, s_app, hog, names)
+        xs.append(feats.reshape(-1, len(names)))
         ys.append(pair.gt_matrix().reshape(-1))
     return np.concatenate(xs), np.concatenate(ys)
 
 
-def train_mlp(x, y, hidden=32, epochs=30, seed=0, drop=()):
-    """``drop``: feature names the MLP must ignore (ablations): zeroed in training, and their
-    first-layer weights zeroed after, so that inference ignores them too."""
+def train_mlp(x, y, hidden=32, epochs=30, seed=0):
+    """An MLP on [N, F] candidate features (only those the weights file names: a dropped
+    feature is absent from its input, not zero-filled)."""
     import torch
 
     torch.manual_seed(seed)
-    cols = [FEATURES.index(f) for f in drop]
-    x = x.copy()
-    x[:, cols] = 0.0
     mu, sd = x.mean(0), x.std(0) + 1e-6
     xt = torch.tensor((x - mu) / sd, dtype=torch.float32)
     yt = torch.tensor(y, dtype=torch.float32)
@@ -102,7 +104,6 @@ def train_mlp(x, y, hidden=32, epochs=30, seed=0, drop=()):
     for k, m in enumerate(lins):
         out[f"w{k}"] = m.weight.detach().numpy().T.copy()
         out[f"b{k}"] = m.bias.detach().numpy().copy()
-    out["w0"][cols] = 0.0
     return out
 
 
@@ -131,11 +132,20 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
     runs = data.runs()
     folds = [set(runs[0::2]), set(runs[1::2])]
     fold_pairs = [[p for p in pairs if p.run in f] for f in folds]
-    fold_emb = [train_embedding(fold_pairs[1 - k], seed=seed) for k in range(2)]
-    emb_w, emb_b = train_embedding(pairs, seed=seed)
-    weights = {"emb_w": emb_w.astype(np.float32), "emb_b": emb_b.astype(np.float32)}
+    names = [f for f in FEATURES if f not in drop]
+    if any(f in APPEARANCE for f in names) and not data.has("x"):
+        raise DataError(f"{data.source} has no appearance features ('x'): fit without them, "
+                        "--drop-feature s_app --drop-feature hog_cos")
+    weights, fold_emb = {}, [{}, {}]
+    if "s_app" in names:  # the learned HOG metric, only where a feature reads it
+        for k in range(2):
+            w, b = train_embedding(fold_pairs[1 - k], seed=seed)
+            fold_emb[k] = {"emb_w": w.astype(np.float32), "emb_b": b.astype(np.float32)}
+        emb_w, emb_b = train_embedding(pairs, seed=seed)
+        weights = {"emb_w": emb_w.astype(np.float32), "emb_b": emb_b.astype(np.float32)}
     for v in VARIANTS:
-        weights.update({f"{v}_{k}": val for k, val in init_mlp(len(FEATURES)).items()})
+        weights.update({f"{v}_{k}": val for k, val in init_mlp(len(names)).items()})
+        weights[f"{v}_features"] = np.array(names)
     report = {"runs": runs, "n_pairs": len(pairs), "seed": seed}
     if drop:
         report["dropped_features"] = list(drop)
@@ -143,8 +153,7 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
         for rnd, use_scorer in enumerate((False, True)):
             xs, ys = [], []
             for k in range(2):
-                w, b = (e.astype(np.float32) for e in fold_emb[k])
-                write(out, {**weights, "emb_w": w, "emb_b": b})
+                write(out, {**weights, **fold_emb[k]})
                 # round 2 sees the poses after one refinement round: more varied residuals than
                 # inference (refine 0) gives (why: the model card, checkpoints/coid.md)
                 x, y = collect(cls(checkpoint=out, refine=1), fold_pairs[k], use_scorer, show)
@@ -152,7 +161,7 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
                 ys.append(y)
             x, y = np.concatenate(xs), np.concatenate(ys)
             weights.update({f"{v}_{k}": val
-                            for k, val in train_mlp(x, y, seed=seed, drop=drop).items()})
+                            for k, val in train_mlp(x, y, seed=seed).items()})
             report[f"{v}_round{rnd}_samples"] = int(len(y))
         write(out, weights)
         fitted = calibrate(cls(checkpoint=out), data, show)
