@@ -54,10 +54,10 @@ def test_registry_targets_resolve_in_their_layers():
             home = "coid_models" if m.network is not None else "checkpoints"
             assert shipped_weights(name).parent.name == home
             assert shipped_weights(name).exists(), name
-        if m.geometry_weights is not None:
-            assert shipped_weights(name, appearance=False).exists(), name
         else:
             assert isinstance(m.matcher, type), "learning-free matchers are imported eagerly"
+        if m.geometry_weights is not None:
+            assert shipped_weights(name, appearance=False).exists(), name
 
 
 def test_every_subcommand_module_owns_its_parser():
