@@ -66,7 +66,8 @@ def test_every_subcommand_module_owns_its_parser():
     for name in COMMANDS:
         module = importlib.import_module(name)
         assert callable(module.add_parser), name
-        assert name.split(".")[1] in {"data", "eval", "train", "sim", "demo", "bench", "api"}
+        assert name.split(".")[1] in {"data", "matchers", "eval", "train", "sim", "demo", "bench",
+                                      "api"}
 
 
 def test_match_is_a_function_not_a_package():

@@ -6,7 +6,7 @@ from __future__ import annotations
 from coid.data.npz import PairSet, from_pairs, save
 from coid.eval.protocol import evaluate
 from coid.eval.tables import markdown_table
-from coid.matchers.registry import available_methods, get_matcher
+from coid.matchers.registry import available_methods, get_matcher, unavailable_note
 from coid.sim.synthetic import generate_pairs
 
 
@@ -24,7 +24,8 @@ def run_demo(n_pairs: int = 600, seed: int = 0, out: str | None = None) -> str:
     head = (f"synthetic street scenes: {len(data)} pairs in {len(runs)} runs (seed {seed}); "
             f"thresholds fit on runs {runs[0]}-{runs[half - 1]}, reported on runs "
             f"{runs[half]}-{runs[-1]} ({len(report)} pairs)\n")
-    return head + "\n" + markdown_table(summaries)
+    note = unavailable_note()
+    return head + "\n" + markdown_table(summaries) + (f"\n{note}" if note else "")
 
 
 def add_parser(sub) -> None:

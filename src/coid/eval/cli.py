@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from coid.data.cli import add_data_args, open_data
 from coid.data.types import DataError
@@ -70,10 +71,12 @@ def run_evaluate(args) -> int:
 def run_table(args) -> int:
     from coid.eval.protocol import evaluate
     from coid.eval.tables import JSON_KEYS, markdown_table
-    from coid.matchers.registry import available_methods
+    from coid.matchers.registry import available_methods, unavailable_note
 
     data, calib = open_data(args)
     names = args.method or available_methods()
+    if not args.method and unavailable_note():
+        print(f"coid: note: {unavailable_note()}", file=sys.stderr)
     summaries = [evaluate(matcher_from_args(n, args), data, calib, args.threshold).summary
                  for n in names]
     if args.json:

@@ -144,6 +144,16 @@ def available_methods() -> list[str]:
     return names
 
 
+def unavailable_note() -> str | None:
+    """One line naming the methods ``available_methods`` leaves out and the extra they need,
+    or None where every method is available."""
+    left = [n for n in METHODS if n not in available_methods()]
+    if not left:
+        return None
+    return (f"not run: {', '.join(left)} (they need the 'nn' extra and the networks' weights: "
+            f"{install_hint('nn')})")
+
+
 def get_matcher(name: str, **kwargs) -> Matcher:
     """A matcher of method ``name``; ``kwargs`` are its threshold, ``checkpoint`` (learned
     methods) and options (``DEFAULTS``), each checked."""
