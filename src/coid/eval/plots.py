@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coid.data.extras import install_hint
 from coid.data.types import CLASS_NAMES
 from coid.eval.draw import CANVAS, MISSED, RIGHT, WRONG, match_lines, two_views
 
@@ -21,8 +22,8 @@ def require_matplotlib():
     try:
         import matplotlib
     except ImportError as e:
-        raise ImportError("coid report draws its figures with matplotlib, which is not "
-                          "installed: install the plot extra (pip install 'coid[plot]')") from e
+        raise ImportError(f"coid report needs the 'plot' extra (no module {e.name!r}): "
+                          f"{install_hint('plot')}", name=e.name) from e
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
