@@ -1,4 +1,4 @@
-# BDGM as shipped (coid train src/coid/configs/bdgm.yaml --export src/coid/checkpoints/bdgm.pt).
+# BDGM as shipped (coid train src/coid/configs/bdgm.yaml --export models/coid_models/bdgm.pt).
 # Re-implemented from the description of Gao et al. 2021: a spline GNN matcher with Monte-Carlo
 # dropout, rows of high predictive uncertainty removed; no GNSS.
 arch: bdgm

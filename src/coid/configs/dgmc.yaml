@@ -1,4 +1,4 @@
-# DGMC as shipped (coid train src/coid/configs/dgmc.yaml --export src/coid/checkpoints/dgmc.pt).
+# DGMC as shipped (coid train src/coid/configs/dgmc.yaml --export models/coid_models/dgmc.pt).
 # Fey et al. 2020, dense variant: spline psi_1 -> S0, K consensus steps with psi_2 and phi; no GNSS.
 arch: dgmc
 data: ../shared/data/cad/cad-val.npz

@@ -1,4 +1,4 @@
-# DMGM as shipped (coid train src/coid/configs/dmgm-nognss.yaml --export src/coid/checkpoints/dmgm-nognss.pt).
+# DMGM as shipped (coid train src/coid/configs/dmgm-nognss.yaml --export models/coid_models/dmgm-nognss.pt).
 # The paper's hyperparameters except where noted.
 data: ../shared/data/cad/cad-val.npz
 train_runs: "069-080"

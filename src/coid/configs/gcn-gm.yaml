@@ -1,4 +1,4 @@
-# GCN-GM as shipped (coid train src/coid/configs/gcn-gm.yaml --export src/coid/checkpoints/gcn-gm.pt).
+# GCN-GM as shipped (coid train src/coid/configs/gcn-gm.yaml --export models/coid_models/gcn-gm.pt).
 # SplineCNN (Fey et al. 2018) over the Delaunay graph, S = H H'ᵀ, SoftMax, Hungarian; no GNSS.
 arch: gcn-gm
 data: ../shared/data/cad/cad-val.npz
