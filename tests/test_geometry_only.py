@@ -103,6 +103,8 @@ def test_pair_files_without_features_serve_every_method_that_needs_none(tmp_path
         f1 = evaluate(get_matcher(name), data.select("001"), data.select("000"), show=False,
                       n_boot=0).summary["f1"]
         assert f1 > 0.5, name
+    stored = evaluate(get_matcher("coid-nognss"), data, show=False, n_boot=0).summary
+    assert stored["threshold"] == PairScorer("nognss", shipped_weights("coid", False)).p_min
     for name in ("hog", "dmgm", "gcn-gm"):
         if name != "hog" and not _has_torch():
             continue

@@ -154,8 +154,9 @@ def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None
         fit = calibrate(matcher, calib, show, bar)
         threshold = fit["threshold"]
         source = f"calibrated on runs {runs_text(calib.runs())} of {calib.source}"
-    else:
-        threshold = matcher.threshold
+    else:  # the stored default of the weights this input takes (coid*: with or without HOG)
+        first = data[0] if isinstance(data, list) else next(data.pairs(), None)
+        threshold = matcher.threshold if first is None else matcher.threshold_for(first)
         source = "stored default"
     matcher.threshold = threshold
 
