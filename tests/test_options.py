@@ -135,13 +135,14 @@ def test_the_api_refuses_a_bad_threshold_or_prior_pose_in_one_line():
         coid.match(a, b, "gnss", prior_pose={"yaw_deg": 0, "t": [0, 0]})
 
 
-def test_coid_without_features_says_what_is_missing():
+def test_without_features_coid_answers_and_hog_says_what_is_missing():
     pair = make_pair()
     a, b = ({"pos": o.pos.tolist(), "pos_world": o.pos_world.tolist()} for o in (pair.a, pair.b))
     if "coid" not in available_methods():
         pytest.skip("no shipped coid weights")
-    with pytest.raises(DataError, match="needs 'features'"):
-        coid.match(a, b, "coid")
+    assert coid.match(a, b, "coid")["matches"]  # on the geometry-only weights
+    with pytest.raises(DataError, match="needs appearance features"):
+        coid.match(a, b, "hog")
 
 
 def test_a_network_refuses_a_batch_size_below_one():
