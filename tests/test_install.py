@@ -106,6 +106,22 @@ def test_the_core_wheel_holds_no_network_weights_and_is_small(core_wheel):
 
 
 @pytest.mark.slow
+def test_the_models_wheel_holds_every_networks_weights(tmp_path):
+    from coid.matchers.registry import METHODS
+
+    src = tmp_path / "models"
+    shutil.copytree(ROOT / "models", src, ignore=shutil.ignore_patterns("build", "*.egg-info"))
+    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", str(src),
+                        "-w", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    (wheel,) = tmp_path.glob("coid_models-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for name, m in METHODS.items():
+        if m.network is not None:
+            assert f"coid_models/{m.weights}" in names, name
+
+
+@pytest.mark.slow
 def test_a_core_only_install_runs_the_demo_evaluate_and_match(core_wheel, tmp_path):
     t0 = time.time()
     env_dir = tmp_path / "venv"
