@@ -163,3 +163,15 @@ def test_a_core_only_install_runs_the_demo_evaluate_and_match(core_wheel, tmp_pa
     assert {(d["a"], d["b"]) for d in answer["matches"]} == truth
     assert np.isfinite(answer["relative_pose"]["t"]).all()
     print(f"core-only install and its three commands: {time.time() - t0:.0f} s")
+
+
+def test_a_network_without_its_weights_installed_names_the_distribution(monkeypatch, tmp_path):
+    pytest.importorskip("torch_geometric")
+    from coid.data.types import DataError
+    from coid.matchers import get_matcher, registry
+
+    monkeypatch.setattr(registry, "MODELS_PACKAGE", "coid_models_not_installed")
+    monkeypatch.setattr(registry, "CHECKOUT_MODELS", tmp_path)
+    assert "dmgm" not in registry.available_methods() and "coid" in registry.available_methods()
+    with pytest.raises(DataError, match="coid-models distribution.*setup.sh nn"):
+        get_matcher("dmgm")
