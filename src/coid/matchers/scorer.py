@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coid.data.types import DataError
+
 FEATURES = ("residual", "residual_norm", "row_margin", "col_margin", "s_app", "hog_cos",
             "same_class", "person_a", "large_a", "range_a", "range_b", "n_inliers", "n_a", "n_b")
 LARGE = (5, 7)  # bus, truck: their visible centres move most between viewpoints
@@ -97,7 +99,7 @@ class PairScorer:
             w = {k: z[k] for k in z.files}
         pre = f"{variant}_"
         if pre + "n_layers" not in w:
-            raise ValueError(f"{self.path}: not a coid weights file (no '{pre}n_layers')")
+            raise DataError(f"{self.path}: not a coid weights file (no '{pre}n_layers')")
         self.features = (tuple(str(f) for f in w[pre + "features"]) if pre + "features" in w
                          else FEATURES)
         self.embedding = (w["emb_w"], w["emb_b"]) if "emb_w" in w else None
