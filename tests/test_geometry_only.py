@@ -78,6 +78,14 @@ def test_match_without_features_reports_the_threshold_it_used():
     assert out["threshold"] == 0.9
 
 
+def test_a_threshold_set_after_construction_holds_for_input_without_features():
+    pair = without_features(make_pair(seed=1))
+    m = get_matcher("coid")
+    assert m.threshold_for(pair) != m.threshold
+    m.threshold = 0.9  # as the engine sets a calibrated one
+    assert m.threshold_for(pair) == 0.9
+
+
 def test_an_appearance_checkpoint_on_input_without_features_is_refused_in_one_line():
     pair = without_features(make_pair(seed=2))
     m = get_matcher("coid", checkpoint=str(shipped_weights("coid")))

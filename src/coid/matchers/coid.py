@@ -84,8 +84,8 @@ class CoidMatcher(Matcher):
         self.scorer = PairScorer(self.variant, checkpoint or shipped_weights(self.name))
         self.geometry_scorer = None if self.scorer.uses_appearance else self.scorer
         self.default_threshold = self.scorer.p_min
-        self.threshold_given = threshold is not None
         super().__init__(threshold, **options)
+        self.threshold_given = threshold is not None
         self._track: dict[str, tuple] = {}  # run -> (frame, (R, t)) of its last estimate
 
     def with_options(self, **options) -> CoidMatcher:
@@ -108,6 +108,15 @@ class CoidMatcher(Matcher):
             self.geometry_scorer = PairScorer(self.variant,
                                               shipped_weights(self.name, appearance=False))
         return self.geometry_scorer
+
+    @property
+    def threshold(self) -> float:
+        return self._threshold
+
+    @threshold.setter
+    def threshold(self, value: float) -> None:  # a threshold set (fit, given) holds for all
+        self._threshold = value
+        self.threshold_given = True
 
     def threshold_for(self, pair: Pair) -> float:
         if self.threshold_given:
