@@ -147,7 +147,8 @@ def available_methods() -> list[str]:
 def unavailable_note() -> str | None:
     """One line naming the methods ``available_methods`` leaves out and the extra they need,
     or None where every method is available."""
-    left = [n for n in METHODS if n not in available_methods()]
+    have = set(available_methods())
+    left = [n for n in METHODS if n not in have]
     if not left:
         return None
     return (f"not run: {', '.join(left)} (they need the 'nn' extra and the networks' weights: "
