@@ -127,10 +127,11 @@ def test_a_core_only_install_runs_the_demo_evaluate_and_match(core_wheel, tmp_pa
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
     py = env_dir / "bin" / "python"
-    r = subprocess.run([str(py), "-m", "pip", "install", "-q", str(core_wheel)],
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
+    # nothing of the checkout on the path: pip would take it for an installed coid-perception
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    r = subprocess.run([str(py), "-m", "pip", "install", "-q", str(core_wheel)],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
     coid_cmd = [str(env_dir / "bin" / "coid")]
 
     def coid(*argv):
