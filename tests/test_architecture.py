@@ -50,10 +50,14 @@ def test_registry_targets_resolve_in_their_layers():
             net = resolve(m.network)
             assert _layer(net.__module__) == "models", (name, net.__module__)
             assert hasattr(net, "Config") and cls.arch == name.removesuffix("-nognss")
-        if m.learned:
-            assert shipped_weights(name).parent.name == "checkpoints"
+        if m.learned:  # coid's own weights in core, the networks' in coid_models
+            home = "coid_models" if m.network is not None else "checkpoints"
+            assert shipped_weights(name).parent.name == home
+            assert shipped_weights(name).exists(), name
         else:
             assert isinstance(m.matcher, type), "learning-free matchers are imported eagerly"
+        if m.geometry_weights is not None:
+            assert shipped_weights(name, appearance=False).exists(), name
 
 
 def test_every_subcommand_module_owns_its_parser():
@@ -62,7 +66,8 @@ def test_every_subcommand_module_owns_its_parser():
     for name in COMMANDS:
         module = importlib.import_module(name)
         assert callable(module.add_parser), name
-        assert name.split(".")[1] in {"data", "eval", "train", "sim", "demo", "bench", "api"}
+        assert name.split(".")[1] in {"data", "matchers", "eval", "train", "sim", "demo", "bench",
+                                      "api"}
 
 
 def test_match_is_a_function_not_a_package():

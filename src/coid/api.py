@@ -24,7 +24,7 @@ import numpy as np
 
 from coid.data.jsonio import answer, dumps
 from coid.data.types import CLASS_NAMES, FEATURE_DIM, DataError, Observation, Pair
-from coid.matchers.cli import parse_option
+from coid.matchers.cli import method_help, parse_option
 from coid.matchers.registry import get_matcher
 
 DEFAULT_METHOD = "gnss-consensus"  # the best shipped method on the CAD dev runs (see README)
@@ -131,13 +131,12 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
             raise DataError(f"method '{method}' takes no prior_pose; coid-nognss does")
         _check_prior_pose(prior_pose)
         options["prior_pose"] = prior_pose
-    if m.needs_features and (a.features.shape[1] == 0 or b.features.shape[1] == 0):
-        raise DataError(f"method '{method}' needs 'features' on both sides")
     if options:
         m = m.with_options(**options)
+    threshold = m.threshold_for(pair) if threshold is None else threshold
     res = m.match(pair, threshold)
-    return answer(method, m.threshold if threshold is None else threshold, res.pairs,
-                  res.confidence, len(a), len(b), res.extra.get("relative_pose"))
+    return answer(method, threshold, res.pairs, res.confidence, len(a), len(b),
+                  res.extra.get("relative_pose"))
 
 
 def _is_number(v) -> bool:
@@ -169,8 +168,8 @@ def add_parser(subparsers):
     p = subparsers.add_parser("match", help="match two observations given as JSON files")
     p.add_argument("a", help="observation of vehicle a (JSON, see README)")
     p.add_argument("b", help="observation of vehicle b")
-    p.add_argument("--method", help=f"default: {DEFAULT_METHOD}, or {DEFAULT_NO_WORLD} "
-                   "without world positions")
+    p.add_argument("--method", help=method_help(f"default: {DEFAULT_METHOD}, or "
+                                                f"{DEFAULT_NO_WORLD} without world positions; "))
     p.add_argument("--threshold", type=float)
     p.add_argument("--checkpoint")
     p.add_argument("--option", type=parse_option, action="append", default=[],

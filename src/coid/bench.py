@@ -13,6 +13,7 @@ import numpy as np
 
 from coid.data.jsonio import dumps
 from coid.data.types import Observation, Pair
+from coid.matchers.cli import method_help
 
 
 def synthetic_pairs(n_pairs: int, n: int = 9, seed: int = 0) -> list[Pair]:
@@ -107,7 +108,7 @@ def add_parser(subparsers):
     from coid.data.argtypes import at_least
 
     p = subparsers.add_parser("bench", help="single-pair latency and batched pairs/s")
-    p.add_argument("--method", required=True)
+    p.add_argument("--method", required=True, help=method_help())
     p.add_argument("--checkpoint")
     p.add_argument("--data", help="time real pairs from this file (default: synthetic 9-object)")
     p.add_argument("--batch", type=at_least(1), default=256)

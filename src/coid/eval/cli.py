@@ -4,17 +4,18 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from coid.data.argtypes import at_least
 from coid.data.cli import add_data_args, open_data
 from coid.data.types import DataError
-from coid.matchers.cli import add_method_args, matcher_from_args
+from coid.matchers.cli import add_method_args, matcher_from_args, method_help
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="precision, recall, F1, AUC of one method")
     add_data_args(p)
-    p.add_argument("--method", required=True)
+    p.add_argument("--method", required=True, help=method_help())
     add_method_args(p)
     p.add_argument("--batch-average", action="store_true",
                    help="also report P/R/F1 averaged over batches of 500 pairs (authors' code)")
@@ -25,7 +26,8 @@ def add_parser(sub) -> None:
 
     p = sub.add_parser("table", help="one Markdown row per method")
     add_data_args(p)
-    p.add_argument("--method", action="append", help="methods to include (default: all)")
+    p.add_argument("--method", action="append",
+                   help=method_help("repeatable, default: all installed; "))
     add_method_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -34,7 +36,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("pose-errors", help="pairs whose estimated relative pose is off by more "
                        "than --tol metres from the ground-truth pose, per run")
     add_data_args(p, calibration=False)
-    p.add_argument("--method", required=True)
+    p.add_argument("--method", required=True, help=method_help())
     add_method_args(p)
     p.add_argument("--tol", type=at_least(0.0, float), default=3.0, help="metres (default 3)")
     p.add_argument("--json", action="store_true")
@@ -50,7 +52,8 @@ def add_parser(sub) -> None:
     p.add_argument("data", help="a pair file or shard directory")
     p.add_argument("--pair", type=int, required=True, help="pair id")
     p.add_argument("--out", default=None, help="PNG path (default: pair-<id>.png)")
-    p.add_argument("--method", default=None, help="draw this matcher's answer instead")
+    p.add_argument("--method", default=None,
+                   help=method_help("draw this matcher's answer instead: "))
     p.add_argument("--threshold", type=float, default=None,
                    help="the method's gate/θ (default: its stored one)")
     p.set_defaults(func=run_view)
@@ -76,10 +79,12 @@ def run_table(args) -> int:
     from coid.data.jsonio import dumps
     from coid.eval.protocol import evaluate
     from coid.eval.tables import JSON_KEYS, markdown_table, warn_intervals
-    from coid.matchers.registry import available_methods
+    from coid.matchers.registry import available_methods, unavailable_note
 
     data, calib = open_data(args)
     names = args.method or available_methods()
+    if not args.method and unavailable_note():
+        print(f"coid: note: {unavailable_note()}", file=sys.stderr)
     summaries = [evaluate(matcher_from_args(n, args), data, calib, args.threshold,
                           show=not args.no_progress).summary for n in names]
     warn_intervals(summaries[0])
@@ -132,8 +137,8 @@ def _add_report_parser(sub) -> None:
                        "study, qualitative figures, runtime and reliability diagrams, written to "
                        "OUT/report.md and OUT/report.html (needs the plot extra: matplotlib).")
     add_data_args(p)
-    p.add_argument("--method", action="append", help="methods to include (repeatable; default: "
-                   "every available method)")
+    p.add_argument("--method", action="append",
+                   help=method_help("repeatable, default: every available method; "))
     p.add_argument("--out", required=True, help="directory to write the report into")
     p.add_argument("--seed", type=int, default=0, help="noise draws and the qualitative pairs")
     p.add_argument("--depth-levels", type=_levels, metavar="M,M,...",
