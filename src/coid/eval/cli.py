@@ -7,6 +7,7 @@ import argparse
 import json
 
 from coid.data.cli import add_data_args, open_data
+from coid.data.executor import add_executor_args, on_executor
 from coid.data.types import DataError
 from coid.matchers.cli import add_method_args, matcher_from_args
 
@@ -20,14 +21,16 @@ def add_parser(sub) -> None:
                    help="also report P/R/F1 averaged over batches of 500 pairs (authors' code)")
     p.add_argument("--save-predictions", metavar="FILE", help="every pair's matches, JSON lines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=run_evaluate)
+    add_executor_args(p)
+    p.set_defaults(func=on_executor(run_evaluate))
 
     p = sub.add_parser("table", help="one Markdown row per method")
     add_data_args(p)
     p.add_argument("--method", action="append", help="methods to include (default: all)")
     add_method_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
-    p.set_defaults(func=run_table)
+    add_executor_args(p)
+    p.set_defaults(func=on_executor(run_table))
 
     p = sub.add_parser("pose-errors", help="pairs whose estimated relative pose is off by more "
                        "than --tol metres from the ground-truth pose, per run")
@@ -140,7 +143,8 @@ def _add_report_parser(sub) -> None:
     p.add_argument("--n-boot", type=int, default=1000, help="bootstrap draws over runs")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run_report)
+    add_executor_args(p)
+    p.set_defaults(func=on_executor(run_report))
 
 
 def run_report(args) -> int:

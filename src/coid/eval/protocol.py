@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coid.data import executor
 from coid.data.encounter import encounter
 from coid.data.npz import PairSet, runs_text
 from coid.data.progress import progress
@@ -83,6 +84,13 @@ def prepare_all(matcher: Matcher, data: PairSet | list[Pair], desc: str, show: b
         bar = progress(None, len(data), desc, show)
     else:
         bar.set_postfix_str(desc, refresh=True)
+    if executor.current().distributed:  # --executor ray: chunks of pairs as Ray tasks
+        from coid.eval import distributed
+
+        pairs, prepared, spent = distributed.prepare_all(matcher, data, desc, bar, chunk)
+        if own_bar:
+            bar.close()
+        return pairs, prepared, spent
     it = iter(data) if isinstance(data, list) else data.pairs()
     while True:
         block = [p for _, p in zip(range(chunk), it)]

@@ -7,6 +7,8 @@ one shard per task, and one final call with the same settings writes the manifes
     coid simulate --pairs 69469 --out /data/cad-sim --seed 0 --only-shards $SLURM_ARRAY_TASK_ID
     # then, once all tasks are done (it generates nothing but what is missing):
     coid simulate --pairs 69469 --out /data/cad-sim --seed 0
+
+On a Ray cluster one call does both: ``--executor ray --address auto`` (docs/scale.md).
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 import json
 import sys
 
+from coid.data import executor
+from coid.data.executor import add_executor_args
 from coid.data.runs import parse_runs
 
 
@@ -28,7 +32,8 @@ def add_parser(subparsers):
                    help=f"comma-separated, of: {', '.join(SCENARIOS)} (default: all)")
     p.add_argument("--pairs", type=int, default=1000, help="pairs in all (default 1000)")
     p.add_argument("--out", required=True, help="output directory (shards, manifests, config)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1; with "
+                   "--executor ray and no --address: the local Ray's CPUs, default all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--save-images", action="store_true",
                    help="also write both rendered frames of every pair as PNG (slow: every ray)")
@@ -51,6 +56,7 @@ def add_parser(subparsers):
     p.add_argument("--only-shards", default=None,
                    help="generate only these shard indices, e.g. 7 or 0-9,12 (a cluster job)")
     p.add_argument("--no-progress", action="store_true")
+    add_executor_args(p)
     p.set_defaults(func=run_simulate)
     return p
 
@@ -98,8 +104,11 @@ def run_simulate(args) -> int:
         print("coid simulate: --same-arm-share and --opposite-share must be >= 0 and sum to at "
               "most 1", file=sys.stderr)
         return 2
-    res = generate(config_from_args(args), args.out, workers=args.workers,
-                   only=_indices(args.only_shards), progress=not args.no_progress)
+    with executor.use(args.executor, args.address, num_cpus=args.workers
+                      if args.workers > 1 else None):
+        res = generate(config_from_args(args), args.out, workers=args.workers,
+                       only=_indices(args.only_shards), progress=not args.no_progress,
+                       executor=args.executor)
     res.pop("shards")
     print(json.dumps(res, indent=1))
     return 0

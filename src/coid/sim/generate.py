@@ -285,6 +285,7 @@ class Episode:
 def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
     """Generate and write one shard; returns timing figures."""
     t0, c0 = time.perf_counter(), time.process_time()
+    _test_crash(spec, out)
     ep = Episode(spec, cfg)
     pairs = ep.pairs(out, on_pair=(lambda: queue.put(1)) if queue is not None else None)
     arrays = npz.from_pairs(pairs)
@@ -296,6 +297,17 @@ def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
             "cpu_s": time.process_time() - c0,
             "render_s": ep.render_s, "rays": ep.rays,
             "rejected_frames": ep.rejected, "rejected_coarse": ep.early_rejected}
+
+
+def _test_crash(spec: ShardSpec, out: Path) -> None:
+    """Test hook: ``COID_TEST_CRASH_SHARD=k`` kills the process that starts shard k, once (a
+    marker file beside the shards remembers it), as a crashed worker would die."""
+    if os.environ.get("COID_TEST_CRASH_SHARD") != str(spec.index):
+        return
+    marker = out / f".crashed-{spec.index}"
+    if not marker.exists():
+        marker.write_text("killed once by COID_TEST_CRASH_SHARD\n")
+        os._exit(1)
 
 
 def _done(out: Path, spec: ShardSpec) -> bool:
@@ -335,9 +347,11 @@ def _worker(args):
 
 
 def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] | None = None,
-             progress: bool = True) -> dict:
+             progress: bool = True, executor: str = "local") -> dict:
     """Generate (or resume) the dataset ``cfg`` under ``out``; ``only`` restricts the work to some
-    shard indices (one cluster job each). Writes the manifests once every shard exists."""
+    shard indices (one cluster job each). Writes the manifests once every shard exists.
+    ``executor`` "ray": one Ray task per shard, on the Ray that ``coid.data.executor.use``
+    connected (``workers`` is then the cluster's business)."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -363,7 +377,11 @@ def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] |
     total = sum(s.n_pairs for s in todo)
     with tqdm(total=total, desc="simulate", unit="pair", disable=not progress,
               dynamic_ncols=True) as bar:
-        if workers <= 1:
+        if executor == "ray":
+            from coid.sim.cluster import run_shards
+
+            stats.extend(run_shards(todo, cfg, out, bar if progress else None))
+        elif workers <= 1:
             for s in todo:
                 stats.append(run_shard(s, cfg, out, None if not progress else _BarQueue(bar)))
         else:
