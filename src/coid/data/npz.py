@@ -152,7 +152,7 @@ class PairSet:
         keep = self.index[np.isin(self.pair_runs()[self.index], sorted(chosen))]
         if len(keep) == 0:
             self._fail(f"runs '{runs}' select no pair (runs here: {_run_summary(self.runs())})")
-        view = object.__new__(PairSet)
+        view = object.__new__(type(self))
         view.__dict__.update(self.__dict__)
         view.index = keep
         return view
@@ -263,8 +263,9 @@ def _load_dir(path: Path, feature_dim) -> PairSet:
         raise DataError(f"{mf}: not a shard manifest ({e})") from None
     if not shards:
         raise DataError(f"{mf}: lists no shard")
-    parts = [load(path / s, feature_dim) for s in shards]
-    return concat(parts, str(path), feature_dim)
+    from coid.data.shards import ShardedPairSet  # streams: one shard in memory at a time
+
+    return ShardedPairSet(path, [path / s for s in shards], feature_dim)
 
 
 def concat(parts: list[PairSet], source: str, feature_dim=FEATURE_DIM) -> PairSet:
