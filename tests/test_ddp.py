@@ -23,3 +23,35 @@ def test_torchrun_two_cpu_processes(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert "EPOCHS 2" in r.stdout
     assert (tmp_path / "run" / "last.pt").exists()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_torchrun_two_nodes_by_c10d_rendezvous(tmp_path):
+    """Two torchrun launchers stand for two nodes of one job: ``--nnodes 2`` meet at a c10d
+    rendezvous (on a cluster, the endpoint is the first node's host), one process each."""
+    script = Path(__file__).parent / "scripts" / "ddp_tiny.py"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(Path(__file__).parents[1] / "src"), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nnodes", "2",
+           "--nproc-per-node", "1", "--rdzv-backend", "c10d",
+           "--rdzv-endpoint", f"127.0.0.1:{_free_port()}", "--rdzv-id", "coid-test",
+           str(script), str(tmp_path)]
+    nodes = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    try:
+        outs = [n.communicate(timeout=240) for n in nodes]
+    finally:
+        for n in nodes:
+            if n.poll() is None:
+                n.kill()
+    for n, (_, err) in zip(nodes, outs):
+        assert n.returncode == 0, err[-2000:]
+    assert sum("EPOCHS 2" in out for out, _ in outs) == 1  # rank 0 ran on one of the nodes
+    assert (tmp_path / "run" / "last.pt").exists()

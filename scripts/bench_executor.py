@@ -1,0 +1,122 @@
+#!/usr/bin/env python
+"""Throughput of ``coid simulate``, the local executor against a running local Ray.
+
+    python scripts/bench_executor.py [--pairs 1000] [--cpus 2]
+
+1. ``coid simulate --pairs N --workers C`` (the local executor, C processes);
+2. ``ray start --head --num-cpus C`` (timed apart: a cluster starts once, not per command), then
+   ``coid simulate --pairs N --executor ray --address auto``, then ``ray stop``.
+It checks that both sets are equal array for array, and prints the wall times, their ratio (Ray
+over local), the CPU flags, the load, and the projected time of 69,469 and 1,000,000 pairs on N
+cores from the measured CPU seconds per pair. Needs the sim and cluster extras.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _coid(args: list[str], env) -> tuple[float, dict]:
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", "import sys; from coid.cli import main; "
+                        "sys.exit(main())", *args], env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if r.returncode:
+        sys.exit(f"coid {' '.join(args)} failed:\n{r.stderr[-3000:]}")
+    return wall, json.loads(r.stdout[r.stdout.index("{"):])
+
+
+def _cpu() -> str:
+    model, flags = platform.processor() or "?", ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+            if line.startswith("flags"):
+                keep = ("avx", "avx2", "avx512f", "fma", "sse4_2")
+                flags = " ".join(f for f in line.split(":", 1)[1].split() if f in keep)
+                break
+    except OSError:
+        pass
+    return f"{model}; {os.cpu_count()} logical CPUs; flags: {flags or '?'}"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--pairs", type=int, default=1000)
+    ap.add_argument("--cpus", type=int, default=2, help="local workers = the Ray head's CPUs")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--sim-args", default="", help="more coid simulate options, e.g. "
+                    "'--width 960 --height 540' (both runs get them)")
+    ap.add_argument("--address", default="auto", help="how coid finds the head (default auto: "
+                    "the one just started on this machine)")
+    args = ap.parse_args()
+    ray_bin = shutil.which("ray") or str(Path(sys.executable).with_name("ray"))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(ROOT / "src"), os.environ.get("PYTHONPATH", "")) if p))
+    work = Path(tempfile.mkdtemp(prefix="coid-bench-"))
+    common = ["simulate", "--pairs", str(args.pairs), "--seed", str(args.seed), "--no-progress",
+              *args.sim_args.split()]
+    print(f"cpu: {_cpu()}\nload average before: {os.getloadavg()}", flush=True)
+    try:
+        local_s, local = _coid([*common, "--out", str(work / "local"), "--workers",
+                                str(args.cpus)], env)
+        print(f"local executor, {args.cpus} workers: {local_s:.1f} s", flush=True)
+        t0 = time.perf_counter()
+        # --block keeps the head's processes children of this one: stopping it stops them, and
+        # no other Ray on the machine (``ray stop`` would stop every one)
+        head = subprocess.Popen([ray_bin, "start", "--head", "--block", "--num-cpus",
+                                 str(args.cpus), "--include-dashboard=false",
+                                 "--disable-usage-stats"], env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        try:
+            for line in head.stdout:
+                if "Ray runtime started" in line:
+                    break
+            else:
+                sys.exit("ray start --head did not start")
+            start_s = time.perf_counter() - t0
+            print(f"ray start --head --num-cpus {args.cpus}: {start_s:.1f} s (apart)",
+                  flush=True)
+            ray_s, on_ray = _coid([*common, "--out", str(work / "ray"), "--executor", "ray",
+                                   "--address", args.address], env)
+        finally:
+            head.terminate()
+            head.wait(timeout=120)
+        print(f"ray executor, --address auto: {ray_s:.1f} s", flush=True)
+        sys.path.insert(0, str(ROOT / "src"))
+        import numpy as np
+
+        from coid.data import npz
+
+        a, b = npz.to_arrays(npz.load(work / "local")), npz.to_arrays(npz.load(work / "ray"))
+        same = set(a) == set(b) and all(np.array_equal(a[k], b[k]) for k in a)
+        cpu_s = local["cpu_s_per_pair"]
+        print(f"load average after: {os.getloadavg()}")
+        print(f"same arrays: {same}")
+        print(f"wall ratio ray / local: {ray_s / local_s:.3f}  ({args.pairs} pairs, "
+              f"{args.cpus} CPUs; the cluster's start-up of {start_s:.1f} s not included)")
+        print(f"local: {args.pairs / local_s:.2f} pairs/s wall; {cpu_s:.3f} CPU s per pair "
+              f"(per core: {1 / cpu_s:.2f} pairs/s)")
+        for n_pairs in (69_469, 1_000_000):
+            row = ", ".join(f"{n} cores {n_pairs * cpu_s / n / 3600:.2f} h"
+                            for n in (2, 16, 64, 256, 1024))
+            print(f"projected {n_pairs:,} pairs: {row}")
+        return 0 if same else 1
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
