@@ -71,3 +71,15 @@ def test_match_is_a_function_not_a_package():
             "assert isinstance(coid.observe, types.FunctionType), coid.observe")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+def test_ray_is_imported_only_when_used():
+    """The contract lets only the executor import Ray; it does so inside the functions that
+    use it, so every command but ``--executor ray`` runs without the cluster extra."""
+    code = ("import sys, coid.cli, coid.data.executor, coid.sim.cluster, coid.eval.distributed,"
+            " coid.eval.protocol, coid.data.shards; coid.cli.build_parser();"
+            " print('ray' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       env={"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin"})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "False"
