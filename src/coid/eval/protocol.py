@@ -50,8 +50,8 @@ class Outcome:
 @dataclass
 class Evaluation:
     """What ``evaluate`` returns: the summary (every number of ``coid evaluate --json``), each
-    pair's outcome, and, where asked for, the pairs and their prepared outputs (to scan other
-    thresholds without rerunning the matcher) and the threshold fit."""
+    pair's outcome, and, where asked for (``keep``), the pairs and their prepared outputs (to
+    scan other thresholds without rerunning the matcher); the threshold fit."""
 
     summary: dict
     outcomes: list[Outcome]
@@ -79,6 +79,17 @@ def prepare_all(matcher: Matcher, data: PairSet | list[Pair], desc: str, show: b
     ``bar``: a progress bar of the caller's to advance (and leave open) instead of a new one.
     """
     pairs, prepared, spent = [], [], 0.0
+    for block, prep, seconds in prepare_blocks(matcher, data, desc, show, chunk, bar):
+        pairs.extend(block)
+        prepared.extend(prep)
+        spent += seconds
+    return pairs, prepared, spent
+
+
+def prepare_blocks(matcher: Matcher, data: PairSet | list[Pair], desc: str, show: bool = True,
+                   chunk: int = 256, bar=None):
+    """Yields (pairs, prepared outputs, seconds) block by block, ``chunk`` pairs each (with
+    ``--executor ray``, one block of all, prepared by Ray tasks)."""
     own_bar = bar is None
     if own_bar:
         bar = progress(None, len(data), desc, show)
@@ -87,25 +98,22 @@ def prepare_all(matcher: Matcher, data: PairSet | list[Pair], desc: str, show: b
     if executor.current().distributed:  # --executor ray: chunks of pairs as Ray tasks
         from coid.eval import distributed
 
-        pairs, prepared, spent = distributed.prepare_all(matcher, data, desc, bar, chunk)
-        if own_bar:
-            bar.close()
-        return pairs, prepared, spent
-    it = iter(data) if isinstance(data, list) else data.pairs()
-    while True:
-        block = [p for _, p in zip(range(chunk), it)]
-        if not block:
-            break
-        for pair in block:
-            matcher.check(pair)
-        t0 = time.perf_counter()
-        prepared.extend(matcher.prepare_many(block))
-        spent += time.perf_counter() - t0
-        pairs.extend(block)
-        bar.update(len(block))
+        yield distributed.prepare_all(matcher, data, desc, bar, chunk)
+    else:
+        it = iter(data) if isinstance(data, list) else data.pairs()
+        while True:
+            block = [p for _, p in zip(range(chunk), it)]
+            if not block:
+                break
+            for pair in block:
+                matcher.check(pair)
+            t0 = time.perf_counter()
+            prepared = matcher.prepare_many(block)
+            seconds = time.perf_counter() - t0
+            bar.update(len(block))
+            yield block, prepared, seconds
     if own_bar:
         bar.close()
-    return pairs, prepared, spent
 
 
 def scan(matcher: Matcher, prepared: list, gts: list[np.ndarray], grid) -> np.ndarray:
@@ -167,25 +175,29 @@ def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None
         source = "stored default"
     matcher.threshold = threshold
 
-    if prepared is None:
-        pairs, prepared, spent = prepare_all(matcher, data, f"evaluate {matcher.name}", show,
-                                             bar=bar)
-    else:
-        pairs, spent = list(data), 0.0
-    t0 = time.perf_counter()
-    decided = [matcher.decide(p, threshold) for p in prepared]
-    spent += time.perf_counter() - t0
-    outcomes = [outcome(pair, m, breakdown) for pair, m in zip(pairs, decided)]
+    # block by block: each block's pairs and prepared outputs are let go once decided (unless
+    # kept), so that a large shard set is evaluated without sitting in memory whole
+    blocks = prepare_blocks(matcher, data, f"evaluate {matcher.name}", show, bar=bar) \
+        if prepared is None else [(list(data), prepared, 0.0)]
+    pairs, kept, outcomes, spent = [], [], [], 0.0
+    for block, prep, seconds in blocks:
+        t0 = time.perf_counter()
+        decided = [matcher.decide(p, threshold) for p in prep]
+        spent += seconds + time.perf_counter() - t0
+        outcomes.extend(outcome(pair, m, breakdown) for pair, m in zip(block, decided))
+        if keep:
+            pairs.extend(block)
+            kept.extend(prep)
     summary = summarize(outcomes, n_boot=n_boot, batch_average=batch_average,
                         breakdown=breakdown, seed=seed)
-    runs = sorted({p.run for p in pairs}) if isinstance(data, list) else data.runs()
+    runs = sorted({o.run for o in outcomes}) if isinstance(data, list) else data.runs()
     summary.update({"method": matcher.name, "threshold_name": matcher.threshold_name,
                     "threshold": float(threshold), "threshold_source": source,
-                    "pairs_per_s": len(pairs) / spent if spent > 0 else float("inf"),
+                    "pairs_per_s": len(outcomes) / spent if spent > 0 else float("inf"),
                     "data": getattr(data, "source", "<pairs>"), "runs": runs_text(runs)})
     if fit is not None:
         summary["calibration_f1"] = fit["f1"]
-    return Evaluation(summary, outcomes, pairs, prepared if keep else None, fit)
+    return Evaluation(summary, outcomes, pairs, kept if keep else None, fit)
 
 
 def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool = False,
