@@ -52,6 +52,36 @@ def _cpu() -> str:
     return f"{model}; {os.cpu_count()} logical CPUs; flags: {flags or '?'}"
 
 
+def _ray_run(ray_bin, args, common, out, env) -> tuple[float, float, dict]:
+    """(start-up s, wall s, coid's answer) of one run on a fresh ``ray start --head``."""
+    current = Path(tempfile.gettempdir()) / "ray" / "ray_current_cluster"
+    pointer = None
+    t0 = time.perf_counter()
+    # --block keeps the head's processes children of this one: stopping it stops them, and no
+    # other Ray on the machine (``ray stop`` would stop every one)
+    head = subprocess.Popen([ray_bin, "start", "--head", "--block", "--num-cpus", str(args.cpus),
+                             "--include-dashboard=false", "--disable-usage-stats"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        for line in head.stdout:
+            if "Ray runtime started" in line:
+                break
+        else:
+            sys.exit("ray start --head did not start")
+        start_s = time.perf_counter() - t0
+        pointer = current.read_text() if current.exists() else None
+        wall, res = _coid([*common, "--out", str(out), "--executor", "ray", "--address",
+                           args.address], env)
+        return start_s, wall, res
+    finally:
+        head.terminate()
+        head.wait(timeout=120)
+        # what ``ray stop`` would also remove: the pointer to the head just stopped, which a
+        # later ``ray.init()`` would otherwise try to join
+        if pointer is not None and current.exists() and current.read_text() == pointer:
+            current.unlink()
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=1000)
@@ -59,6 +89,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sim-args", default="", help="more coid simulate options, e.g. "
                     "'--width 960 --height 540' (both runs get them)")
+    ap.add_argument("--repeat", type=int, default=1, help="alternated local / Ray runs; the "
+                    "medians are compared")
     ap.add_argument("--address", default="auto", help="how coid finds the head (default auto: "
                     "the one just started on this machine)")
     args = ap.parse_args()
@@ -69,45 +101,39 @@ def main() -> int:
     common = ["simulate", "--pairs", str(args.pairs), "--seed", str(args.seed), "--no-progress",
               *args.sim_args.split()]
     print(f"cpu: {_cpu()}\nload average before: {os.getloadavg()}", flush=True)
+    sys.path.insert(0, str(ROOT / "src"))
+    import numpy as np
+
+    from coid.data import npz
+
     try:
-        local_s, local = _coid([*common, "--out", str(work / "local"), "--workers",
-                                str(args.cpus)], env)
-        print(f"local executor, {args.cpus} workers: {local_s:.1f} s", flush=True)
-        t0 = time.perf_counter()
-        # --block keeps the head's processes children of this one: stopping it stops them, and
-        # no other Ray on the machine (``ray stop`` would stop every one)
-        head = subprocess.Popen([ray_bin, "start", "--head", "--block", "--num-cpus",
-                                 str(args.cpus), "--include-dashboard=false",
-                                 "--disable-usage-stats"], env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True)
-        try:
-            for line in head.stdout:
-                if "Ray runtime started" in line:
-                    break
-            else:
-                sys.exit("ray start --head did not start")
-            start_s = time.perf_counter() - t0
-            print(f"ray start --head --num-cpus {args.cpus}: {start_s:.1f} s (apart)",
-                  flush=True)
-            ray_s, on_ray = _coid([*common, "--out", str(work / "ray"), "--executor", "ray",
-                                   "--address", args.address], env)
-        finally:
-            head.terminate()
-            head.wait(timeout=120)
-        print(f"ray executor, --address auto: {ray_s:.1f} s", flush=True)
-        sys.path.insert(0, str(ROOT / "src"))
-        import numpy as np
-
-        from coid.data import npz
-
-        a, b = npz.to_arrays(npz.load(work / "local")), npz.to_arrays(npz.load(work / "ray"))
-        same = set(a) == set(b) and all(np.array_equal(a[k], b[k]) for k in a)
-        cpu_s = local["cpu_s_per_pair"]
+        rows = []
+        for r in range(args.repeat):  # alternated: a shared machine's load drifts
+            local_s, local = _coid([*common, "--out", str(work / f"local{r}"), "--workers",
+                                    str(args.cpus)], env)
+            print(f"local executor, {args.cpus} workers: {local_s:.1f} s wall, "
+                  f"{local['cpu_s_per_pair']:.4f} CPU s per pair", flush=True)
+            start_s, ray_s, on_ray = _ray_run(ray_bin, args, common, work / f"ray{r}", env)
+            print(f"ray start --head --num-cpus {args.cpus}: {start_s:.1f} s (apart); "
+                  f"--executor ray --address {args.address}: {ray_s:.1f} s wall, "
+                  f"{on_ray['cpu_s_per_pair']:.4f} CPU s per pair (tasks)", flush=True)
+            a = npz.to_arrays(npz.load(work / f"local{r}"))
+            b = npz.to_arrays(npz.load(work / f"ray{r}"))
+            same = set(a) == set(b) and all(np.array_equal(a[k], b[k]) for k in a)
+            rows.append((local_s, ray_s, local["cpu_s_per_pair"], same))
+            shutil.rmtree(work / f"local{r}")
+            shutil.rmtree(work / f"ray{r}")
+        local_s = float(np.median([x[0] for x in rows]))
+        ray_s = float(np.median([x[1] for x in rows]))
+        cpu_s = float(np.median([x[2] for x in rows]))
+        same = all(x[3] for x in rows)
         print(f"load average after: {os.getloadavg()}")
         print(f"same arrays: {same}")
-        print(f"wall ratio ray / local: {ray_s / local_s:.3f}  ({args.pairs} pairs, "
-              f"{args.cpus} CPUs; the cluster's start-up of {start_s:.1f} s not included)")
-        print(f"local: {args.pairs / local_s:.2f} pairs/s wall; {cpu_s:.3f} CPU s per pair "
+        print(f"wall ratio ray / local: {ray_s / local_s:.3f}  (medians of {args.repeat}: "
+              f"{ray_s:.1f} s / {local_s:.1f} s; {args.pairs} pairs, {args.cpus} CPUs; each "
+              "run's ratio: " + ", ".join(f"{x[1] / x[0]:.3f}" for x in rows) + "; the "
+              "cluster's start-up not included)")
+        print(f"local: {args.pairs / local_s:.2f} pairs/s wall; {cpu_s:.4f} CPU s per pair "
               f"(per core: {1 / cpu_s:.2f} pairs/s)")
         for n_pairs in (69_469, 1_000_000):
             row = ", ".join(f"{n} cores {n_pairs * cpu_s / n / 3600:.2f} h"
@@ -116,7 +142,6 @@ def main() -> int:
         return 0 if same else 1
     finally:
         shutil.rmtree(work, ignore_errors=True)
-
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -25,7 +25,7 @@ CRASH = 3  # every Ray simulation here loses shard 3's first worker
 def local_ray():
     env = {"PYTHONPATH": os.pathsep.join([SRC, os.environ.get("PYTHONPATH", "")]),
            "COID_TEST_CRASH_SHARD": str(CRASH)}  # the workers' environment, not this process's
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
              runtime_env={"env_vars": env})
     yield
     ray.shutdown()

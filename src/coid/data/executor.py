@@ -21,6 +21,8 @@ import sys
 import time
 from dataclasses import dataclass, field
 
+from coid.data.types import DataError
+
 EXECUTORS = ("local", "ray")
 
 
@@ -80,6 +82,10 @@ def use(kind: str = "local", address: str | None = None, num_cpus: int | None = 
     _current = Executor(kind, address, num_cpus)
     try:
         if kind == "ray":
+            try:
+                require_ray()
+            except ImportError as e:  # one line from the command, not a traceback
+                raise DataError(str(e)) from None
             with session(address, num_cpus):
                 yield _current
         else:
@@ -104,8 +110,9 @@ def session(address: str | None = None, num_cpus: int | None = None):
     if address:
         ray.init(address=address, runtime_env=env, log_to_driver=False)
     else:
-        ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False,
-                 runtime_env=env, log_to_driver=False)
+        # "local": a fresh Ray of its own, even where a cluster runs on this machine
+        ray.init(address="local", num_cpus=num_cpus or os.cpu_count(),
+                 include_dashboard=False, runtime_env=env, log_to_driver=False)
     print(f"ray: {'joined ' + address if address else 'started a local Ray'} in "
           f"{time.perf_counter() - t0:.1f} s ({int(ray.cluster_resources().get('CPU', 0))} CPUs)",
           file=sys.stderr)

@@ -51,11 +51,13 @@ class _CounterQueue:
 def run_shards(todo, cfg, out: Path, bar=None) -> list[dict]:
     """Generate the shards ``todo`` as Ray tasks on the connected Ray; each finished shard's
     timing figures, in the order they finish."""
-    from coid.data.executor import require_ray
+    from coid.data.executor import session
 
-    ray = require_ray()
-    if not ray.is_initialized():
-        ray.init(include_dashboard=False, log_to_driver=False)
+    with session() as ray:  # the connected Ray (coid.data.executor.use), or a local one
+        return _run(ray, todo, cfg, out, bar)
+
+
+def _run(ray, todo, cfg, out: Path, bar) -> list[dict]:
     task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(_shard_task)
     counter = ray.remote(num_cpus=0)(_Counter).remote() if bar is not None else None
     pending = [task.remote(s, cfg, str(out), counter) for s in todo]
