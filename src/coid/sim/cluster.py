@@ -68,8 +68,8 @@ def _run(ray, todo, cfg, out: Path, bar) -> list[dict]:
             try:
                 stats.append(ray.get(ref))
             except ray.exceptions.RayTaskError as e:  # the shard's own error, as a local run
-                for ref in pending:
-                    ray.cancel(ref, force=True)
+                for other in pending:
+                    ray.cancel(other, force=True)
                 raise e.as_instanceof_cause() from None
         if counter is not None:
             bar.n = ray.get(counter.total.remote())
