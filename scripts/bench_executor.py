@@ -69,7 +69,11 @@ def _ray_run(ray_bin, args, common, out, env) -> tuple[float, float, dict]:
         else:
             sys.exit("ray start --head did not start")
         start_s = time.perf_counter() - t0
-        pointer = current.read_text() if current.exists() else None
+        for _ in range(100):  # the head writes its address just after the message
+            if current.exists():
+                pointer = current.read_text()
+                break
+            time.sleep(0.1)
         wall, res = _coid([*common, "--out", str(out), "--executor", "ray", "--address",
                            args.address], env)
         return start_s, wall, res
