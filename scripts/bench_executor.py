@@ -140,7 +140,7 @@ def main() -> int:
         print(f"local: {args.pairs / local_s:.2f} pairs/s wall; {cpu_s:.4f} CPU s per pair "
               f"(per core: {1 / cpu_s:.2f} pairs/s)")
         for n_pairs in (69_469, 1_000_000):
-            row = ", ".join(f"{n} cores {n_pairs * cpu_s / n / 3600:.2f} h"
+            row = ", ".join(f"{n} cores {n_pairs * cpu_s / n / 60:.1f} min"
                             for n in (2, 16, 64, 256, 1024))
             print(f"projected {n_pairs:,} pairs: {row}")
         return 0 if same else 1
