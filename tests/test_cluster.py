@@ -38,7 +38,8 @@ def _same(a: dict, b: dict):
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
-def test_simulate_on_ray_equals_local_after_a_crashed_worker_and_resumes(local_ray, tmp_path):
+def test_simulate_on_ray_equals_local_after_a_crashed_worker_and_resumes(local_ray, tmp_path,
+                                                                         capsys):
     pytest.importorskip("open3d")
     pytest.importorskip("libsumo")
     from coid.sim.generate import SimConfig, generate, plan
@@ -49,6 +50,7 @@ def test_simulate_on_ray_equals_local_after_a_crashed_worker_and_resumes(local_r
     with executor.use("ray"):
         res = generate(cfg, tmp_path / "ray", progress=True, executor="ray")
     assert local["complete"] and res["complete"] and res["shards_written"] == 8
+    assert "8/8" in capsys.readouterr().err  # the bar ends at every pair, counted once
     assert sorted(s["run"] for s in res["shards"]) == [s.run for s in plan(cfg)]  # each once
     assert (tmp_path / "ray" / f".crashed-{CRASH}").exists()  # the worker did die once
     _same(npz.to_arrays(npz.load(tmp_path / "ray")), npz.to_arrays(npz.load(tmp_path / "local")))

@@ -74,6 +74,8 @@ def _run(ray, todo, cfg, out: Path, bar) -> list[dict]:
         if counter is not None:
             bar.n = ray.get(counter.total.remote())
             bar.refresh()
-    if counter is not None:
+    if counter is not None:  # the last reports may still be on their way to the counter
+        bar.n = sum(st["pairs"] for st in stats)
+        bar.refresh()
         ray.kill(counter)
     return stats
