@@ -184,7 +184,7 @@ class PairSet:
         keep = self.index[np.isin(self.pair_runs()[self.index], sorted(chosen))]
         if len(keep) == 0:
             self._fail(f"runs '{runs}' select no pair (runs here: {_run_summary(self.runs())})")
-        view = object.__new__(PairSet)
+        view = object.__new__(type(self))
         view.__dict__.update(self.__dict__)
         view.index = keep
         return view
@@ -307,13 +307,9 @@ def _load_dir(path: Path, feature_dim) -> PairSet:
     repeated = sorted({s for s in shards if shards.count(s) > 1})
     if repeated:
         raise DataError(f"{mf}: lists shard {repeated[0]!r} more than once")
-    parts = [load(path / s, feature_dim) for s in shards]
-    for s, part in zip(shards[1:], parts[1:]):
-        differ = set(part.shapes) ^ set(parts[0].shapes)
-        if differ:
-            raise DataError(f"{mf}: shard {s!r} and {shards[0]!r} hold different arrays "
-                            f"({', '.join(sorted(differ))})")
-    return _nonempty(concat(parts, str(path), feature_dim))
+    from coid.data.shards import ShardedPairSet  # streams: one shard in memory at a time
+
+    return _nonempty(ShardedPairSet(path, [path / s for s in shards], feature_dim))
 
 
 def concat(parts: list[PairSet], source: str, feature_dim=FEATURE_DIM) -> PairSet:

@@ -8,6 +8,7 @@ import sys
 
 from coid.data.argtypes import at_least
 from coid.data.cli import add_data_args, open_data
+from coid.data.executor import add_executor_args, on_executor
 from coid.data.types import DataError
 from coid.matchers.cli import add_method_args, matcher_from_args, method_help
 
@@ -22,7 +23,8 @@ def add_parser(sub) -> None:
     p.add_argument("--save-predictions", metavar="FILE", help="every pair's matches, JSON lines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run_evaluate)
+    add_executor_args(p)
+    p.set_defaults(func=on_executor(run_evaluate))
 
     p = sub.add_parser("table", help="one Markdown row per method")
     add_data_args(p)
@@ -31,7 +33,8 @@ def add_parser(sub) -> None:
     add_method_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run_table)
+    add_executor_args(p)
+    p.set_defaults(func=on_executor(run_table))
 
     p = sub.add_parser("pose-errors", help="pairs whose estimated relative pose is off by more "
                        "than --tol metres from the ground-truth pose, per run")
@@ -163,7 +166,8 @@ def _add_report_parser(sub) -> None:
     p.add_argument("--threads", type=at_least(0), default=1,
                    help="torch CPU threads (default: 1; 0: torch's default)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run_report)
+    add_executor_args(p)
+    p.set_defaults(func=on_executor(run_report))
 
 
 def run_report(args) -> int:
