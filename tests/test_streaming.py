@@ -27,9 +27,7 @@ def _shards(tmp_path) -> Path:
     for j, runs in enumerate((["001", "001", "002"], ["002", "003"], ["004"] * 4)):
         pairs = [tiny_pair(10 * j + i, n_common=3 + i, run=r) for i, r in enumerate(runs)]
         arrays = npz.from_pairs(pairs)
-        if j == 1:
-            arrays["pix"] = np.zeros((len(arrays["pos"]), 2), np.float32)  # one shard only
-            del arrays["pair_id"]  # then the set numbers its pairs by position
+        arrays["pix"] = np.full((len(arrays["pos"]), 2), j, np.float32)
         npz.save(d / f"{j:04d}.npz", arrays)
         names.append(f"{j:04d}.npz")
     npz.write_manifest(d, names)

@@ -2,11 +2,12 @@
 is inspected (``coid info``) and iterated without loading it whole.
 
 ``ShardedPairSet`` is a ``PairSet`` whose pairs, arrays and figures are those of the shards
-concatenated in the manifest's order (``npz.concat``, which loads everything, gives the same):
-the arrays that every shard holds, ``pair_run`` always, global pair ids where the shards have
-none. Iterating ``pairs()`` opens each shard once, in turn; every pair owns copies of its rows, so
-a pair kept (or the last one, still bound in a loop) keeps no shard alive. ``array(name)`` of the
-whole set concatenates that one array over the shards, read one shard at a time.
+concatenated in the manifest's order (``npz.concat``, which loads everything, gives the same);
+every shard must hold the same arrays (a manifest of mixed layouts is refused), and
+``pair_run`` is added. Iterating ``pairs()`` opens each shard once, in turn; every pair owns
+copies of its rows, so a pair kept (or the last one, still bound in a loop) keeps no shard
+alive. ``array(name)`` of the whole set concatenates that one array over the shards, read one
+shard at a time.
 """
 
 from __future__ import annotations
@@ -39,8 +40,9 @@ class ShardedPairSet(PairSet):
         for f, s in zip(self._files[1:], shapes[1:]):
             differ = set(s) ^ set(shapes[0])
             if differ:
-                raise DataError(f"{directory}: shard {f.name!r} and {self._files[0].name!r} hold "
-                                f"different arrays ({', '.join(sorted(differ))})")
+                raise DataError(f"{directory / 'manifest.json'}: shard {f.name!r} and "
+                                f"{self._files[0].name!r} hold different arrays "
+                                f"({', '.join(sorted(differ))})")
         common = set(shapes[0]) | {"pair_run"}
         widths = {tuple(s["x"][1:]) for s in shapes}
         if len(widths) > 1:

@@ -31,13 +31,13 @@ class _Counter:
 
 
 def _shard_task(spec, cfg, out: str, counter):
-    from coid.sim.generate import _worker
+    from coid.sim.generate import run_shard_reporting
 
     queue = None
     if counter is not None:
         counter.start.remote(spec.index)
         queue = _CounterQueue(counter, spec.index)
-    return _worker((spec, cfg, Path(out), queue))
+    return run_shard_reporting(spec, cfg, Path(out), queue)
 
 
 class _CounterQueue:

@@ -361,8 +361,13 @@ def _init_worker(queue, parent: int) -> None:
 
 def _worker(args):
     spec, cfg, out = args
+    return run_shard_reporting(spec, cfg, out, _QUEUE)
+
+
+def run_shard_reporting(spec: ShardSpec, cfg: SimConfig, out: Path, queue) -> dict:
+    """``run_shard`` in a worker process (a pool's or a Ray task's)."""
     try:
-        return run_shard(spec, cfg, out, _QUEUE)
+        return run_shard(spec, cfg, out, queue)
     except Exception as e:  # libsumo's exceptions do not pickle: send the parent their text
         raise RuntimeError(f"shard {spec.run} ({spec.scenario}): {type(e).__name__}: {e}") \
             from None
