@@ -28,6 +28,7 @@ class Method:
     matcher: type | str  # the class, or "module:Class" where it needs torch
     network: str | None = None  # "module:Class" of the nn.Module, for networks
     weights: str | None = None  # file name of the shipped weights in coid/checkpoints/
+    extra: str | None = None  # the optional extra its imports need (pip install coid[extra])
 
     @property
     def learned(self) -> bool:
@@ -39,6 +40,14 @@ METHODS: dict[str, Method] = {
     "hog": Method(HogMatcher),
     "gnss-consensus": Method(GnssConsensusMatcher),
     "geometric-nognss": Method(GeometricNoGnssMatcher),
+    # the field's peers (checkpoints/peers.md): CBM, prior-free box registration, pygmtools
+    "cbm": Method("coid.matchers.cbm:CbmMatcher"),
+    "cbm-noprior": Method("coid.matchers.cbm:CbmNoPriorMatcher"),
+    "boxreg-noprior": Method("coid.matchers.boxreg:BoxRegNoPriorMatcher"),
+    "gm-rrwm": Method("coid.matchers.gm:GmMatcher", extra="gm"),
+    "gm-ipfp": Method("coid.matchers.gm:GmIpfpMatcher", extra="gm"),
+    "gm-sm": Method("coid.matchers.gm:GmSmMatcher", extra="gm"),
+    "gm-sinkhorn": Method("coid.matchers.gm:GmSinkhornMatcher", extra="gm"),
     "coid": Method("coid.matchers.coid:CoidMatcher", weights="coid.npz"),
     "coid-nognss": Method("coid.matchers.coid:CoidNoGnssMatcher", weights="coid.npz"),
     "coid-nognss-track": Method("coid.matchers.coid:CoidNoGnssTrackMatcher", weights="coid.npz"),
@@ -82,18 +91,20 @@ def shipped_weights(name: str) -> Path:
 
 
 def available_methods() -> list[str]:
-    """The learning-free methods, and the learned ones whose dependencies and weights exist."""
-    names = []
-    for name, m in METHODS.items():
-        if m.learned:
-            try:
-                resolve(m.matcher)
-            except ImportError:
-                continue
-            if not shipped_weights(name).exists():
-                continue
-        names.append(name)
-    return names
+    """The methods whose dependencies (and, for learned ones, weights) are installed."""
+    return [name for name in METHODS if not missing(name)]
+
+
+def missing(name: str) -> str | None:
+    """What method ``name`` lacks here (an extra, its weights), or None where it runs."""
+    m = method(name)
+    try:
+        resolve(m.matcher)
+    except ImportError as e:
+        return f"the '{m.extra}' extra" if m.extra else f"{e.name or 'a dependency'}"
+    if m.learned and not shipped_weights(name).exists():
+        return f"its weights {m.weights}"
+    return None
 
 
 def get_matcher(name: str, **kwargs) -> Matcher:
