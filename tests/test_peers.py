@@ -146,3 +146,20 @@ def test_pygmtools_and_its_numpy_solvers_work_with_the_network_blocked(tmp_path)
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.startswith("ok")
+
+
+def test_demo_names_the_extra_that_absent_rows_need(monkeypatch):
+    from coid import demo
+    from coid.matchers import registry
+
+    real = registry.resolve
+
+    def without_gm(target):
+        if isinstance(target, str) and target.startswith("coid.matchers.gm:"):
+            raise ImportError("no pygmtools", name="pygmtools")
+        return real(target)
+
+    monkeypatch.setattr(registry, "resolve", without_gm)
+    assert not set(GM) & set(registry.available_methods())
+    line = demo.absent_rows()
+    assert all(name in line for name in GM) and "'gm' extra" in line

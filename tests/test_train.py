@@ -98,7 +98,9 @@ def test_train_and_bench_commands(tiny_npz, tmp_path, capsys):
     assert main(["bench", "--method", "dmgm", "--checkpoint", str(tmp_path / "cli.pt"),
                  "--batch", "8", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"method", "single_pair_ms", "batched_pairs_per_s", "floor_pairs_per_s"}
+    assert set(out) == {"method", "single_pair_ms", "batched_pairs_per_s", "floor_pairs_per_s",
+                        "gnss_ratio", "cpu"}
+    assert out["gnss_ratio"] > 0
     assert out["single_pair_ms"] > 0 and out["floor_pairs_per_s"] > 0
 
 

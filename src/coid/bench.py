@@ -73,6 +73,34 @@ def matmul_floor(model, pairs: list[Pair]) -> float:
         return _best(run, 5)
 
 
+def gnss_ratio(pairs: list[Pair], seconds: float) -> float | None:
+    """The method's batched pairs/s over ``gnss``'s on the same pairs, timed now (None where
+    the pairs have no world positions)."""
+    from coid.matchers.registry import get_matcher
+
+    if any(p.a.pos_world is None or p.b.pos_world is None for p in pairs):
+        return None
+    gnss = get_matcher("gnss")
+    base = _best(lambda: [gnss.decide(p, gnss.threshold) for p in gnss.prepare_many(pairs)], 3)
+    return base / seconds
+
+
+def cpu_flags() -> str:
+    """The CPU model and its vector extensions, for reading a speed beside another's."""
+    model, flags = "unknown CPU", set()
+    try:
+        for line in open("/proc/cpuinfo"):
+            key, _, value = line.partition(":")
+            if key.strip() == "model name":
+                model = value.strip()
+            elif key.strip() == "flags":
+                flags = set(value.split())
+    except OSError:
+        pass
+    wanted = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_vnni", "amx_tile")
+    return f"{model} [{' '.join(f for f in wanted if f in flags)}]"
+
+
 def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoint=None,
           threads: int | None = None) -> dict:
     from coid.matchers.registry import get_matcher
@@ -96,7 +124,7 @@ def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoi
                              for p in matcher.prepare_many(pairs)], 3)
     out = {"method": method, "single_pair_ms": 1000 * single,
            "batched_pairs_per_s": len(pairs) / batched, "floor_pairs_per_s": None,
-           "batch": len(pairs)}
+           "batch": len(pairs), "gnss_ratio": gnss_ratio(pairs, batched), "cpu": cpu_flags()}
     if hasattr(matcher, "model") and getattr(matcher, "arch", None) == "dmgm":
         # the floor models DMGM's products; the baselines report none
         out["floor_pairs_per_s"] = len(pairs) / matmul_floor(matcher.model, pairs)
@@ -120,9 +148,11 @@ def run(args) -> int:
               threads=args.threads)
     if args.json:
         print(json.dumps({k: r[k] for k in ("method", "single_pair_ms", "batched_pairs_per_s",
-                                             "floor_pairs_per_s")}))
+                                             "floor_pairs_per_s", "gnss_ratio", "cpu")}))
     else:
         floor = "n/a" if r["floor_pairs_per_s"] is None else f"{r['floor_pairs_per_s']:.0f}"
         print(f"{r['method']}: one pair {r['single_pair_ms']:.2f} ms; batches of {r['batch']}: "
               f"{r['batched_pairs_per_s']:.0f} pairs/s (matmul floor {floor} pairs/s)")
+        if r["gnss_ratio"] is not None:
+            print(f"  {r['gnss_ratio']:.3g} x gnss's pairs/s, timed in this run; {r['cpu']}")
     return 0

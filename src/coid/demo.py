@@ -6,7 +6,7 @@ from __future__ import annotations
 from coid.data.npz import PairSet, from_pairs, save
 from coid.eval.protocol import evaluate
 from coid.eval.tables import markdown_table
-from coid.matchers.registry import available_methods, get_matcher
+from coid.matchers.registry import METHODS, available_methods, get_matcher, missing
 from coid.sim.synthetic import generate_pairs
 
 
@@ -24,7 +24,17 @@ def run_demo(n_pairs: int = 600, seed: int = 0, out: str | None = None) -> str:
     head = (f"synthetic street scenes: {len(data)} pairs in {len(runs)} runs (seed {seed}); "
             f"thresholds fit on runs {runs[0]}-{runs[half - 1]}, reported on runs "
             f"{runs[half]}-{runs[-1]} ({len(report)} pairs)\n")
-    return head + "\n" + markdown_table(summaries)
+    return head + "\n" + markdown_table(summaries) + absent_rows()
+
+
+def absent_rows() -> str:
+    """A line per optional extra whose methods are not installed here, naming their rows."""
+    by_extra: dict[str, list[str]] = {}
+    for name, m in METHODS.items():
+        if m.extra and missing(name):
+            by_extra.setdefault(m.extra, []).append(name)
+    return "".join(f"\nnot shown: {', '.join(names)} (they need the '{extra}' extra: "
+                   f"pip install 'coid[{extra}]')" for extra, names in by_extra.items())
 
 
 def add_parser(sub) -> None:
