@@ -53,7 +53,8 @@ def test_registry_targets_resolve_in_their_layers():
         if m.learned:
             assert shipped_weights(name).parent.name == "checkpoints"
         else:
-            assert isinstance(m.matcher, type), "learning-free matchers are imported eagerly"
+            assert isinstance(m.matcher, type) or m.extra, \
+                "learning-free matchers are imported eagerly, unless they need an optional extra"
 
 
 def test_every_subcommand_module_owns_its_parser():

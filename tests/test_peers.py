@@ -59,8 +59,10 @@ def test_cbm_consensus_rejects_a_planted_outlier_pairing():
     assert {tuple(map(int, p)) for p in np.argwhere(chosen)} == {(k, k) for k in range(6)}
     # a distance gate that lets the outlier through (gnss at 7.75 m) takes it; cbm does not
     assert (6, 6) in matched(get_matcher("gnss").match(pair))
-    m = get_matcher("cbm", threshold=6.0).match(pair)
+    m = get_matcher("cbm", threshold=6.0, matches="consensus").match(pair)
     assert matched(m) == {(k, k) for k in range(6)}
+    # by default every pair is gated on its residual under the consensus' pose
+    assert matched(get_matcher("cbm", threshold=3.0).match(pair)) == {(k, k) for k in range(6)}
     pose = m.extra["relative_pose"]
     assert np.allclose(pose["t"], [0.8, -0.3], atol=0.3) and pose["n_matches"] == 6
 
@@ -163,3 +165,18 @@ def test_demo_names_the_extra_that_absent_rows_need(monkeypatch):
     assert not set(GM) & set(registry.available_methods())
     line = demo.absent_rows()
     assert all(name in line for name in GM) and "'gm' extra" in line
+
+
+def test_gm_sinkhorn_decision_is_pygmtools_unmatch_hungarian():
+    pytest.importorskip("pygmtools")
+    from coid.matchers.gm import unmatched_hungarian
+
+    matcher = get_matcher("gm-sinkhorn")
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = rng.random((5, 7)) * (rng.random((5, 7)) > 0.3)
+        for tau in (0.1, 0.5, 0.8):
+            ours = {tuple(p) for p in matcher.decide(x, tau).pairs.tolist()}
+            theirs = {tuple(p) for p in unmatched_hungarian(x, tau).tolist()
+                      if x[p[0], p[1]] > tau}
+            assert ours == theirs

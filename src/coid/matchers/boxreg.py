@@ -5,13 +5,14 @@ the extrinsics.
 
 coid's observations carry object centres, no boxes, so the affinity reduces to centre
 distances: a candidate pairing (i, j) is as alike as the distances from i to a's other objects
-are to the distances from j to b's (summed over each of a's objects' best agreeing partner), a
-quantity no rigid motion changes. The model card ``checkpoints/peers.md`` lists the departures.
+are to the distances from j to b's (paired one-to-one where they agree best), a quantity no
+rigid motion changes. The model card ``checkpoints/peers.md`` lists the departures.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 from scipy.special import logsumexp
 
 from coid.matchers.base import CostMatcher
@@ -20,15 +21,20 @@ from coid.matchers.registration import kabsch_2d, refit, residuals
 
 
 def distance_affinity(a, b, allowed, sigma: float) -> np.ndarray:
-    """[n, m] Σ_k max_l exp(-(|a_i a_k| - |b_j b_l|)² / 2σ²) over class-consistent (k, l),
-    k ≠ i, l ≠ j; zero where (i, j) is not allowed."""
+    """[n, m] the best one-to-one Σ exp(-(|a_i a_k| - |b_j b_l|)² / 2σ²) over class-consistent
+    (k, l), k ≠ i, l ≠ j (each of a's other objects agrees with at most one of b's); zero
+    where (i, j) is not allowed."""
     da, db = distances(a, a), distances(b, b)
     agree = np.exp(-0.5 * ((da[:, None, :, None] - db[None, :, None, :]) / sigma) ** 2)
     n, m = allowed.shape
     agree *= allowed[None, None]
     agree[np.arange(n), :, np.arange(n), :] = 0.0  # k = i
     agree[:, np.arange(m), :, np.arange(m)] = 0.0  # l = j
-    return agree.max(3).sum(2) * allowed
+    out = np.zeros((n, m))
+    for i, j in zip(*np.nonzero(allowed)):
+        r, c = linear_sum_assignment(agree[i, j], maximize=True)
+        out[i, j] = agree[i, j][r, c].sum()
+    return out
 
 
 def sinkhorn_dustbin(scores: np.ndarray, dustbin: float, iters: int = 50) -> np.ndarray:

@@ -100,16 +100,17 @@ def rotation(theta: float) -> np.ndarray:
 
 class CbmMatcher(CostMatcher):
     """Options, as the paper names them: ``sigma1`` (degrees), ``sigma2``, ``sigma3``,
-    ``absolute_dis_lim`` (metres); ``matches``: ``consensus`` (the paper: only the consensus
-    set's pairings may match) or ``pose`` (every class-consistent pair, by its residual under
-    the refit pose); ``classes``: forbid class mismatches (coid's; CBM has no classes)."""
+    ``absolute_dis_lim`` (metres); ``matches``: ``pose`` (every allowed pair, by its residual
+    under the refit pose) or ``consensus`` (the paper: only the consensus set's pairings);
+    ``classes``: forbid class mismatches (coid's; CBM has no classes). The defaults were chosen
+    by out-of-fold F1 over runs 069-083 (model card ``checkpoints/peers.md``)."""
 
     name = "cbm"
     default_threshold = 3.0
     needs_world = True
     frame = "world x-y correction"
     DEFAULTS = {**CostMatcher.DEFAULTS, "sigma1": 10.0, "sigma2": 3.0, "sigma3": 1.0,
-                "absolute_dis_lim": 20.0, "matches": "consensus", "classes": True}
+                "absolute_dis_lim": 20.0, "matches": "pose", "classes": True}
     CHOICES = {**CostMatcher.CHOICES, "matches": ("consensus", "pose")}
 
     def points(self, pair):

@@ -19,6 +19,7 @@ import numpy as np
 import pygmtools
 
 from coid.data.types import Matches
+from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
 from coid.matchers.geometric import class_mask, distances
 from coid.matchers.scorer import cosine
@@ -75,17 +76,21 @@ def unmatched_hungarian(x: np.ndarray, tau: float) -> np.ndarray:
 
 class GmMatcher(Matcher):
     """Options: ``sigma`` (m, the GNSS distance scale of the node affinity), ``edge_sigma`` (m,
-    the span-length tolerance), ``appearance`` (the HOG weight w), ``max_iter``."""
+    the span-length tolerance), ``appearance`` (the HOG weight w), ``max_iter``. Defaults
+    chosen by out-of-fold F1 over runs 069-083 (model card ``checkpoints/peers.md``)."""
 
     name = "gm-rrwm"
     threshold_name = "tau"
     threshold_label = "τ (node affinity)"
     default_threshold = 0.1
     needs_world = True
-    needs_features = True
-    DEFAULTS = {"sigma": 3.0, "edge_sigma": 1.0, "appearance": 0.0, "max_iter": 50}
+    DEFAULTS = {"sigma": 5.0, "edge_sigma": 2.0, "appearance": 0.0, "max_iter": 50}
 
     BATCH = 32  # pairs per solver call: pygmtools' numpy loops cost per call, not per pair
+
+    @property
+    def needs_features(self) -> bool:  # HOG only enters with an appearance weight
+        return self.options["appearance"] > 0
 
     def prepare(self, pair):
         return self.prepare_many([pair])[0]
@@ -133,7 +138,7 @@ class GmSinkhornMatcher(GmMatcher):
 
     name = "gm-sinkhorn"
     threshold_label = "τ (transport mass)"
-    DEFAULTS = {"sigma": 3.0, "appearance": 0.0, "temperature": 0.05, "dustbin": 0.1,
+    DEFAULTS = {"sigma": 5.0, "appearance": 0.0, "temperature": 0.05, "dustbin": 0.05,
                 "max_iter": 50}
 
     def prepare_many(self, pairs):
@@ -157,7 +162,9 @@ class GmSinkhornMatcher(GmMatcher):
         return out
 
     def decide(self, prepared, threshold):
+        # the clipped Hungarian is pygmtools' unmatch Hungarian (unmatched_hungarian) exactly,
+        # without its per-call overhead: a pair is kept where x_ij beats τ
         x = prepared
-        pairs = unmatched_hungarian(x, threshold) if x.size else np.zeros((0, 2), np.int64)
-        pairs = pairs[x[pairs[:, 0], pairs[:, 1]] > 0] if len(pairs) else pairs
-        return Matches(pairs, x[pairs[:, 0], pairs[:, 1]], x, {})
+        r, c = assign(np.where(x > 0, 1.0 - x, np.inf), 1.0 - threshold)
+        pairs = np.stack([r, c], 1)
+        return Matches(pairs, x[r, c], x, {})

@@ -13,6 +13,8 @@ from pathlib import Path
 
 from coid.data.types import DataError
 from coid.matchers.base import Matcher
+from coid.matchers.boxreg import BoxRegNoPriorMatcher
+from coid.matchers.cbm import CbmMatcher, CbmNoPriorMatcher
 from coid.matchers.geometric import (
     GeometricNoGnssMatcher,
     GnssConsensusMatcher,
@@ -25,7 +27,7 @@ CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
 
 @dataclass(frozen=True)
 class Method:
-    matcher: type | str  # the class, or "module:Class" where it needs torch
+    matcher: type | str  # the class, or "module:Class" where it needs torch or an extra
     network: str | None = None  # "module:Class" of the nn.Module, for networks
     weights: str | None = None  # file name of the shipped weights in coid/checkpoints/
     extra: str | None = None  # the optional extra its imports need (pip install coid[extra])
@@ -41,9 +43,9 @@ METHODS: dict[str, Method] = {
     "gnss-consensus": Method(GnssConsensusMatcher),
     "geometric-nognss": Method(GeometricNoGnssMatcher),
     # the field's peers (checkpoints/peers.md): CBM, prior-free box registration, pygmtools
-    "cbm": Method("coid.matchers.cbm:CbmMatcher"),
-    "cbm-noprior": Method("coid.matchers.cbm:CbmNoPriorMatcher"),
-    "boxreg-noprior": Method("coid.matchers.boxreg:BoxRegNoPriorMatcher"),
+    "cbm": Method(CbmMatcher),
+    "cbm-noprior": Method(CbmNoPriorMatcher),
+    "boxreg-noprior": Method(BoxRegNoPriorMatcher),
     "gm-rrwm": Method("coid.matchers.gm:GmMatcher", extra="gm"),
     "gm-ipfp": Method("coid.matchers.gm:GmIpfpMatcher", extra="gm"),
     "gm-sm": Method("coid.matchers.gm:GmSmMatcher", extra="gm"),
