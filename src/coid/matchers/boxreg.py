@@ -71,12 +71,13 @@ class BoxRegNoPriorMatcher(CostMatcher):
     """Options: ``sigma`` (m, the affinity's distance tolerance), ``temperature`` (the affinity
     divided by it is the transport's log-score), ``dustbin`` (the dustbin's log-score),
     ``min_weight`` (the smallest transport weight an SVD pairing may have), ``inlier`` (m, the
-    one-to-one inliers the pose is refit on)."""
+    one-to-one inliers the pose is refit on). ``sigma`` and ``min_weight`` were chosen by
+    out-of-fold F1 over runs 069-083 (model card ``checkpoints/peers.md``)."""
 
     name = "boxreg-noprior"
     default_threshold = 3.0
-    DEFAULTS = {**CostMatcher.DEFAULTS, "sigma": 1.0, "temperature": 0.5, "dustbin": 1.0,
-                "min_weight": 0.2, "inlier": 3.0}
+    DEFAULTS = {**CostMatcher.DEFAULTS, "sigma": 2.0, "temperature": 0.5, "dustbin": 1.0,
+                "min_weight": 0.5, "inlier": 3.0}
 
     def cost(self, pair):
         o = self.options
