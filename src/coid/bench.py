@@ -81,7 +81,8 @@ def gnss_ratio(pairs: list[Pair], seconds: float) -> float | None:
     if any(p.a.pos_world is None or p.b.pos_world is None for p in pairs):
         return None
     gnss = get_matcher("gnss")
-    base = _best(lambda: [gnss.decide(p, gnss.threshold) for p in gnss.prepare_many(pairs)], 3)
+    # gnss takes milliseconds a batch: more repeats keep its median steady on shared cores
+    base = _best(lambda: [gnss.decide(p, gnss.threshold) for p in gnss.prepare_many(pairs)], 21)
     return base / seconds
 
 

@@ -94,5 +94,5 @@ class BoxRegNoPriorMatcher(CostMatcher):
         cost = np.where(allowed, residuals(a, b, r, t), np.inf)
         return cost, pose_extra(r, t, n_in, "bird's-eye a -> b")
 
-    def grid(self):
-        return np.arange(0.2, 6.01, 0.2)
+    def grid(self):  # as wide as gnss's: a pose off by metres still leaves pairs to gate
+        return np.arange(0.2, 10.01, 0.2)
