@@ -75,7 +75,7 @@ class BoxRegNoPriorMatcher(CostMatcher):
     out-of-fold F1 over runs 069-083 (model card ``checkpoints/peers.md``)."""
 
     name = "boxreg-noprior"
-    default_threshold = 3.0
+    default_threshold = 9.4  # fit on runs 069-083, as every stored gate
     DEFAULTS = {**CostMatcher.DEFAULTS, "sigma": 2.0, "temperature": 0.5, "dustbin": 1.0,
                 "min_weight": 0.5, "inlier": 3.0}
 

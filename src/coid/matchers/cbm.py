@@ -106,7 +106,7 @@ class CbmMatcher(CostMatcher):
     by out-of-fold F1 over runs 069-083 (model card ``checkpoints/peers.md``)."""
 
     name = "cbm"
-    default_threshold = 3.0
+    default_threshold = 3.6  # fit on runs 069-083, as every stored gate
     needs_world = True
     frame = "world x-y correction"
     DEFAULTS = {**CostMatcher.DEFAULTS, "sigma1": 10.0, "sigma2": 3.0, "sigma3": 1.0,
@@ -141,6 +141,7 @@ class CbmNoPriorMatcher(CbmMatcher):
     distance limit (the frames share no origin)."""
 
     name = "cbm-noprior"
+    default_threshold = 3.6
     needs_world = False
     frame = "bird's-eye a -> b"
     DEFAULTS = {**CbmMatcher.DEFAULTS, "rotations": 36}

@@ -82,7 +82,7 @@ class GmMatcher(Matcher):
     name = "gm-rrwm"
     threshold_name = "tau"
     threshold_label = "τ (node affinity)"
-    default_threshold = 0.1
+    default_threshold = 0.4  # fit on runs 069-083 (all three QAP solvers), as every stored gate
     needs_world = True
     DEFAULTS = {"sigma": 5.0, "edge_sigma": 2.0, "appearance": 0.0, "max_iter": 50}
 
@@ -138,6 +138,7 @@ class GmSinkhornMatcher(GmMatcher):
 
     name = "gm-sinkhorn"
     threshold_label = "τ (transport mass)"
+    default_threshold = 0.55
     DEFAULTS = {"sigma": 5.0, "appearance": 0.0, "temperature": 0.05, "dustbin": 0.05,
                 "max_iter": 50}
 
