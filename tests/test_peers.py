@@ -180,3 +180,25 @@ def test_gm_sinkhorn_decision_is_pygmtools_unmatch_hungarian():
             theirs = {tuple(p) for p in unmatched_hungarian(x, tau).tolist()
                       if x[p[0], p[1]] > tau}
             assert ours == theirs
+
+
+def test_peers_run_through_the_report(tmp_path):
+    pytest.importorskip("matplotlib")
+    import json
+
+    from coid.cli import main
+    from coid.data.npz import from_pairs, save
+    from coid.sim.synthetic import generate_pairs
+
+    data = tmp_path / "syn.npz"
+    save(data, from_pairs(generate_pairs(36, seed=5, n_runs=6)))
+    names = ["cbm", "boxreg-noprior"] + (["gm-sinkhorn"] if not missing("gm-sinkhorn") else [])
+    argv = ["report", str(data), "--runs", "003-005", "--calibrate-runs", "000-002", "--out",
+            str(tmp_path / "r"), "--sweep-max-pairs", "8", "--n-boot", "20", "--depth-levels",
+            "0,1", "--gnss-levels", "0,3", "--qualitative", "0", "--no-progress",
+            "--sweep-method", "cbm"]
+    for name in names:
+        argv += ["--method", name]
+    assert main(argv) == 0
+    numbers = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert set(names) <= set(numbers["methods"])
