@@ -55,7 +55,8 @@ def test_registry_targets_resolve_in_their_layers():
             assert shipped_weights(name).parent.name == home
             assert shipped_weights(name).exists(), name
         else:
-            assert isinstance(m.matcher, type), "learning-free matchers are imported eagerly"
+            assert isinstance(m.matcher, type) or m.extra, \
+                "learning-free matchers are imported eagerly, unless they need an optional extra"
         if m.geometry_weights is not None:
             assert shipped_weights(name, appearance=False).exists(), name
 

@@ -31,8 +31,13 @@ def run_demo(n_pairs: int = 600, seed: int = 0, out: str | None = None) -> str:
     head = (f"synthetic street scenes: {len(data)} pairs in {len(runs)} runs (seed {seed}); "
             f"thresholds fit on runs {runs[0]}-{runs[half - 1]}, reported on runs "
             f"{runs[half]}-{runs[-1]} ({len(report)} pairs)\n")
+    return head + "\n" + markdown_table(summaries) + absent_rows()
+
+
+def absent_rows() -> str:
+    """One line naming the rows left out here and the extra each needs, or nothing."""
     note = unavailable_note()
-    return head + "\n" + markdown_table(summaries) + (f"\n{note}" if note else "")
+    return f"\n{note}" if note else ""
 
 
 def add_parser(sub) -> None:

@@ -15,6 +15,8 @@ from pathlib import Path
 from coid.data.extras import install_hint
 from coid.data.types import DataError
 from coid.matchers.base import Matcher
+from coid.matchers.boxreg import BoxRegNoPriorMatcher
+from coid.matchers.cbm import CbmMatcher, CbmNoPriorMatcher
 from coid.matchers.geometric import (
     GeometricNoGnssMatcher,
     GnssConsensusMatcher,
@@ -30,11 +32,12 @@ CHECKOUT_MODELS = Path(__file__).resolve().parents[3] / "models" / MODELS_PACKAG
 
 @dataclass(frozen=True)
 class Method:
-    matcher: type | str  # the class, or "module:Class" where it needs torch
+    matcher: type | str  # the class, or "module:Class" where it needs torch or an extra
     network: str | None = None  # "module:Class" of the nn.Module, for networks
     weights: str | None = None  # file name of the shipped weights (see shipped_weights)
     # coid*: the weights for input without appearance features (their MLP reads none)
     geometry_weights: str | None = None
+    extra: str | None = None  # the optional extra its imports need, where not 'nn'
 
     @property
     def learned(self) -> bool:
@@ -46,6 +49,14 @@ METHODS: dict[str, Method] = {
     "hog": Method(HogMatcher),
     "gnss-consensus": Method(GnssConsensusMatcher),
     "geometric-nognss": Method(GeometricNoGnssMatcher),
+    # the field's peers (checkpoints/peers.md): CBM, prior-free box registration, pygmtools
+    "cbm": Method(CbmMatcher),
+    "cbm-noprior": Method(CbmNoPriorMatcher),
+    "boxreg-noprior": Method(BoxRegNoPriorMatcher),
+    "gm-rrwm": Method("coid.matchers.gm:GmMatcher", extra="gm"),
+    "gm-ipfp": Method("coid.matchers.gm:GmIpfpMatcher", extra="gm"),
+    "gm-sm": Method("coid.matchers.gm:GmSmMatcher", extra="gm"),
+    "gm-sinkhorn": Method("coid.matchers.gm:GmSinkhornMatcher", extra="gm"),
     "coid": Method("coid.matchers.coid:CoidMatcher", weights="coid.npz",
                    geometry_weights="coid-noapp.npz"),
     "coid-nognss": Method("coid.matchers.coid:CoidNoGnssMatcher", weights="coid.npz",
@@ -113,7 +124,7 @@ def needs(name: str) -> dict:
     """What method ``name`` needs of its input and install: ``inputs`` (required observation
     keys), ``optional`` (read where present), ``extra`` (None for the core install)."""
     m = method(name)
-    extra = "nn" if m.network else None
+    extra = m.extra or ("nn" if m.network else None)
     try:
         cls = resolve(m.matcher)
     except ImportError:
@@ -130,29 +141,35 @@ def needs(name: str) -> dict:
 
 
 def available_methods() -> list[str]:
-    """The learning-free methods, and the learned ones whose dependencies and weights exist."""
-    names = []
-    for name, m in METHODS.items():
-        if m.learned:
-            try:
-                resolve(m.matcher)
-            except ImportError:
-                continue
-            if not shipped_weights(name).exists():
-                continue
-        names.append(name)
-    return names
+    """The methods whose dependencies (and, for learned ones, weights) are installed."""
+    return [name for name in METHODS if not missing(name)]
+
+
+def missing(name: str) -> str | None:
+    """What method ``name`` lacks here (an extra, its weights), or None where it runs."""
+    m = method(name)
+    try:
+        resolve(m.matcher)
+    except ImportError as e:
+        return f"the '{m.extra}' extra" if m.extra else f"{e.name or 'a dependency'}"
+    if m.learned and not shipped_weights(name).exists():
+        return f"its weights {m.weights}"
+    return None
 
 
 def unavailable_note() -> str | None:
     """One line naming the methods ``available_methods`` leaves out and the extra they need,
     or None where every method is available."""
-    have = set(available_methods())
-    left = [n for n in METHODS if n not in have]
-    if not left:
+    by_extra: dict[str, list[str]] = {}
+    for name, m in METHODS.items():
+        if missing(name):
+            by_extra.setdefault(m.extra or "nn", []).append(name)
+    if not by_extra:
         return None
-    return (f"not run: {', '.join(left)} (they need the 'nn' extra and the networks' weights: "
-            f"{install_hint('nn')})")
+    need = {"nn": "the 'nn' extra and the networks' weights"}
+    return "not run: " + "; ".join(
+        f"{', '.join(names)} (they need {need.get(extra, f'the {extra!r} extra')}: "
+        f"{install_hint(extra)})" for extra, names in by_extra.items())
 
 
 def get_matcher(name: str, **kwargs) -> Matcher:
