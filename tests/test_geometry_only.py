@@ -141,7 +141,8 @@ def test_coid_methods_lists_every_method_with_what_it_needs():
     assert needs("geometric-nognss")["inputs"] == ["pos"]
     r = subprocess.run([sys.executable, "-m", "coid.cli", "evaluate", "-h"],
                        capture_output=True, text=True)
-    assert "coid-nognss-track" in r.stdout and "bdgm" in r.stdout
+    flat = "".join(r.stdout.split())  # argparse wraps the list, also at hyphens
+    assert all(name in flat for name in METHODS), flat
 
 
 def test_fit_coid_without_appearance_writes_weights_with_no_appearance_input(tiny_npz, tmp_path):
