@@ -108,7 +108,10 @@ class GmMatcher(Matcher):
                 nodes[k], edge_affinity(pairs[k].a.bev.astype(np.float64),
                                         pairs[k].b.bev.astype(np.float64), o["edge_sigma"]),
                 n1.max(), n2.max()) for k in ks])
-            x = SOLVERS[self.name](K, n1, n2, max_iter=o["max_iter"])
+            # IPFP's line search divides by a zero curvature on flat steps, then takes the
+            # full step (pygmtools' own rule): the warning says nothing to a user
+            with np.errstate(invalid="ignore", divide="ignore"):
+                x = SOLVERS[self.name](K, n1, n2, max_iter=o["max_iter"])
             hard = pygmtools.hungarian(x, n1, n2)
             for b, k in enumerate(ks):
                 out[k] = (nodes[k], hard[b, :n1[b], :n2[b]] * (nodes[k] > 0))
