@@ -2,23 +2,50 @@
 
 ``prepare_many`` runs the network on a padded batch; ``decide`` applies the row-std θ and the
 Hungarian assignment, so the evaluation can fit θ without rerunning the network.
+
+Two decisions (option ``decision``):
+
+- ``paper``, the text's order: rows whose population std of Y is below θ are removed first
+  (non-covisible), then Hungarian on the kept rows of Y;
+- ``authors``, the authors' ``prediction()``: the pair is oriented so that the rows are the
+  graph with fewer objects (swapped when a has strictly more), Hungarian over all rows, then the
+  rows whose unbiased std (``torch.std``) of Y is ≥ θ count as retrieved. Indices are mapped back
+  to (a, b).
+
+Option ``gnss_prior``: the authors' second use of GNSS, W = Y ⊙ rownorm₁(1 / max(‖p_i − p'_j‖,
+eps)) with 3-D world distances, maximised by the Hungarian instead of Y (the std is still Y's).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from coid.data.types import Matches
+from coid.data.types import DataError, Matches, Pair
 from coid.matchers.assign import hungarian
 from coid.matchers.network import NetworkMatcher
 from coid.models.common import Batch, unpad
+
+DECISIONS = ("paper", "authors")
+
+
+@dataclass
+class Prepared:
+    """What ``decide`` takes for one pair, in the network's orientation (swapped: b's objects
+    are the rows)."""
+
+    Y: np.ndarray  # [rows, cols] SoftMax correspondence
+    W: np.ndarray | None  # [rows, cols] Y ⊙ the GNSS prior, or None without it
+    swapped: bool
 
 
 class DmgmMatcher(NetworkMatcher):
     """DMGM with its GNSS term (as the checkpoint's config says).
 
-    Options: ``steps`` overrides K (consensus steps) at inference, e.g. 0 for an ablation;
-    ``batch_size``, ``threads`` as every network.
+    Options: ``decision`` (``authors`` or ``paper``, above), ``gnss_prior`` (the GNSS prior on
+    Y before the Hungarian; needs world positions), ``steps`` overrides K (consensus steps) at
+    inference, e.g. 0 for an ablation; ``batch_size``, ``threads`` as every network.
     """
 
     name = "dmgm"
@@ -27,38 +54,105 @@ class DmgmMatcher(NetworkMatcher):
     threshold_label = "θ (SoftMax row std)"
     default_threshold = 0.11
     needs_world = True
-    DEFAULTS = {**NetworkMatcher.DEFAULTS, "steps": None}
+    DEFAULTS = {**NetworkMatcher.DEFAULTS, "steps": None, "decision": "authors",
+                "gnss_prior": True}
     TYPES = {**NetworkMatcher.TYPES, "steps": int}
+    CHOICES = {**NetworkMatcher.CHOICES, "decision": DECISIONS}
+
+    def _apply(self) -> None:
+        super()._apply()
+        self.needs_world = bool(getattr(self.cfg, "gnss", False)) or self.options["gnss_prior"]
+
+    def check(self, pair: Pair) -> None:
+        if self.options["gnss_prior"] and (pair.a.pos_world is None or pair.b.pos_world is None):
+            raise DataError(f"method '{self.name}' with gnss_prior=true needs world positions "
+                            "(a GNSS pose) on both sides; use --option gnss_prior=false")
+        super().check(pair)
+
+    def prepare_many(self, pairs: list[Pair]) -> list[Prepared]:
+        swap = [self.options["decision"] == "authors" and len(p.a) > len(p.b) for p in pairs]
+        views = [Pair(p.b, p.a, p.pair_id, p.run, p.frame) if s else p
+                 for p, s in zip(pairs, swap)]
+        Ys = super().prepare_many(views)
+        eps = float(getattr(self.cfg, "gnss_eps", 0.1))
+        return [Prepared(Y, gnss_prior(Y, v.a.pos_world, v.b.pos_world, eps)
+                         if self.options["gnss_prior"] else None, s)
+                for Y, v, s in zip(Ys, views, swap)]
 
     def outputs(self, b: Batch) -> list[np.ndarray]:
         """[n, m] SoftMax correspondence Y of every pair."""
         return unpad(self.model(b, steps=self.options["steps"])["Y"], b)
 
-    def decide(self, prepared: np.ndarray, threshold: float):
-        return decide(prepared, threshold)
+    def decide(self, prepared: Prepared | np.ndarray, threshold: float) -> Matches:
+        if isinstance(prepared, np.ndarray):  # a bare Y (training's dev check): no swap, no prior
+            prepared = Prepared(prepared, None, False)
+        rule = decide_authors if self.options["decision"] == "authors" else decide
+        m = rule(prepared.Y, threshold, prepared.W)
+        return swap_back(m) if prepared.swapped else m
 
     def grid(self) -> np.ndarray:
-        # a one-hot row of m columns has std sqrt(m - 1) / m: 0.4 at m = 5
-        return np.round(np.arange(0.0, 0.4501, 0.005), 4)
+        # a one-hot row of m columns has population std sqrt(m - 1) / m (0.4 at m = 5) and
+        # unbiased std 1 / sqrt(m) (0.45 at m = 5)
+        return np.round(np.arange(0.0, 0.5001, 0.005), 4)
 
 
 class DmgmNoGnssMatcher(DmgmMatcher):
-    """DMGM without the GNSS term: the paper's "w/o GPS" row; needs no world positions."""
+    """DMGM without the GNSS term: the paper's "w/o GPS" row; needs no world positions (unless
+    ``gnss_prior=true`` is asked for)."""
 
     name = "dmgm-nognss"
     needs_world = False
+    DEFAULTS = {**DmgmMatcher.DEFAULTS, "gnss_prior": False}
 
 
-def row_std(Y: np.ndarray) -> np.ndarray:
-    """[n] population standard deviation of each SoftMax row (over the valid columns)."""
-    return Y.std(axis=1) if Y.shape[1] else np.zeros(len(Y))
+def gnss_prior(Y: np.ndarray, p_a: np.ndarray, p_b: np.ndarray, eps: float = 0.1
+               ) -> np.ndarray:
+    """W [n, m] = Y ⊙ rownorm₁(1 / max(‖p_i − p'_j‖, eps)), p the [n, 3] and [m, 3] world
+    positions (the authors have no eps: a zero distance gives them inf)."""
+    d = np.linalg.norm(np.asarray(p_a, np.float64)[:, None] - np.asarray(p_b, np.float64)[None],
+                       axis=-1)
+    T = 1.0 / np.maximum(d, eps)
+    return Y * (T / np.maximum(T.sum(1, keepdims=True), 1e-12))
 
 
-def decide(Y: np.ndarray, theta: float) -> Matches:
-    """Non-covisible removal (row std ≥ θ keeps the row), then Hungarian on the kept rows.
+def row_std(Y: np.ndarray, ddof: int = 0) -> np.ndarray:
+    """[n] standard deviation of each SoftMax row over the valid columns: population (ddof 0,
+    the paper's decision) or unbiased (ddof 1, ``torch.std`` as the authors' code)."""
+    if Y.shape[1] <= ddof:
+        return np.zeros(len(Y))
+    return Y.std(axis=1, ddof=ddof)
+
+
+def decide(Y: np.ndarray, theta: float, W: np.ndarray | None = None) -> Matches:
+    """The paper's order: non-covisible removal (population row std ≥ θ keeps the row), then
+    Hungarian on the kept rows of Y (of W with the GNSS prior).
 
     Y is one pair's [n, m] SoftMax correspondence; confidence is Y_ij of each match.
     """
     s = row_std(Y)
     keep = np.flatnonzero(s >= theta) if Y.shape[1] else np.zeros(0, np.int64)
-    return hungarian(Y, keep, {"row_std": s, "kept_rows": keep})
+    m = hungarian(Y if W is None else W, keep, {"row_std": s, "kept_rows": keep})
+    return _confidence_from(m, Y)
+
+
+def decide_authors(Y: np.ndarray, theta: float, W: np.ndarray | None = None) -> Matches:
+    """The authors' order: Hungarian over all rows of Y (of W with the GNSS prior), then the
+    assigned rows whose unbiased row std of Y is ≥ θ are retrieved."""
+    s = row_std(Y, ddof=1)
+    m = hungarian(Y if W is None else W, None, {"row_std": s})
+    keep = s[m.pairs[:, 0]] >= theta if len(m.pairs) else np.zeros(0, bool)
+    m.extra["kept_rows"] = m.pairs[keep, 0]
+    return _confidence_from(Matches(m.pairs[keep], m.confidence[keep], Y, m.extra), Y)
+
+
+def _confidence_from(m: Matches, Y: np.ndarray) -> Matches:
+    """Confidence and scores are Y's, whatever the Hungarian maximised."""
+    conf = Y[m.pairs[:, 0], m.pairs[:, 1]].astype(np.float64) if len(m.pairs) else np.zeros(0)
+    return Matches(m.pairs, conf, Y, m.extra)
+
+
+def swap_back(m: Matches) -> Matches:
+    """Matches of the swapped pair (rows = b) as (a, b) index pairs, scores [n_a, n_b]."""
+    extra = dict(m.extra)
+    extra["swapped"] = True
+    return Matches(m.pairs[:, ::-1].copy(), m.confidence, m.scores.T, extra)
