@@ -107,12 +107,16 @@ def test_gnss_switch_and_refusal():
         run(model(gnss=True), [Pair(pair.a, pair.b), no_world])
 
 
-def test_dense_attention_equals_pyg_message_passing():
+AUTHORS = {"final_linear": True, "psi2_heads": 2, "plane": "xy"}
+
+
+@pytest.mark.parametrize("over", [{}, AUTHORS], ids=["coid", "authors"])
+def test_dense_attention_equals_pyg_message_passing(over):
     """The dense evaluation of the TransformerConv layers gives PyG's numbers and gradients."""
     pairs = [tiny_pair(s, n_common=3 + s, extra_a=s % 2, extra_b=1) for s in range(3)]
-    sparse = model(dropout=0.0, phi_dropout=0.0)
+    sparse = model(dropout=0.0, phi_dropout=0.0, **over)
     sparse.dense = False
-    dense = model(dropout=0.0, phi_dropout=0.0)
+    dense = model(dropout=0.0, phi_dropout=0.0, **over)
     np.testing.assert_allclose(run(dense, pairs)["S"][2], run(sparse, pairs)["S"][2],
                                rtol=1e-4, atol=1e-5)
     # training mode: same loss and gradients (indicators seeded alike)
@@ -127,3 +131,31 @@ def test_dense_attention_equals_pyg_message_passing():
         loss_mse(net(b)["Y"], b).backward()
         grads.append(torch.cat([p.grad.flatten() for p in net.parameters()]))
     torch.testing.assert_close(grads[1], grads[0], rtol=1e-3, atol=1e-6)
+
+
+def test_authors_network_keys():
+    """Each of the authors' differences is built where asked for, and only there."""
+    plain, authors = model(), model(**AUTHORS, attn_dropout=0.5, psi2_dropout=0.5,
+                                     phi_out_dropout=0.2)
+    assert not hasattr(plain.psi, "final") and authors.psi.final.in_features == 8
+    assert authors.psi2.convs[0].heads == 2 and plain.psi2.convs[0].heads == 1
+    assert all(c.dropout == 0.5 for c in [*authors.psi.convs, *authors.psi2.convs])
+    assert isinstance(authors.phi[-1], torch.nn.Dropout) and len(plain.phi) == 4
+    # attention dropout acts in training only: eval outputs are deterministic
+    pair = [tiny_pair(2)]
+    np.testing.assert_array_equal(run(authors, pair)["Y"][0], run(authors, pair)["Y"][0])
+    # in training, attention dropout alone changes the embeddings from draw to draw
+    only_attn = model(attn_dropout=0.5, dropout=0.0).train()
+    b = collate([pair_item(p, only_attn.cfg) for p in pair])
+    h1, h2 = only_attn.embed(b)[0], only_attn.embed(b)[0]
+    assert not torch.allclose(h1, h2)
+
+
+def test_config_defaults_and_old_checkpoints():
+    """DMGM() builds the trainable edge attribute; a stored config that lacks a key loads with
+    the value it was trained with."""
+    assert DmgmConfig().edge_attr == "dist_norm"
+    old = {k: v for k, v in DmgmConfig().to_dict().items() if k != "edge_attr"}
+    assert DmgmConfig.from_checkpoint(old).edge_attr == "sqdist"
+    assert DmgmConfig.from_checkpoint({**old, "edge_attr": "dist_norm"}).edge_attr == "dist_norm"
+    assert DmgmConfig.from_checkpoint(old).final_linear is False

@@ -19,15 +19,17 @@ sys.path.insert(0, str(HERE))
 
 from tiny_pairs import tiny_pair  # noqa: E402
 
+from coid.matchers.network import NetworkMatcher  # noqa: E402
 from coid.matchers.registry import METHODS, get_matcher  # noqa: E402
 
 PAIRS = [tiny_pair(seed, extra_a=seed % 3, extra_b=1 + seed % 2) for seed in range(3)]
 
 
 def outputs(name: str) -> list[np.ndarray]:
-    """[n, m] Y of each tiny pair (BDGM's mean Y; its uncertainty follows as an [n] array)."""
+    """[n, m] Y of each tiny pair (BDGM's mean Y; its uncertainty follows as an [n] array), the
+    network's outputs before any matcher's decision step."""
     out = []
-    for prep in get_matcher(name).prepare_many(PAIRS):
+    for prep in NetworkMatcher.prepare_many(get_matcher(name), PAIRS):
         out.extend(prep if isinstance(prep, tuple) else (prep,))
     return out
 

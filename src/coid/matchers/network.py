@@ -26,7 +26,7 @@ def load_network(path, arch: str | None = None):
     found = arch_of(ck)
     if arch is not None and found != arch:
         raise DataError(f"{path}: a {found} checkpoint, not {arch}")
-    model = build_network(found, ck["model"])
+    model = build_network(found, ck["model"], stored=True)
     model.load_state_dict({k: v.float() if v.is_floating_point() else v
                            for k, v in ck["state_dict"].items()})
     return model.eval(), ck

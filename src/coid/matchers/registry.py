@@ -122,10 +122,11 @@ def arch_matcher_class(arch: str) -> type[Matcher]:
     return resolve(METHODS[check_arch(arch)].matcher)
 
 
-def build_network(arch: str, model_cfg: dict):
-    """A fresh network of ``arch`` from a (partial) config dict."""
+def build_network(arch: str, model_cfg: dict, stored: bool = False):
+    """A fresh network of ``arch`` from a (partial) config dict; ``stored``: a checkpoint's, whose
+    missing keys take the values it was trained with."""
     cls = network_class(arch)
-    return cls(cls.Config.from_dict(model_cfg))
+    return cls((cls.Config.from_checkpoint if stored else cls.Config.from_dict)(model_cfg))
 
 
 def arch_of(ck: dict) -> str:

@@ -35,6 +35,12 @@ class ModelConfig:
             raise ValueError(f"unknown {cls.__name__} keys {sorted(unknown)}")
         return cls(**d)
 
+    @classmethod
+    def from_checkpoint(cls, d: dict):
+        """``from_dict`` of a stored config: a key it lacks takes the value the checkpoint was
+        trained with (``before``, where the default has changed since), not today's default."""
+        return cls.from_dict({**getattr(cls, "before", {}), **d})
+
     def to_dict(self) -> dict:
         return asdict(self)
 

@@ -4,8 +4,8 @@ A CoID graph has 5-18 nodes, so PyG's gather/scatter message passing spends most
 in per-edge bookkeeping. Here each graph is a dense [n, n] block: for ``TransformerConv`` with a
 1-d edge attribute a_ij, the edge embedding is a_ij · w_e, so the attention logit is
 q_i·k_j + a_ij (q_i·w_e) and the message α_ij (v_j + a_ij w_e) — all batched matrix products over
-[B, heads, n, n]. ``dense_conv`` reproduces ``TransformerConv.forward`` (without attention dropout,
-which DMGM does not use) from the same weights.
+[B, heads, n, n]. ``dense_conv`` reproduces ``TransformerConv.forward`` from the same weights, attention-coefficient
+dropout (``conv.dropout``, the authors' 0.5) included while training.
 """
 
 from __future__ import annotations
@@ -88,6 +88,7 @@ def dense_conv(conv: TransformerConv, x: torch.Tensor, g: DenseGraphs) -> torch.
     logit = (q @ k.transpose(-1, -2) + att * (q @ we[None, :, :, None])) / math.sqrt(C)
     logit = logit.masked_fill(~g.adj[:, None], float("-inf"))
     alpha = torch.softmax(logit, dim=-1).nan_to_num(0.0)  # a node without neighbours gets 0
+    alpha = torch.nn.functional.dropout(alpha, conv.dropout, conv.training)
     out = alpha @ v + (alpha * att).sum(-1, keepdim=True) * we[None, :, None, :]
     out = g.gather(out.transpose(1, 2))  # [N, H, C]
     out = out.reshape(len(x), H * C) if conv.concat else out.mean(1)

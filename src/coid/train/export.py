@@ -19,7 +19,7 @@ def export(train_ckpt, dest, data=None, calib_runs: str | None = None, show: boo
     ck = load_checkpoint(train_ckpt)
     cfg = ck["train"]
     arch = arch_of(ck)
-    model = build_network(arch, ck["model"])
+    model = build_network(arch, ck["model"], stored=True)
     model.load_state_dict(ck["state_dict"])
     # fit the threshold with the fp16-rounded weights, the ones that ship
     half = {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()}

@@ -146,7 +146,8 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
     start, history, spent = 0, [], 0.0
     if cfg["resume"] and ck_path.exists():
         ck = load_checkpoint(ck_path)
-        if ck["model"] != cfg["model"] or arch_of(ck) != arch:
+        stored = network_class(arch_of(ck)).Config.from_checkpoint(ck["model"]).to_dict()
+        if stored != cfg["model"] or arch_of(ck) != arch:
             raise ValueError(f"{ck_path} was trained with another model config; use a new 'out'")
         model.load_state_dict(ck["state_dict"])
         opt.load_state_dict(ck["optimizer"])
