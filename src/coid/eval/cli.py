@@ -20,6 +20,7 @@ def add_parser(sub) -> None:
                    help="also report P/R/F1 averaged over batches of 500 pairs (authors' code)")
     p.add_argument("--save-predictions", metavar="FILE", help="every pair's matches, JSON lines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_protocol_arg(p)
     p.set_defaults(func=run_evaluate)
 
     p = sub.add_parser("table", help="one Markdown row per method")
@@ -27,6 +28,7 @@ def add_parser(sub) -> None:
     p.add_argument("--method", action="append", help="methods to include (default: all)")
     add_method_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
+    _add_protocol_arg(p)
     p.set_defaults(func=run_table)
 
     p = sub.add_parser("pose-errors", help="pairs whose estimated relative pose is off by more "
@@ -51,14 +53,41 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run_view)
 
 
+def _add_protocol_arg(p) -> None:
+    p.add_argument("--protocol", choices=("coid", "authors"), default="coid",
+                   help="authors: P and R per batch of 500 pairs averaged, F1 of the means, the "
+                   "threshold swept on the report pairs themselves (the authors' code; not held "
+                   "out); default coid: pooled, threshold fit on --calibrate-runs")
+
+
+def _authors(args, refuse: bool = True) -> bool:
+    """Whether --protocol authors is asked for; it refuses a calibration or a given threshold."""
+    if args.protocol != "authors":
+        return False
+    given = [f for f, v in (("--calibrate-runs", getattr(args, "calibrate_runs", None)),
+                            ("--calibrate", getattr(args, "calibrate", None)),
+                            ("--threshold", getattr(args, "threshold", None))) if v is not None]
+    if refuse and given:
+        raise DataError(f"--protocol authors sweeps the threshold on the report pairs "
+                        f"themselves; it takes no {' or '.join(given)}")
+    return True
+
+
+def _evaluate(args, name, data, calib, **kw):
+    from coid.eval.protocol import evaluate, evaluate_authors
+
+    matcher = matcher_from_args(name, args)
+    if _authors(args):
+        return evaluate_authors(matcher, data)
+    return evaluate(matcher, data, calib, args.threshold, **kw)
+
+
 def run_evaluate(args) -> int:
     from coid.eval.predictions import save_predictions
-    from coid.eval.protocol import evaluate
     from coid.eval.tables import describe, to_json
 
     data, calib = open_data(args)
-    ev = evaluate(matcher_from_args(args.method, args), data, calib, args.threshold,
-                  batch_average=args.batch_average)
+    ev = _evaluate(args, args.method, data, calib, batch_average=args.batch_average)
     if args.save_predictions:
         save_predictions(args.save_predictions, ev.outcomes)
     print(to_json(ev.summary) if args.json else describe(ev.summary))
@@ -66,14 +95,12 @@ def run_evaluate(args) -> int:
 
 
 def run_table(args) -> int:
-    from coid.eval.protocol import evaluate
     from coid.eval.tables import JSON_KEYS, markdown_table
     from coid.matchers.registry import available_methods
 
     data, calib = open_data(args)
     names = args.method or available_methods()
-    summaries = [evaluate(matcher_from_args(n, args), data, calib, args.threshold).summary
-                 for n in names]
+    summaries = [_evaluate(args, n, data, calib).summary for n in names]
     if args.json:
         print(json.dumps([{k: s[k] for k in JSON_KEYS if k in s} for s in summaries]))
     else:
@@ -140,6 +167,9 @@ def _add_report_parser(sub) -> None:
     p.add_argument("--n-boot", type=int, default=1000, help="bootstrap draws over runs")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--protocol", choices=("coid", "authors"), default="coid",
+                   help="authors: Table II gains a column, F1 by the authors' protocol (batch "
+                   "averages, θ swept on the report pairs); every other figure stays coid's")
     p.set_defaults(func=run_report)
 
 
@@ -159,7 +189,7 @@ def run_report(args) -> int:
                          sweep_methods=args.sweep_method, sweep_max_pairs=args.sweep_max_pairs,
                          qualitative=args.qualitative, qualitative_methods=args.qualitative_method,
                          n_boot=args.n_boot, threads=args.threads, show=not args.no_progress,
-                         **levels)
+                         authors_protocol=_authors(args, refuse=False), **levels)
     path = build_report(data, calib, args.out, opts)
     print(f"wrote {path} and {path.with_suffix('.html')}")
     return 0

@@ -46,9 +46,22 @@ def pooled(counts: np.ndarray) -> tuple[float, float, float]:
 
 
 def batch_averaged(counts: np.ndarray, batch: int = 500) -> tuple[float, float, float]:
-    """The authors' evaluation: P, R and F1 per batch of ``batch`` pairs, averaged over batches."""
-    rows = [pooled(counts[i:i + batch]) for i in range(0, len(counts), batch)]
-    return tuple(float(v) for v in np.mean(rows, axis=0)) if rows else (0.0, 0.0, 0.0)
+    """The authors' evaluation (``test_rural_ours.py``): precision and recall pooled within each
+    batch of ``batch`` pairs in file order, each averaged over the batches (P̄, R̄), and
+    F1 = 2·P̄·R̄ / (P̄ + R̄), not the mean of the batches' F1. ``counts`` may be [..., P, 3]."""
+    counts = np.asarray(counts)
+    if counts.shape[-2] == 0:
+        z = np.zeros(counts.shape[:-2])
+        return (z, z, z) if z.ndim else (0.0, 0.0, 0.0)
+    sums = np.stack([counts[..., i:i + batch, :].sum(-2)
+                     for i in range(0, counts.shape[-2], batch)], -2)  # [..., batches, 3]
+    prf_b = prf_arrays(sums)
+    p, r = prf_b[..., 0].mean(-1), prf_b[..., 1].mean(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(p + r > 0, 2 * p * r / (p + r), 0.0)
+    if f.ndim:
+        return p, r, f
+    return float(p), float(r), float(f)
 
 
 def per_run(counts: np.ndarray, runs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

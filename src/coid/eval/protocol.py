@@ -180,6 +180,41 @@ def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None
     return Evaluation(summary, outcomes, pairs, prepared if keep else None, fit)
 
 
+AUTHORS_SOURCE = "chosen on the report set, not held out"
+PROTOCOLS = ("coid", "authors")
+
+
+def evaluate_authors(matcher: Matcher, data: PairSet | list[Pair], *, batch: int = 500,
+                     breakdown: bool = True, show: bool = True, bar=None,
+                     prepared: list | None = None, keep: bool = False) -> Evaluation:
+    """The authors' protocol (``test_rural_ours.py``): P and R per batch of ``batch`` pairs in
+    file order, averaged over batches, F1 = 2·P̄·R̄/(P̄+R̄); the threshold swept over
+    ``matcher.authors_grid()`` on these same pairs and the best kept (the first on ties). Its
+    figure is optimistic by construction: no threshold is held out. The summary's precision,
+    recall and f1 are those batch figures; ``pooled`` holds the pooled rates at that threshold.
+    """
+    if prepared is None:
+        pairs, prepared, spent = prepare_all(matcher, data, f"evaluate {matcher.name}", show,
+                                             bar=bar)
+    else:
+        pairs, spent = list(data), 0.0
+    grid = np.asarray(matcher.authors_grid(), np.float64)
+    counts = scan(matcher, prepared, [p.ground_truth() for p in pairs], grid)
+    bp, br, bf = metrics.batch_averaged(counts, batch)
+    best = int(np.argmax(bf))
+    ev = evaluate(matcher, pairs, threshold=float(grid[best]), n_boot=0, breakdown=breakdown,
+                  show=False, keep=keep, prepared=prepared)
+    s = ev.summary
+    s["pooled"] = {k: s[k] for k in ("precision", "recall", "f1")}
+    s.update({"protocol": "authors", "precision": float(bp[best]), "recall": float(br[best]),
+              "f1": float(bf[best]), "threshold_source": AUTHORS_SOURCE, "batch_pairs": batch,
+              "authors_grid": grid.tolist(), "authors_grid_f1": [float(f) for f in bf],
+              "pairs_per_s": len(pairs) / spent if spent > 0 else float("inf")})
+    if isinstance(data, PairSet):
+        s["data"], s["runs"] = data.source, runs_text(data.runs())
+    return ev
+
+
 def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool = False,
               breakdown: bool = True, seed: int = 0) -> dict:
     counts = counts_of(outcomes)

@@ -28,7 +28,7 @@ from coid.data.noise import NoiseSets, subset
 from coid.data.npz import PairSet
 from coid.data.types import DataError
 from coid.eval import plots, studies
-from coid.eval.protocol import check_disjoint, evaluate, scan
+from coid.eval.protocol import check_disjoint, evaluate, evaluate_authors, scan
 from coid.eval.sections import (
     DEPTH_LEVELS,
     GNSS_LEVELS,
@@ -54,6 +54,7 @@ class ReportOptions:
     n_boot: int = 1000
     threads: int | None = 1
     show: bool = True
+    authors_protocol: bool = False  # Table II gains the authors'-protocol F1 column
 
 
 @dataclass
@@ -96,6 +97,12 @@ def run_method(name: str, data: PairSet, calib: PairSet | None, opts: ReportOpti
     bar.set_postfix_str(f"threshold scan {name}", refresh=True)
     rcounts = scan(m, ev.prepared, [o.gt for o in outcomes], grid)
     report_curve = studies.threshold_curve(rcounts, runs, grid, opts.n_boot, opts.seed)
+    authors = None
+    if opts.authors_protocol:  # from the same outputs; its own θ, chosen on the report pairs
+        a = evaluate_authors(m, ev.pairs, prepared=ev.prepared, breakdown=False).summary
+        authors = {k: a[k] for k in ("precision", "recall", "f1", "threshold",
+                                     "threshold_source")}
+        m.threshold = threshold
     ev.prepared = None
     conf = [o.confidence for o in outcomes]
     corr = [o.correct for o in outcomes]
@@ -105,6 +112,8 @@ def run_method(name: str, data: PairSet, calib: PairSet | None, opts: ReportOpti
     lat = studies.latency_ms(m, ev.pairs, threshold)
     res = MethodResult(name, m.threshold_name, m.threshold_label, m.needs_world, ev.summary,
                        outcomes, report_curve, calib_curve, lat, auc_ci, rel)
+    if authors is not None:
+        res.extra["authors_protocol"] = authors
     if noise is not None and (opts.sweep_methods is None or name in opts.sweep_methods):
         res.depth = _sweep(m, threshold, noise.depth, bar, "depth noise", opts)
         if noise.gnss and not m.needs_world:
@@ -187,5 +196,7 @@ def _numbers(results, noise, opts, elapsed) -> dict:
                             "auc_ci95": r.auc_ci, "latency_ms": r.latency_ms,
                             "ece": r.reliability["ece"], "depth": r.depth, "gnss": r.gnss,
                             "threshold_best_on_report": r.report_curve["best"],
-                            "threshold_best_f1_on_report": r.report_curve["best_f1"]}
+                            "threshold_best_f1_on_report": r.report_curve["best_f1"],
+                            **({"authors_protocol": r.extra["authors_protocol"]}
+                               if "authors_protocol" in r.extra else {})}
                         for n, r in results.items()}}

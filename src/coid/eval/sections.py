@@ -79,18 +79,30 @@ def data_and_protocol(doc: Document, c: Context) -> None:
 
 def table_ii(doc: Document, c: Context) -> None:
     rows = []
+    authors = c.opts.authors_protocol
     for r in c.results.values():
         s = r.summary
         rows.append([f"`{r.name}`", _ci(s, "precision"), _ci(s, "recall"), _ci(s, "f1"),
                      f"{s['auc']:.3f} ({r.auc_ci[0]:.3f}-{r.auc_ci[1]:.3f})",
                      _r(s["auc_all_entries"]), f"{s['threshold']:.3g}",
                      f"{s['pairs_per_s']:,.0f}"])
+        if authors:
+            a = r.extra["authors_protocol"]
+            rows[-1].insert(4, f"{a['f1']:.3f} (at {a['threshold']:.3g})")
     doc.para("Precision, recall and F1 with their 95 % intervals over runs; AUC is the average "
              "precision of the retrieved matches ranked by confidence (interval over runs), "
              "'AUC all' ranks every score-matrix entry as the authors' code does. The threshold "
              "column gives the fitted value; pairs/s is the report pass (prepare and decide).")
-    doc.table(["method", "precision", "recall", "F1", "AUC", "AUC all", "threshold", "pairs/s"],
-              rows)
+    if authors:
+        doc.para("'F1 authors' is the authors' protocol (their test_rural_ours.py): precision "
+                 "and recall per batch of 500 report pairs in file order, averaged over batches, "
+                 "F1 = 2·P̄·R̄/(P̄+R̄), at the threshold that maximises it on the report pairs "
+                 "themselves (DMGM: θ over 0-0.5 in steps of 0.01), so it is not held out and "
+                 "reads high. Every other figure of this report is coid's protocol.")
+    head = ["method", "precision", "recall", "F1", "AUC", "AUC all", "threshold", "pairs/s"]
+    if authors:
+        head.insert(4, "F1 authors")
+    doc.table(head, rows)
     doc.para("Thresholds: " + "; ".join(f"`{r.name}` {r.label} = {r.summary['threshold']:.3g}"
                                          for r in c.results.values()) + ".")
 

@@ -7,10 +7,10 @@ import json
 import numpy as np
 
 # keys of the one-line JSON a scripted caller reads (coid evaluate --json)
-JSON_KEYS = ("method", "n_pairs", "precision", "recall", "f1", "auc", "auc_all_entries",
+JSON_KEYS = ("method", "protocol", "n_pairs", "precision", "recall", "f1", "auc", "auc_all_entries",
              "threshold", "threshold_name", "threshold_source", "pairs_per_s", "ci95",
-             "batch_averaged", "by_class", "by_range", "by_encounter", "calibration_f1", "data",
-             "runs")
+             "batch_averaged", "pooled", "by_class", "by_range", "by_encounter", "calibration_f1",
+             "data", "runs")
 
 
 def to_json(summary: dict) -> str:
@@ -42,10 +42,17 @@ def describe(s: dict) -> str:
         f"every score entry ranked, as the authors did: {s['auc_all_entries']:.4f})",
         f"speed       {s['pairs_per_s']:.0f} pairs/s",
     ]
+    if s.get("protocol") == "authors":
+        pl = s["pooled"]
+        lines.insert(1, "protocol    authors' (P, R per batch of 500 pairs averaged, "
+                     "F1 = 2·P̄·R̄/(P̄+R̄); threshold swept on these pairs)")
+        lines.append(f"pooled      P {pl['precision']:.4f}  R {pl['recall']:.4f}  "
+                     f"F1 {pl['f1']:.4f}  (coid's pooled rates at the same threshold)")
     if "batch_averaged" in s:
         b = s["batch_averaged"]
         lines.append(f"per-500     P {b['precision']:.4f}  R {b['recall']:.4f}  F1 {b['f1']:.4f}"
-                     "  (averaged over batches of 500 pairs, as the authors' code)")
+                     "  (P and R averaged over batches of 500 pairs, F1 of the two means, as the "
+                     "authors' code)")
     for title, key in (("by class", "by_class"), ("by range", "by_range"),
                        ("by encounter", "by_encounter")):
         parts = [f"{k}: F1 {v['f1']:.3f} (n={v['n_truth']})" for k, v in s.get(key, {}).items()]

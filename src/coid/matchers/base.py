@@ -108,6 +108,11 @@ class Matcher:
     def grid(self) -> np.ndarray:
         raise NotImplementedError
 
+    def authors_grid(self) -> np.ndarray:
+        """The thresholds ``--protocol authors`` sweeps on the report pairs: the method's own
+        grid, except where the authors' code fixed one (DMGM's θ)."""
+        return self.grid()
+
     def match(self, pair: Pair, threshold: float | None = None) -> Matches:
         self.check(pair)
         return self.decide(self.prepare(pair), self.threshold if threshold is None else threshold)

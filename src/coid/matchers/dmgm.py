@@ -95,6 +95,9 @@ class DmgmMatcher(NetworkMatcher):
         # unbiased std 1 / sqrt(m) (0.45 at m = 5)
         return np.round(np.arange(0.0, 0.5001, 0.005), 4)
 
+    def authors_grid(self) -> np.ndarray:
+        return np.round(np.linspace(0.0, 0.5, 51), 2)  # test_rural_ours.py's θ sweep
+
 
 class DmgmNoGnssMatcher(DmgmMatcher):
     """DMGM without the GNSS term: the paper's "w/o GPS" row; needs no world positions (unless

@@ -4,8 +4,8 @@ A CoID graph has 5-18 nodes, so PyG's gather/scatter message passing spends most
 in per-edge bookkeeping. Here each graph is a dense [n, n] block: for ``TransformerConv`` with a
 1-d edge attribute a_ij, the edge embedding is a_ij · w_e, so the attention logit is
 q_i·k_j + a_ij (q_i·w_e) and the message α_ij (v_j + a_ij w_e) — all batched matrix products over
-[B, heads, n, n]. ``dense_conv`` reproduces ``TransformerConv.forward`` from the same weights, attention-coefficient
-dropout (``conv.dropout``, the authors' 0.5) included while training.
+[B, heads, n, n]. ``dense_conv`` reproduces ``TransformerConv.forward`` from the same weights,
+attention-coefficient dropout (``conv.dropout``, the authors' 0.5) included while training.
 """
 
 from __future__ import annotations
