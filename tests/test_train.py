@@ -51,6 +51,20 @@ def test_killed_then_resumed_equals_uninterrupted(tiny_npz, tmp_path):
     assert strip(full["history"]) == strip(resumed["history"])
 
 
+def test_killed_mid_epoch_then_resumed_equals_uninterrupted(tiny_npz, tmp_path):
+    over = {"model": {**TINY_MODEL, "dropout": 0.5, "phi_dropout": 0.2}, "batch_size": 1,
+            "epochs": 2, "checkpoint_minutes": 1e-9}  # a checkpoint after every batch
+    full = train(config(tiny_npz, tmp_path / "full", **over))
+    train(config(tiny_npz, tmp_path / "cut", **over), stop_after_batches=2)  # mid epoch 1
+    assert load_checkpoint(tmp_path / "cut" / "last.pt")["batch"] == 2
+    resumed = train(config(tiny_npz, tmp_path / "cut", **over))
+    a = load_checkpoint(full["checkpoint"])["state_dict"]
+    b = load_checkpoint(resumed["checkpoint"])["state_dict"]
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    assert [r["loss"] for r in full["history"]] == [r["loss"] for r in resumed["history"]]
+
+
 def test_export_and_matchers(tiny_npz, tmp_path):
     train(config(tiny_npz, tmp_path / "g", epochs=1))
     ck = export(tmp_path / "g" / "last.pt", tmp_path / "g.pt", show=False)
@@ -115,3 +129,23 @@ def test_shipped_checkpoints_load_and_record_their_config():
         assert m.needs_world is world and m.threshold == stored["model"]["theta"]
         pair = tiny_pair(4)
         assert m.match(pair).scores.shape == (len(pair.a), len(pair.b))
+
+
+def test_bench_train_and_bf16_autocast(tiny_npz, tmp_path, capsys):
+    import json
+
+    from coid.cli import main
+    from coid.train.loop import use_bf16
+
+    assert use_bf16("bf16") and not use_bf16("off")
+    with pytest.raises(ValueError, match="autocast"):
+        use_bf16("fp16")
+    # a bf16 epoch trains (the loss is finite) and its checkpoint serves the matcher
+    res = train(config(tiny_npz, tmp_path / "bf", epochs=1, autocast="bf16"))
+    assert np.isfinite(res["history"][-1]["loss"])
+    export(tmp_path / "bf" / "last.pt", tmp_path / "bf.pt", show=False)
+    assert main(["bench", "--method", "dmgm", "--checkpoint", str(tmp_path / "bf.pt"),
+                 "--train", "--batch", "4", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["train_pairs_per_s"] > 0 and out["train_batch"] == 4
+    assert (out["train_pairs_per_s_bf16"] is None) == ("amx_bf16" not in out["cpu_flags"])

@@ -20,11 +20,13 @@ def synthetic_pairs(n_pairs: int, n: int = 9, seed: int = 0) -> list[Pair]:
     out = []
     for k in range(n_pairs):
         obs = []
-        for _ in range(2):
+        for side in range(2):
             pos = np.stack([rng.uniform(-20, 20, n), rng.uniform(1, 2, n),
                             rng.uniform(5, 50, n)], 1).astype(np.float32)
+            ids = np.arange(n) if side == 0 else rng.permutation(np.arange(n // 3, n + n // 3))
             obs.append(Observation(features=rng.random((n, 900)).astype(np.float16), pos=pos,
-                                   pos_world=pos + 100, label=np.full(n, 2, np.int16)))
+                                   pos_world=pos + 100, label=np.full(n, 2, np.int16),
+                                   object_id=ids))
         out.append(Pair(obs[0], obs[1], k))
     return out
 
@@ -103,20 +105,78 @@ def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoi
     return out
 
 
+def bench_train(method: str, n_batch: int = 64, steps: int = 5, data=None, checkpoint=None,
+                threads: int | None = None, n_pairs: int = 256) -> dict:
+    """Training pairs/s of ``method``'s network: collate, forward, MSE loss, backward and an
+    Adam step per batch of ``n_batch`` pairs, median over ``steps`` batches, in fp32 and, where
+    the CPU has AMX, under bf16 autocast, timed in the same run."""
+    import torch
+
+    from coid.matchers.registry import get_matcher
+    from coid.models.common import LOSSES, collate, pair_item
+    from coid.train.loop import cpu_flags, train_step
+
+    if threads:
+        torch.set_num_threads(threads)
+    matcher = get_matcher(method, **({"checkpoint": checkpoint} if checkpoint else {}))
+    if data is not None:
+        from coid.data.npz import load
+
+        pairs = [p for _, p in zip(range(n_pairs), load(data).pairs(), strict=False)]
+    else:
+        pairs = synthetic_pairs(n_pairs)
+    items = [pair_item(p, matcher.cfg, need_world=getattr(matcher.cfg, "gnss", False))
+             for p in pairs]
+    model = matcher.model.train()
+    opt = torch.optim.Adam(model.parameters(), lr=1e-4)
+    flags = cpu_flags()
+    out = {"method": method, "train_batch": n_batch,
+           "cpu_flags": sorted(f for f in flags if f.startswith(("amx", "avx512")))}
+    for key, bf16 in (("train_pairs_per_s", False), ("train_pairs_per_s_bf16", True)):
+        if bf16 and "amx_bf16" not in flags:
+            out[key] = None
+            continue
+        def step(k=[0], bf16=bf16):  # noqa: B006 - k counts the batches taken
+            idx = [(k[0] * n_batch + i) % len(items) for i in range(n_batch)]
+            k[0] += 1
+            train_step(model, model, collate([items[i] for i in idx]), opt, LOSSES["mse"], bf16)
+
+        out[key] = n_batch / _best(step, steps)
+    out["bf16_speedup"] = (out["train_pairs_per_s_bf16"] / out["train_pairs_per_s"]
+                           if out["train_pairs_per_s_bf16"] else None)
+    return out
+
+
 def add_parser(subparsers):
     p = subparsers.add_parser("bench", help="single-pair latency and batched pairs/s")
     p.add_argument("--method", required=True)
     p.add_argument("--checkpoint")
     p.add_argument("--data", help="time real pairs from this file (default: synthetic 9-object)")
-    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--batch", type=int, help="pairs per batch (default 256; 64 with --train, "
+                   "the shipped configs' training batch)")
     p.add_argument("--threads", type=int, help="torch CPU threads")
+    p.add_argument("--train", action="store_true", help="training pairs/s instead (forward, "
+                   "backward, Adam step; fp32, and bf16 autocast where the CPU has AMX)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
     return p
 
 
 def run(args) -> int:
-    r = bench(args.method, args.batch, data=args.data, checkpoint=args.checkpoint,
+    if args.train:
+        r = bench_train(args.method, args.batch or 64, data=args.data,
+                        checkpoint=args.checkpoint, threads=args.threads)
+        if args.json:
+            print(json.dumps(r))
+        else:
+            bf = r["train_pairs_per_s_bf16"]
+            bf_text = (f", bf16 autocast {bf:.1f} pairs/s ({r['bf16_speedup']:.2f}x)" if bf
+                       else ", no AMX: bf16 not timed")
+            print(f"{r['method']} training, batches of {r['train_batch']}: fp32 "
+                  f"{r['train_pairs_per_s']:.1f} pairs/s{bf_text}; CPU flags "
+                  f"{' '.join(r['cpu_flags']) or 'none of amx/avx512'}")
+        return 0
+    r = bench(args.method, args.batch or 256, data=args.data, checkpoint=args.checkpoint,
               threads=args.threads)
     if args.json:
         print(json.dumps({k: r[k] for k in ("method", "single_pair_ms", "batched_pairs_per_s",

@@ -5,8 +5,10 @@ config of ``arch`` (dmgm: DmgmConfig, the default; gcn-gm, dgmc, bdgm: the netwo
 ``coid.matchers.registry``).
 Each epoch ends with ``<out>/last.pt`` written atomically (weights, optimizer, RNG states, history,
 config, code version), so a killed run restarted with the same command continues exactly where
-the last complete epoch left it. Under ``torchrun`` (WORLD_SIZE > 1) each process takes its share
-of every batch and DistributedDataParallel averages the gradients (gloo on CPU, nccl on GPUs).
+the last complete epoch left it; within an epoch, a checkpoint every ``checkpoint_minutes``
+also records the next batch, so a run of hour-long epochs loses minutes, not the epoch. Under
+``torchrun`` (WORLD_SIZE > 1) each process takes its share of every batch and
+DistributedDataParallel averages the gradients (gloo on CPU, nccl on GPUs).
 """
 
 from __future__ import annotations
@@ -49,7 +51,41 @@ TRAIN_DEFAULTS = {
     "tensorboard": True,
     "progress": True,
     "max_pairs": 0,  # >0: only the first pairs of each split (smoke tests)
+    # bf16 autocast of the forward pass: "auto" where the CPU has AMX (amx_bf16), "bf16", "off"
+    "autocast": "off",
+    # minutes between mid-epoch checkpoints (an epoch of 60k pairs is hours); 0: epoch ends only
+    "checkpoint_minutes": 5.0,
 }
+
+
+def cpu_flags() -> set[str]:
+    """The CPU's feature flags, as lscpu shows them (Linux; empty elsewhere)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
+
+
+def use_bf16(mode: str) -> bool:
+    """Whether ``autocast`` mode runs the forward pass in bf16 on this CPU."""
+    if mode not in ("auto", "bf16", "off"):
+        raise ValueError(f"autocast is auto, bf16 or off, got {mode!r}")
+    return mode == "bf16" or (mode == "auto" and "amx_bf16" in cpu_flags())
+
+
+def train_step(net, model, b, opt, loss_fn, bf16: bool) -> float:
+    """One optimiser step on batch ``b``; the forward pass under bf16 autocast if asked."""
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+        out_b = net(b)
+        loss = sum(loss_fn(out_b[k].float(), b) for k in model.loss_keys)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return loss.item()
 
 
 def merge_config(cfg: dict | None) -> dict:
@@ -118,11 +154,13 @@ def _writer(cfg, rank):
     return SummaryWriter(str(Path(cfg["out"]) / "tb"))
 
 
-def train(config: dict | None = None, data=None, stop_after: int | None = None) -> dict:
+def train(config: dict | None = None, data=None, stop_after: int | None = None,
+          stop_after_batches: int | None = None) -> dict:
     """Train; returns {"checkpoint": path, "history": [...], "seconds": ...}.
 
     ``data`` may be a PairSet that overrides ``config["data"]``; ``stop_after`` ends the run after
-    that many epochs of this call (to test resuming, as a kill would).
+    that many epochs of this call, ``stop_after_batches`` after that many batches (to test
+    resuming, as a kill would).
     """
     cfg = merge_config(config)
     world = int(os.environ.get("WORLD_SIZE", "1"))
@@ -143,7 +181,7 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
     opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
     out = Path(cfg["out"])
     ck_path = out / "last.pt"
-    start, history, spent = 0, [], 0.0
+    start, history, spent, start_batch, start_losses = 0, [], 0.0, 0, []
     if cfg["resume"] and ck_path.exists():
         ck = load_checkpoint(ck_path)
         stored = network_class(arch_of(ck)).Config.from_checkpoint(ck["model"]).to_dict()
@@ -153,30 +191,44 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
         opt.load_state_dict(ck["optimizer"])
         _set_rng_state(ck["rng"])
         start, history, spent = ck["epoch"], ck["history"], ck["seconds"]
+        start_batch, start_losses = ck.get("batch", 0), ck.get("losses", [])  # mid-epoch
     net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
     loss_fn = LOSSES[cfg["loss"]]
+    bf16 = use_bf16(cfg["autocast"])
     writer = _writer(cfg, rank)
     bs = int(cfg["batch_size"])
     bar = tqdm(range(start, cfg["epochs"]), initial=start, total=cfg["epochs"], desc="train",
                disable=not cfg["progress"] or rank > 0, dynamic_ncols=True)
-    done = 0
+    done, batches, saved = 0, 0, time.perf_counter()
+    every = 60.0 * float(cfg["checkpoint_minutes"])
+
+    def state(epoch: int, seconds: float, row: dict, **partial) -> dict:
+        return {"format": FORMAT, "arch": arch, "model": cfg["model"], "train": cfg,
+                "state_dict": model.state_dict(), "optimizer": opt.state_dict(),
+                "epoch": epoch, "rng": _rng_state(), "history": history, "seconds": seconds,
+                "metrics": row, "code_version": code_version(), **partial}
+
     for epoch in bar:
         t0 = time.perf_counter()
         model.train()
         # the order depends on (seed, epoch) only, so a resumed run sees the same batches
         perm = np.random.default_rng([cfg["seed"], epoch]).permutation(len(train_items))
-        losses = []
-        for i in range(0, len(perm), bs):
+        first, losses = (start_batch, list(start_losses)) if epoch == start else (0, [])
+        for i in range(first, len(perm), bs):
             if len(perm[i:i + bs]) < world:  # every process must take the same steps
                 continue
             idx = perm[i:i + bs][rank::world]
             b = collate([train_items[k] for k in idx])
-            out_b = net(b)
-            loss = sum(loss_fn(out_b[k], b) for k in model.loss_keys)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            losses.append(loss.item())
+            losses.append(train_step(net, model, b, opt, loss_fn, bf16))
+            batches += 1
+            now = time.perf_counter()
+            if rank == 0 and every > 0 and now - saved >= every and i + bs < len(perm):
+                save_atomic(state(epoch, spent + now - t0, history[-1] if history else {},
+                                  batch=i + bs, losses=losses), ck_path)
+                saved = now
+            if stop_after_batches is not None and batches >= stop_after_batches:
+                bar.close()
+                return {"checkpoint": str(ck_path), "history": history, "seconds": spent}
         row = {"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan")}
         if dev_items and rank == 0 and ((epoch + 1) % cfg["dev_every"] == 0
                                         or epoch + 1 == cfg["epochs"]):
@@ -187,11 +239,8 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None) 
         row["seconds"] = spent
         history.append(row)
         if rank == 0:
-            save_atomic({"format": FORMAT, "arch": arch, "model": cfg["model"], "train": cfg,
-                         "state_dict": model.state_dict(), "optimizer": opt.state_dict(),
-                         "epoch": epoch + 1, "rng": _rng_state(), "history": history,
-                         "seconds": spent, "metrics": row, "code_version": code_version()},
-                        ck_path)
+            save_atomic(state(epoch + 1, spent, row), ck_path)
+            saved = time.perf_counter()
             with open(out / "history.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
             if writer:
