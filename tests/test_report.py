@@ -89,12 +89,18 @@ def test_same_seed_same_numbers(data, made, tmp_path):
 
 def test_sweeps_can_leave_methods_out(data, tmp_path):
     out = tmp_path / "s"
-    assert report(data, out, extra=["--sweep-method", "gnss", "--qualitative", "0"],
-                  methods=["gnss", "hog"]) == 0
+    assert report(data, out, extra=["--sweep-method", "gnss", "--qualitative", "0",
+                                    "--protocol", "authors"], methods=["gnss", "hog"]) == 0
     numbers = json.loads((out / "report.json").read_text())
     assert numbers["methods"]["gnss"]["depth"] is not None
     assert numbers["methods"]["hog"]["depth"] is None
-    assert "Not swept" in (out / "report.md").read_text()
+    md = (out / "report.md").read_text()
+    assert "Not swept" in md
+    # --protocol authors: one more Table II column; the rest stays on coid's protocol
+    assert "| F1 authors |" in md
+    g = numbers["methods"]["gnss"]
+    assert g["authors_protocol"]["threshold_source"] == "chosen on the report set, not held out"
+    assert g["summary"]["threshold_source"].startswith("calibrated on runs")
 
 
 def test_report_says_when_matplotlib_is_missing(data, tmp_path, monkeypatch, capsys):
