@@ -26,7 +26,10 @@ def export(train_ckpt, dest, data=None, calib_runs: str | None = None, show: boo
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in half.items()})
     ps = load(data or cfg["data"])
     runs = calib_runs or cfg.get("calibrate_runs") or cfg["train_runs"]
-    fit = calibrate(arch_matcher_class(arch)(model=model), ps.select(runs), show)
+    matcher = arch_matcher_class(arch)(model=model)
+    if not getattr(model.cfg, "gnss", True) and "gnss_prior" in matcher.options:
+        matcher = matcher.with_options(gnss_prior=False)  # as dmgm-nognss decides
+    fit = calibrate(matcher, ps.select(runs), show)
     key = model.cfg.threshold_key
     mcfg = dict(ck["model"], **{key: fit["threshold"]})
     metrics = {key: fit["threshold"], f"{key}_fit_runs": runs, f"{key}_fit_f1": fit["f1"],
