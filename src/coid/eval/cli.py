@@ -76,10 +76,9 @@ def _authors(args, refuse: bool = True) -> bool:
 def _evaluate(args, name, data, calib, **kw):
     from coid.eval.protocol import evaluate, evaluate_authors
 
-    matcher = matcher_from_args(name, args)
-    if _authors(args):
-        return evaluate_authors(matcher, data)
-    return evaluate(matcher, data, calib, args.threshold, **kw)
+    if _authors(args):  # refused before any network loads
+        return evaluate_authors(matcher_from_args(name, args), data)
+    return evaluate(matcher_from_args(name, args), data, calib, args.threshold, **kw)
 
 
 def run_evaluate(args) -> int:
