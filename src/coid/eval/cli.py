@@ -23,6 +23,7 @@ def add_parser(sub) -> None:
     p.add_argument("--save-predictions", metavar="FILE", help="every pair's matches, JSON lines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_protocol_arg(p)
     add_executor_args(p)
     p.set_defaults(func=on_executor(run_evaluate))
 
@@ -33,6 +34,7 @@ def add_parser(sub) -> None:
     add_method_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON list, one object per method")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_protocol_arg(p)
     add_executor_args(p)
     p.set_defaults(func=on_executor(run_table))
 
@@ -62,14 +64,41 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run_view)
 
 
+def _add_protocol_arg(p) -> None:
+    p.add_argument("--protocol", choices=("coid", "authors"), default="coid",
+                   help="authors: P and R per batch of 500 pairs averaged, F1 of the means, the "
+                   "threshold swept on the report pairs themselves (the authors' code; not held "
+                   "out); default coid: pooled, threshold fit on --calibrate-runs")
+
+
+def _authors(args, refuse: bool = True) -> bool:
+    """Whether --protocol authors is asked for; it refuses a calibration or a given threshold."""
+    if args.protocol != "authors":
+        return False
+    given = [f for f, v in (("--calibrate-runs", getattr(args, "calibrate_runs", None)),
+                            ("--calibrate", getattr(args, "calibrate", None)),
+                            ("--threshold", getattr(args, "threshold", None))) if v is not None]
+    if refuse and given:
+        raise DataError(f"--protocol authors sweeps the threshold on the report pairs "
+                        f"themselves; it takes no {' or '.join(given)}")
+    return True
+
+
+def _evaluate(args, name, data, calib, **kw):
+    from coid.eval.protocol import evaluate, evaluate_authors
+
+    show = not getattr(args, "no_progress", False)
+    if _authors(args):  # refused before any network loads
+        return evaluate_authors(matcher_from_args(name, args), data, show=show)
+    return evaluate(matcher_from_args(name, args), data, calib, args.threshold, show=show, **kw)
+
+
 def run_evaluate(args) -> int:
     from coid.eval.predictions import save_predictions
-    from coid.eval.protocol import evaluate
     from coid.eval.tables import describe, to_json, warn_intervals
 
     data, calib = open_data(args)
-    ev = evaluate(matcher_from_args(args.method, args), data, calib, args.threshold,
-                  batch_average=args.batch_average, show=not args.no_progress)
+    ev = _evaluate(args, args.method, data, calib, batch_average=args.batch_average)
     if args.save_predictions:
         save_predictions(args.save_predictions, ev.outcomes, ev.summary["method"],
                          ev.summary["threshold"])
@@ -80,7 +109,6 @@ def run_evaluate(args) -> int:
 
 def run_table(args) -> int:
     from coid.data.jsonio import dumps
-    from coid.eval.protocol import evaluate
     from coid.eval.tables import JSON_KEYS, markdown_table, warn_intervals
     from coid.matchers.registry import available_methods, unavailable_note
 
@@ -88,8 +116,7 @@ def run_table(args) -> int:
     names = args.method or available_methods()
     if not args.method and unavailable_note():
         print(f"coid: note: {unavailable_note()}", file=sys.stderr)
-    summaries = [evaluate(matcher_from_args(n, args), data, calib, args.threshold,
-                          show=not args.no_progress).summary for n in names]
+    summaries = [_evaluate(args, n, data, calib).summary for n in names]
     warn_intervals(summaries[0])
     if args.json:
         print(dumps([{k: s[k] for k in JSON_KEYS if k in s} for s in summaries]))
@@ -166,6 +193,9 @@ def _add_report_parser(sub) -> None:
     p.add_argument("--threads", type=at_least(0), default=1,
                    help="torch CPU threads (default: 1; 0: torch's default)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--protocol", choices=("coid", "authors"), default="coid",
+                   help="authors: Table II gains a column, F1 by the authors' protocol (batch "
+                   "averages, θ swept on the report pairs); every other figure stays coid's")
     add_executor_args(p)
     p.set_defaults(func=on_executor(run_report))
 
@@ -186,7 +216,7 @@ def run_report(args) -> int:
                          sweep_methods=args.sweep_method, sweep_max_pairs=args.sweep_max_pairs,
                          qualitative=args.qualitative, qualitative_methods=args.qualitative_method,
                          n_boot=args.n_boot, threads=args.threads, show=not args.no_progress,
-                         **levels)
+                         authors_protocol=_authors(args, refuse=False), **levels)
     path = build_report(data, calib, args.out, opts)
     print(f"wrote {path} and {path.with_suffix('.html')}")
     return 0
