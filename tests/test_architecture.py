@@ -89,3 +89,12 @@ def test_ray_is_imported_only_when_used():
                        env={"PYTHONPATH": str(ROOT / "src"), "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "False"
+
+
+def test_python_dash_m_coid_is_the_coid_command():
+    r = subprocess.run([sys.executable, "-m", "coid", "methods"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[0].split()[0] == "gnss"
+    r = subprocess.run([sys.executable, "-m", "coid", "evaluate", "--no-such-flag"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
