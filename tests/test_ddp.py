@@ -43,14 +43,22 @@ def test_torchrun_two_nodes_by_c10d_rendezvous(tmp_path):
            "--nproc-per-node", "1", "--rdzv-backend", "c10d",
            "--rdzv-endpoint", f"127.0.0.1:{_free_port()}", "--rdzv-id", "coid-test",
            str(script), str(tmp_path)]
-    nodes = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True) for _ in range(2)]
+    # each node's output to a file: with pipes, one node blocked on a full stderr pipe while the
+    # other is being read holds both at torchrun's exit barrier
+    logs = [(tmp_path / f"node{k}.out", tmp_path / f"node{k}.err") for k in range(2)]
+    files = [(open(o, "w"), open(e, "w")) for o, e in logs]
+    nodes = [subprocess.Popen(cmd, env=env, stdout=o, stderr=e, text=True) for o, e in files]
     try:
-        outs = [n.communicate(timeout=240) for n in nodes]
+        for n in nodes:
+            n.wait(timeout=240)
     finally:
         for n in nodes:
             if n.poll() is None:
                 n.kill()
+        for o, e in files:
+            o.close()
+            e.close()
+    outs = [(o.read_text(), e.read_text()) for o, e in logs]
     for n, (_, err) in zip(nodes, outs):
         assert n.returncode == 0, err[-2000:]
     assert sum("EPOCHS 2" in out for out, _ in outs) == 1  # rank 0 ran on one of the nodes
