@@ -1,7 +1,7 @@
 # DMGM's network as the authors' code builds it (gaopeng5/DMGM, models/kernel_trans.py and
 # models/loss_square.py): every difference from the shipped dmgm.yaml is a model key below.
 # coid train src/coid/configs/dmgm-authors.yaml
-data: ../shared/data/cad/cad-val.npz
+data: ../../../../shared/data/cad/cad-val.npz
 train_runs: "069-080"
 calibrate_runs: "081-083"
 dev_runs: "084-087"   # reported, never used to select anything
