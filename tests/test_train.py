@@ -151,3 +151,14 @@ def test_bench_train_and_bf16_autocast(tiny_npz, tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["train_pairs_per_s"] > 0 and out["train_batch"] == 4
     assert (out["train_pairs_per_s_bf16"] is None) == ("amx_bf16" not in out["cpu_flags"])
+
+
+def test_every_shipped_config_names_the_data_beside_the_checkout():
+    from pathlib import Path
+
+    configs = sorted((Path(__file__).parents[1] / "src" / "coid" / "configs").glob("*.yaml"))
+    assert configs
+    shared = Path(__file__).parents[1].parent / "shared" / "data" / "cad" / "cad-val.npz"
+    for path in configs:
+        data = Path(load_config(str(path))["data"]).resolve()
+        assert data == shared.resolve(), (path.name, data)
