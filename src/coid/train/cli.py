@@ -61,9 +61,10 @@ def load_config(path: str | None, sets: list[str] | None = None) -> dict:
         if not isinstance(cfg, dict):
             raise DataError(f"{path}: a training config is a mapping of keys, got "
                             f"{type(cfg).__name__}")
-        if isinstance(cfg.get("data"), str) and not Path(cfg["data"]).is_absolute():
-            # the config's data path is relative to the config, wherever it is run from
-            cfg["data"] = os.path.normpath(Path(path).parent / cfg["data"])
+        for key in ("data", "extra_train_data"):
+            if cfg.get(key) and isinstance(cfg[key], str) and not Path(cfg[key]).is_absolute():
+                # the config's data paths are relative to the config, wherever it is run from
+                cfg[key] = os.path.normpath(Path(path).parent / cfg[key])
     return merge_config(apply_sets(cfg, sets), where=path or "the training config")
 
 

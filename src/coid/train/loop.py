@@ -32,6 +32,8 @@ from coid.eval.protocol import evaluate
 from coid.matchers.registry import arch_matcher_class, arch_of, check_arch, network_class
 from coid.models.checkpoint import FORMAT, code_version, load_checkpoint, save_atomic
 from coid.models.common import LOSSES, collate, pair_item
+from coid.train.augment import AUG_DEFAULTS
+from coid.train.stream import TrainPairs
 
 TRAIN_DEFAULTS = {
     "arch": "dmgm",
@@ -57,6 +59,13 @@ TRAIN_DEFAULTS = {
     "autocast": "off",
     # minutes between mid-epoch checkpoints (an epoch of 60k pairs is hours); 0: epoch ends only
     "checkpoint_minutes": 5.0,
+    # augmentation drawn afresh per epoch (coid.train.augment); 0: none
+    **AUG_DEFAULTS,
+    # >0: stop after this many epochs without a better dev F1 (dev_runs disjoint from training,
+    # dev_every 1) and keep the best epoch's weights as <out>/best.pt, the run's checkpoint
+    "early_stop_patience": 0,
+    # a pair file or shard directory (coid simulate's DIR/train) whose pairs all join training
+    "extra_train_data": "",
 }
 
 
@@ -109,6 +118,11 @@ def merge_config(cfg: dict | None, where: str = "the training config") -> dict:
         least = 1 if key in ("batch_size", "dev_every") else 0
         if want in (int, float) and value < least:
             raise DataError(f"{where}: '{key}' must be >= {least}, got {value}")
+    if cfg.get("aug_drop", 0.0) >= 1:
+        raise DataError(f"{where}: 'aug_drop' is a probability below 1, got {cfg['aug_drop']}")
+    if cfg.get("early_stop_patience", 0) and (not cfg.get("dev_runs", "084-087")
+                                              or cfg.get("dev_every", 1) != 1):
+        raise DataError(f"{where}: early_stop_patience needs dev_runs and dev_every 1")
     if cfg.get("loss", "mse") not in LOSSES:
         raise DataError(f"{where}: loss {cfg['loss']!r} is one of {', '.join(LOSSES)}")
     if not isinstance(model, dict):
@@ -193,7 +207,11 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
     arch = cfg["arch"]
     mcfg = network_class(arch).Config.from_dict(cfg["model"])
     src = data if data is not None else cfg["data"]
-    _, train_items = load_items(src, cfg["train_runs"], mcfg, cfg["max_pairs"])
+    ps = load(src) if isinstance(src, (str, os.PathLike)) else src
+    sets = [ps.select(cfg["train_runs"])]
+    if cfg["extra_train_data"]:
+        sets.append(load(cfg["extra_train_data"]))
+    train_pairs = TrainPairs(sets, mcfg, cfg)
     dev_pairs, dev_items = (load_items(src, cfg["dev_runs"], mcfg, cfg["max_pairs"])
                             if cfg["dev_runs"] else ([], []))
 
@@ -201,7 +219,8 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
     model = network_class(arch)(mcfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
     out = Path(cfg["out"])
-    ck_path = out / "last.pt"
+    ck_path, best_path = out / "last.pt", out / "best.pt"
+    patience = int(cfg["early_stop_patience"])
     start, history, spent, start_batch, start_losses = 0, [], 0.0, 0, []
     if cfg["resume"] and ck_path.exists():
         ck = load_checkpoint(ck_path)
@@ -229,17 +248,24 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
                 "epoch": epoch, "rng": _rng_state(), "history": history, "seconds": seconds,
                 "metrics": row, "code_version": code_version(), **partial}
 
+    def result() -> dict:
+        best = patience and best_path.exists()
+        return {"checkpoint": str(best_path if best else ck_path), "history": history,
+                "seconds": spent}
+
     for epoch in bar:
+        if patience and _stale(history) >= patience:
+            break  # stopped early (this run, or the one it resumes)
         t0 = time.perf_counter()
         model.train()
         # the order depends on (seed, epoch) only, so a resumed run sees the same batches
-        perm = np.random.default_rng([cfg["seed"], epoch]).permutation(len(train_items))
+        perm = train_pairs.order(epoch)
         first, losses = (start_batch, list(start_losses)) if epoch == start else (0, [])
         for i in range(first, len(perm), bs):
             if len(perm[i:i + bs]) < world:  # every process must take the same steps
                 continue
-            idx = perm[i:i + bs][rank::world]
-            b = collate([train_items[k] for k in idx])
+            idx = list(range(i, min(i + bs, len(perm))))[rank::world]
+            b = collate(train_pairs.batch([perm[k] for k in idx], epoch))
             losses.append(train_step(net, model, b, opt, loss_fn, bf16))
             batches += 1
             now = time.perf_counter()
@@ -249,7 +275,7 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
                 saved = now
             if stop_after_batches is not None and batches >= stop_after_batches:
                 bar.close()
-                return {"checkpoint": str(ck_path), "history": history, "seconds": spent}
+                return result()
         row = {"epoch": epoch + 1, "loss": float(np.mean(losses)) if losses else float("nan")}
         if dev_items and rank == 0 and ((epoch + 1) % cfg["dev_every"] == 0
                                         or epoch + 1 == cfg["epochs"]):
@@ -261,6 +287,8 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
         history.append(row)
         if rank == 0:
             save_atomic(state(epoch + 1, spent, row), ck_path)
+            if patience and _stale(history) == 0:
+                save_atomic(state(epoch + 1, spent, row), best_path)
             saved = time.perf_counter()
             with open(out / "history.jsonl", "a") as f:
                 f.write(dumps(row) + "\n")
@@ -277,4 +305,10 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
     bar.close()
     if writer:
         writer.close()
-    return {"checkpoint": str(ck_path), "history": history, "seconds": spent}
+    return result()
+
+
+def _stale(history: list) -> int:
+    """Epochs since the best dev F1 (the first best where tied); 0 where the last is the best."""
+    f1 = [r.get("dev_f1", float("-inf")) for r in history]
+    return len(f1) - 1 - int(np.argmax(f1)) if f1 else 0
