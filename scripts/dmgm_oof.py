@@ -27,6 +27,8 @@ def main() -> None:
     p.add_argument("--out", required=True)
     p.add_argument("--name", help="recipe name (default: the config's file name)")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--early-stop", type=int, default=0, metavar="PATIENCE",
+                   help="early stopping: two of the fold's training runs become its dev runs")
     args = p.parse_args()
 
     import torch
@@ -48,13 +50,18 @@ def main() -> None:
             results[fold] = json.loads(done.read_text())
             continue
         others = ",".join(h for f, hs in FOLDS.items() if f != fold for h in hs)
-        cfg = load_config(args.config, [*args.set, f"train_runs={others}", "dev_runs=",
+        stop = ["dev_runs="]
+        if args.early_stop:  # the roles stay disjoint: two training runs decide when to stop
+            runs = others.split(",")
+            others, held = ",".join(runs[:-2]), ",".join(runs[-2:])
+            stop = [f"dev_runs={held}", f"early_stop_patience={args.early_stop}", "dev_every=1"]
+        cfg = load_config(args.config, [*args.set, f"train_runs={others}", *stop,
                                         f"epochs={args.epochs}", f"out={root / fold}",
                                         f"threads={args.threads}", "tensorboard=false",
                                         "progress=false"])
-        train(cfg)
+        ckpt = train(cfg)["checkpoint"]  # best.pt under early stopping
         data = data or load(cfg["data"])
-        m = get_matcher(args.method, checkpoint=root / fold / "last.pt")
+        m = get_matcher(args.method, checkpoint=ckpt)
         counts, thetas = [0, 0, 0], []
         for fit, report in (halves, halves[::-1]):
             s = evaluate(m, data.select(report), data.select(fit), n_boot=0, breakdown=False,
