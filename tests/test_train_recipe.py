@@ -96,6 +96,8 @@ def test_the_recipe_keys_are_checked(tiny_npz, tmp_path):
         merge_config(config(tiny_npz, tmp_path, early_stop_patience=2, dev_runs=""))
     with pytest.raises(DataError, match="early_stop_patience needs dev_runs"):
         merge_config(config(tiny_npz, tmp_path, early_stop_patience=2, dev_every=2))
+    with pytest.raises(DataError, match="early_stop_metric"):
+        merge_config(config(tiny_npz, tmp_path, early_stop_metric="loss"))
 
 
 def test_early_stopping_keeps_the_best_epoch(tiny_npz, tmp_path):
@@ -105,17 +107,21 @@ def test_early_stopping_keeps_the_best_epoch(tiny_npz, tmp_path):
     assert load_checkpoint(run["checkpoint"])["epoch"] == 1
     # with learning: best.pt holds the first epoch of the best dev F1, the run ends at most
     # patience epochs after it, and a resumed run that had stopped trains no further
-    out = tmp_path / "learn"
-    run = train(config(tiny_npz, out, epochs=12, early_stop_patience=3, lr=3e-2))
-    f1 = [r["dev_f1"] for r in run["history"]]
-    best = int(np.argmax(f1))
-    assert load_checkpoint(run["checkpoint"])["epoch"] == best + 1
-    assert len(f1) == 12 or len(f1) == best + 1 + 3
-    again = train(config(tiny_npz, out, epochs=12, early_stop_patience=3, lr=3e-2))
-    assert len(again["history"]) == len(f1)
-    best_w = load_checkpoint(out / "best.pt")["state_dict"]
-    assert all(torch.equal(best_w[k], v) for k, v in
-               load_checkpoint(again["checkpoint"])["state_dict"].items())
+    for metric in ("dev_f1", "dev_f1_fit"):
+        out = tmp_path / metric
+        over = {"epochs": 12, "early_stop_patience": 3, "lr": 3e-2, "early_stop_metric": metric}
+        run = train(config(tiny_npz, out, **over))
+        f1 = [r[metric] for r in run["history"]]
+        assert all("dev_theta_fit" in r for r in run["history"]) == (metric != "dev_f1")
+        assert all(r["dev_f1_fit"] >= r["dev_f1"] for r in run["history"] if "dev_f1_fit" in r)
+        best = int(np.argmax(f1))
+        assert load_checkpoint(run["checkpoint"])["epoch"] == best + 1
+        assert len(f1) == 12 or len(f1) == best + 1 + 3
+        again = train(config(tiny_npz, out, **over))
+        assert len(again["history"]) == len(f1)
+        best_w = load_checkpoint(out / "best.pt")["state_dict"]
+        assert all(torch.equal(best_w[k], v) for k, v in
+                   load_checkpoint(again["checkpoint"])["state_dict"].items())
 
 
 def test_simulated_pairs_join_the_training_split_only(tiny_npz, tmp_path):

@@ -28,7 +28,7 @@ from coid.data.jsonio import dumps
 from coid.data.npz import load
 from coid.data.progress import disabled_by_env
 from coid.data.types import DataError
-from coid.eval.protocol import evaluate
+from coid.eval.protocol import evaluate, fit_threshold
 from coid.matchers.registry import arch_matcher_class, arch_of, check_arch, network_class
 from coid.models.checkpoint import FORMAT, code_version, load_checkpoint, save_atomic
 from coid.models.common import LOSSES, collate, pair_item
@@ -64,6 +64,9 @@ TRAIN_DEFAULTS = {
     # >0: stop after this many epochs without a better dev F1 (dev_runs disjoint from training,
     # dev_every 1) and keep the best epoch's weights as <out>/best.pt, the run's checkpoint
     "early_stop_patience": 0,
+    # what it watches: dev_f1_fit, the dev F1 at the θ best on dev (θ is refit at export anyway),
+    # or dev_f1, at the config's θ
+    "early_stop_metric": "dev_f1_fit",
     # a pair file or shard directory (coid simulate's DIR/train) whose pairs all join training
     "extra_train_data": "",
 }
@@ -123,6 +126,9 @@ def merge_config(cfg: dict | None, where: str = "the training config") -> dict:
     if cfg.get("early_stop_patience", 0) and (not cfg.get("dev_runs", "084-087")
                                               or cfg.get("dev_every", 1) != 1):
         raise DataError(f"{where}: early_stop_patience needs dev_runs and dev_every 1")
+    if cfg.get("early_stop_metric", "dev_f1_fit") not in ("dev_f1_fit", "dev_f1"):
+        raise DataError(f"{where}: early_stop_metric is dev_f1_fit or dev_f1, got "
+                        f"{cfg['early_stop_metric']!r}")
     if cfg.get("loss", "mse") not in LOSSES:
         raise DataError(f"{where}: loss {cfg['loss']!r} is one of {', '.join(LOSSES)}")
     if not isinstance(model, dict):
@@ -146,9 +152,10 @@ def load_items(data, runs: str, model_cfg, max_pairs: int = 0):
 
 @torch.no_grad()
 def dev_f1(model, arch: str, pairs: list, items: list, threshold: float,
-           batch: int = 256) -> dict:
+           batch: int = 256, fit: bool = False) -> dict:
     """Pooled precision, recall, F1 on the dev pairs at a fixed threshold, decided by the arch's
-    matcher through the evaluation engine (monitoring, never selection)."""
+    matcher through the evaluation engine; with ``fit``, also the F1 at the threshold best on
+    these pairs (``f1_fit``, ``theta_fit``), which early stopping may watch."""
     was = model.training
     matcher = arch_matcher_class(arch)(model=model)  # puts the model in eval mode
     prepared = []
@@ -156,8 +163,12 @@ def dev_f1(model, arch: str, pairs: list, items: list, threshold: float,
         prepared.extend(matcher.outputs(collate(items[i:i + batch])))
     s = evaluate(matcher, pairs, threshold=threshold, n_boot=0, breakdown=False, show=False,
                  prepared=prepared).summary
+    out = {k: float(s[k]) for k in ("precision", "recall", "f1")}
+    if fit:
+        best = fit_threshold(matcher, pairs, prepared)
+        out.update(f1_fit=best["f1"], theta_fit=best["threshold"])
     model.train(was)
-    return {k: float(s[k]) for k in ("precision", "recall", "f1")}
+    return out
 
 
 def _rng_state() -> dict:
@@ -254,7 +265,7 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
                 "seconds": spent}
 
     for epoch in bar:
-        if patience and _stale(history) >= patience:
+        if patience and _stale(history, cfg["early_stop_metric"]) >= patience:
             break  # stopped early (this run, or the one it resumes)
         t0 = time.perf_counter()
         model.train()
@@ -280,14 +291,15 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
         if dev_items and rank == 0 and ((epoch + 1) % cfg["dev_every"] == 0
                                         or epoch + 1 == cfg["epochs"]):
             thr = getattr(mcfg, mcfg.threshold_key)
-            dev = dev_f1(model, arch, dev_pairs, dev_items, thr)
+            dev = dev_f1(model, arch, dev_pairs, dev_items, thr,
+                         fit=bool(patience) and cfg["early_stop_metric"] == "dev_f1_fit")
             row.update({f"dev_{k}": v for k, v in dev.items()})
         spent += time.perf_counter() - t0
         row["seconds"] = spent
         history.append(row)
         if rank == 0:
             save_atomic(state(epoch + 1, spent, row), ck_path)
-            if patience and _stale(history) == 0:
+            if patience and _stale(history, cfg["early_stop_metric"]) == 0:
                 save_atomic(state(epoch + 1, spent, row), best_path)
             saved = time.perf_counter()
             with open(out / "history.jsonl", "a") as f:
@@ -308,7 +320,7 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
     return result()
 
 
-def _stale(history: list) -> int:
-    """Epochs since the best dev F1 (the first best where tied); 0 where the last is the best."""
-    f1 = [r.get("dev_f1", float("-inf")) for r in history]
+def _stale(history: list, metric: str) -> int:
+    """Epochs since the best ``metric`` (the first best where tied); 0 where the last is best."""
+    f1 = [r.get(metric, float("-inf")) for r in history]
     return len(f1) - 1 - int(np.argmax(f1)) if f1 else 0
