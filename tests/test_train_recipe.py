@@ -79,12 +79,7 @@ def test_augmentation_is_redrawn_per_epoch_and_resumes_exactly(tiny_npz, tmp_pat
     assert any(a.x_a.shape != b.x_a.shape or not torch.equal(a.ea_a, b.ea_a)
                for a, b in zip(e0, e1))
     over = {**AUG, "batch_size": 1, "epochs": 2, "checkpoint_minutes": 1e-9}
-    full = train(config(tiny_npz, tmp_path / "full", **over))
-    train(config(tiny_npz, tmp_path / "cut", **over), stop_after_batches=3)
-    resumed = train(config(tiny_npz, tmp_path / "cut", **over))
-    a = load_checkpoint(full["checkpoint"])["state_dict"]
-    b = load_checkpoint(resumed["checkpoint"])["state_dict"]
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    full = _assert_resume_is_exact(tiny_npz, tmp_path, over, stop_after=3)
     plain = train(config(tiny_npz, tmp_path / "plain", batch_size=1, epochs=2))
     assert [r["loss"] for r in plain["history"]] != [r["loss"] for r in full["history"]]
 
@@ -162,12 +157,7 @@ def test_a_shard_directory_streams_shard_by_shard(tmp_path, monkeypatch):
     items = tp.batch(orders[0][:2], 0)
     assert len(items) == 2 and len(built) == 2  # built per batch, not per set
     over = {"batch_size": 1, "epochs": 2, "checkpoint_minutes": 1e-9, "dev_runs": "002"}
-    full = train(config(d, tmp_path / "full", **over))
-    train(config(d, tmp_path / "cut", **over), stop_after_batches=4)
-    resumed = train(config(d, tmp_path / "cut", **over))
-    a = load_checkpoint(full["checkpoint"])["state_dict"]
-    b = load_checkpoint(resumed["checkpoint"])["state_dict"]
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    _assert_resume_is_exact(d, tmp_path, over, stop_after=4)
 
 
 def test_defaults_leave_training_unchanged(tiny_npz):
@@ -180,3 +170,15 @@ def test_defaults_leave_training_unchanged(tiny_npz):
                            np.random.default_rng([cfg["seed"], 5]).permutation(4)]
     assert tp.items is not None and len(tp.items) == 4
     assert TINY_MODEL["hidden"] == cfg["model"]["hidden"]
+
+
+def _assert_resume_is_exact(data, tmp_path, over: dict, stop_after: int) -> dict:
+    """Training cut after ``stop_after`` batches and resumed ends with the uncut run's weights;
+    the uncut run's result."""
+    full = train(config(data, tmp_path / "full", **over))
+    train(config(data, tmp_path / "cut", **over), stop_after_batches=stop_after)
+    resumed = train(config(data, tmp_path / "cut", **over))
+    a = load_checkpoint(full["checkpoint"])["state_dict"]
+    b = load_checkpoint(resumed["checkpoint"])["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    return full
