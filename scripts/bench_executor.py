@@ -38,18 +38,13 @@ def _coid(args: list[str], env) -> tuple[float, dict]:
 
 
 def _cpu() -> str:
-    model, flags = platform.processor() or "?", ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-            if line.startswith("flags"):
-                keep = ("avx", "avx2", "avx512f", "fma", "sse4_2")
-                flags = " ".join(f for f in line.split(":", 1)[1].split() if f in keep)
-                break
-    except OSError:
-        pass
-    return f"{model}; {os.cpu_count()} logical CPUs; flags: {flags or '?'}"
+    from coid.data.cpu import cpu_model_and_flags
+
+    model, flags = cpu_model_and_flags()
+    if model == "unknown CPU":
+        model = platform.processor() or "?"
+    shown = " ".join(f for f in ("avx", "avx2", "avx512f", "fma", "sse4_2") if f in flags)
+    return f"{model}; {os.cpu_count()} logical CPUs; flags: {shown or '?'}"
 
 
 def _ray_run(ray_bin, args, common, out, env) -> tuple[float, float, dict]:

@@ -89,18 +89,11 @@ def gnss_ratio(pairs: list[Pair], seconds: float) -> float | None:
     return base / seconds
 
 
-def cpu_flags() -> str:
+def cpu_text() -> str:
     """The CPU model and its vector extensions, for reading a speed beside another's."""
-    model, flags = "unknown CPU", set()
-    try:
-        for line in open("/proc/cpuinfo"):
-            key, _, value = line.partition(":")
-            if key.strip() == "model name":
-                model = value.strip()
-            elif key.strip() == "flags":
-                flags = set(value.split())
-    except OSError:
-        pass
+    from coid.data.cpu import cpu_model_and_flags
+
+    model, flags = cpu_model_and_flags()
     wanted = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_vnni", "amx_tile")
     return f"{model} [{' '.join(f for f in wanted if f in flags)}]"
 
@@ -128,7 +121,7 @@ def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoi
                              for p in matcher.prepare_many(pairs)], 3)
     out = {"method": method, "single_pair_ms": 1000 * single,
            "batched_pairs_per_s": len(pairs) / batched, "floor_pairs_per_s": None,
-           "batch": len(pairs), "gnss_ratio": gnss_ratio(pairs, batched), "cpu": cpu_flags()}
+           "batch": len(pairs), "gnss_ratio": gnss_ratio(pairs, batched), "cpu": cpu_text()}
     if hasattr(matcher, "model") and getattr(matcher, "arch", None) == "dmgm":
         # the floor models DMGM's products; the baselines report none
         out["floor_pairs_per_s"] = len(pairs) / matmul_floor(matcher.model, pairs)
@@ -142,9 +135,10 @@ def bench_train(method: str, n_batch: int = 64, steps: int = 5, data=None, check
     the CPU has AMX, under bf16 autocast, timed in the same run."""
     import torch
 
+    from coid.data.cpu import cpu_flags
     from coid.matchers.registry import get_matcher
     from coid.models.common import LOSSES, collate, pair_item
-    from coid.train.loop import cpu_flags, train_step
+    from coid.train.loop import train_step
 
     if threads:
         torch.set_num_threads(threads)

@@ -24,6 +24,7 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
+from coid.data.cpu import cpu_flags
 from coid.data.jsonio import dumps
 from coid.data.npz import load
 from coid.data.progress import disabled_by_env
@@ -70,18 +71,6 @@ TRAIN_DEFAULTS = {
     # a pair file or shard directory (coid simulate's DIR/train) whose pairs all join training
     "extra_train_data": "",
 }
-
-
-def cpu_flags() -> set[str]:
-    """The CPU's feature flags, as lscpu shows them (Linux; empty elsewhere)."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("flags"):
-                    return set(line.split(":", 1)[1].split())
-    except OSError:
-        pass
-    return set()
 
 
 def use_bf16(mode: str) -> bool:
