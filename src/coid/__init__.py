@@ -6,12 +6,14 @@ The integrator's names, imported on first use so that ``import coid`` stays nump
   (``coid.api.match``);
 - ``coid.observe(rgb, depth, detections, intrinsics, camera_to_world)``: an Observation from a
   camera frame and any detector's boxes (``coid.observation.camera.observe``);
+- ``coid.observe_boxes(boxes, frame, gnss_pose=None, labels=None)``: an Observation from any 3D
+  detector's boxes ``x, y, z, l, w, h, yaw`` (``coid.observation.boxes.observe_boxes``);
 - ``coid.observation_from_dict(d)``: an Observation from the JSON schema of ``coid.api``.
 
 The matchers live in ``coid.matchers``; the function ``coid.match`` is not a package.
 """
 
-__all__ = ["match", "observation_from_dict", "observe"]
+__all__ = ["match", "observation_from_dict", "observe", "observe_boxes"]
 
 
 def __getattr__(name):
@@ -23,4 +25,8 @@ def __getattr__(name):
         from coid.observation.camera import observe
 
         return observe
+    if name == "observe_boxes":
+        from coid.observation.boxes import observe_boxes
+
+        return observe_boxes
     raise AttributeError(f"module 'coid' has no attribute {name!r}")

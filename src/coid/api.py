@@ -6,7 +6,10 @@ An observation in JSON (one vehicle, n objects)::
      "pos": [[x, y, z], ...],    # n x 3 camera frame, metres: x right, y down, z forward
      "pos_world": [[x, y, z], ...],  # optional: n x 3 world frame through the GNSS pose
      "label": [2, 0, ...],       # optional: COCO class ids
-     "pix": [[u, v], ...]}       # optional: image centres, pixels
+     "pix": [[u, v], ...],       # optional: image centres, pixels
+     "box_size": [[l, w, h], ...],  # optional: 3D box full sizes, metres (with box_yaw)
+     "box_yaw": [0.3, ...],      # optional: box yaw about the frame's vertical axis, radians
+     "frame": "camera"}          # optional: "camera" (default) or "lidar" (x forward, y left, z up)
 
 Both are specified as JSON Schema in ``coid/data/schema/`` (observation.schema.json,
 answer.schema.json). The answer::
@@ -23,7 +26,7 @@ import json
 import numpy as np
 
 from coid.data.jsonio import answer, dumps
-from coid.data.types import CLASS_NAMES, FEATURE_DIM, DataError, Observation, Pair
+from coid.data.types import CLASS_NAMES, FEATURE_DIM, FRAMES, DataError, Observation, Pair
 from coid.matchers.cli import method_help, parse_option
 from coid.matchers.registry import get_matcher
 
@@ -69,7 +72,8 @@ def observation_from_dict(d: dict, where: str = "observation") -> Observation:
     """An Observation from the JSON schema above; malformed input raises DataError."""
     if not isinstance(d, dict):
         raise DataError(f"{where}: expected a JSON object with 'pos' (and 'features', ...)")
-    unknown = set(d) - {"features", "pos", "pos_world", "label", "pix", "object_id"}
+    unknown = set(d) - {"features", "pos", "pos_world", "label", "pix", "object_id", "box_size",
+                        "box_yaw", "frame"}
     if unknown:
         raise DataError(f"{where}: unknown keys {sorted(unknown)}")
     if "pos" not in d:
@@ -93,6 +97,18 @@ def observation_from_dict(d: dict, where: str = "observation") -> Observation:
         opt["object_id"] = _array(d, "object_id", None, where, np.int64, rows=n)
         if len(np.unique(opt["object_id"])) < n:
             raise DataError(f"{where}: 'object_id' repeats an id: ids must be unique")
+    if ("box_size" in d) != ("box_yaw" in d):
+        raise DataError(f"{where}: 'box_size' and 'box_yaw' go together (a box needs both)")
+    if "box_size" in d:
+        opt["box_size"] = _array(d, "box_size", 3, where, rows=n)
+        opt["box_yaw"] = _array(d, "box_yaw", None, where, rows=n)
+        if (opt["box_size"] < 0).any():
+            raise DataError(f"{where}: 'box_size' holds negative sizes")
+    if "frame" in d:
+        if d["frame"] not in FRAMES:
+            raise DataError(f"{where}: 'frame' is {d['frame']!r}, expected one of "
+                            f"{', '.join(FRAMES)}")
+        opt["frame"] = d["frame"]
     return Observation(features=feats, pos=pos, **opt)
 
 

@@ -6,9 +6,11 @@ pair ``k`` is graph ``2k`` (vehicle a, CAD's s) and graph ``2k+1`` (vehicle b, C
 Required: ``graph_ptr`` [G+1], ``pos`` [N, 3].
 Optional per object: ``x`` [N, d] (appearance features; absent or of width 0 for geometry-only
 data, which every method but ``hog`` and the networks takes), ``pos_world``, ``pix``, ``label``,
-``actor_id``, ``pos_world_clean``.
+``actor_id``, ``pos_world_clean``, ``box_size`` [N, 3] and ``box_yaw`` [N] (3D boxes: full
+sizes l, w, h and the yaw about the frame's vertical axis, see ``types``; format version 2).
 Optional per graph: ``graph_name``, ``gnss_pose`` [G, 4, 4], ``clean_pose`` [G, 4, 4],
-``image_ref`` (path of the rendered frame, relative to the file).
+``image_ref`` (path of the rendered frame, relative to the file), ``frame`` [G] (the sensor frame
+of ``pos``, ``camera`` or ``lidar``; absent means ``camera``, as in every version-1 file).
 Optional per pair: ``pair_id``, ``pair_run``. Scalar: ``format_version``, ``source``.
 A directory holds shards and a ``manifest.json`` listing them in order.
 """
@@ -24,14 +26,16 @@ from pathlib import Path
 import numpy as np
 
 from coid.data.runs import select_runs
-from coid.data.types import CLASS_NAMES, FEATURE_DIM, DataError, Observation, Pair
+from coid.data.types import CLASS_NAMES, FEATURE_DIM, FRAMES, DataError, Observation, Pair
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: boxes and the frame tag; version-1 files load unchanged
 MANIFEST = "manifest.json"
-OBJECT_ARRAYS = ("x", "pos", "pos_world", "pix", "label", "actor_id", "pos_world_clean")
-GRAPH_ARRAYS = ("graph_name", "gnss_pose", "clean_pose", "image_ref")
+OBJECT_ARRAYS = ("x", "pos", "pos_world", "pix", "label", "actor_id", "pos_world_clean",
+                 "box_size", "box_yaw")
+GRAPH_ARRAYS = ("graph_name", "gnss_pose", "clean_pose", "image_ref", "frame")
 PAIR_ARRAYS = ("pair_id", "pair_run")
-FINITE_ARRAYS = ("pos", "pos_world", "x", "pix", "pos_world_clean", "actor_id")
+FINITE_ARRAYS = ("pos", "pos_world", "x", "pix", "pos_world_clean", "actor_id", "box_size",
+                 "box_yaw")
 UNKNOWN_LABEL = -1  # a detection without a class (the authors' importer writes it)
 
 
@@ -110,9 +114,14 @@ class PairSet:
         for name in OBJECT_ARRAYS:
             if name in self.shapes and self.shapes[name][0] != n:
                 self._fail(f"array '{name}' has {self.shapes[name][0]} rows, 'pos' has {n}")
-        for name, width in (("pos", 3), ("pos_world", 3), ("pix", 2), ("pos_world_clean", 3)):
+        for name, width in (("pos", 3), ("pos_world", 3), ("pix", 2), ("pos_world_clean", 3),
+                            ("box_size", 3)):
             if name in self.shapes and tuple(self.shapes[name][1:]) != (width,):
                 self._fail(f"array '{name}' has shape {self.shapes[name]}, expected [N, {width}]")
+        if "box_yaw" in self.shapes and len(self.shapes["box_yaw"]) != 1:
+            self._fail(f"array 'box_yaw' has shape {self.shapes['box_yaw']}, expected [N]")
+        if self.has("box_size") != self.has("box_yaw"):
+            self._fail("has one of 'box_size' and 'box_yaw' without the other")
         xs = self.shapes.get("x", (n, 0))
         if len(xs) != 2:
             self._fail(f"features 'x' have shape {xs}, expected [N, d]")
@@ -129,8 +138,14 @@ class PairSet:
         self._validate_objects()
 
     def _validate_objects(self):
-        """Classes among the known ones; actor ids whole numbers, unique within each graph
-        (a repeated id would make a wrong ground truth)."""
+        """Classes among the known ones; frames known; box sizes not negative; actor ids whole
+        numbers, unique within each graph (a repeated id would make a wrong ground truth)."""
+        if self.has("frame"):
+            bad = np.setdiff1d(self.array("frame").astype(str), FRAMES)
+            if len(bad):
+                self._fail(f"array 'frame' holds {bad[:3].tolist()}, expected {', '.join(FRAMES)}")
+        if self.has("box_size") and (self.array("box_size") < 0).any():
+            self._fail("array 'box_size' holds negative sizes")
         if self.has("label"):
             bad = np.setdiff1d(self.array("label"), [*CLASS_NAMES, UNKNOWN_LABEL])
             if len(bad):
@@ -209,7 +224,8 @@ class PairSet:
             pos=self.array("pos")[s], pos_world=rows("pos_world"),
             pix=rows("pix"), label=rows("label"), object_id=rows("actor_id"),
             gnss_pose=graph("gnss_pose"), clean_pose=graph("clean_pose"),
-            pos_world_clean=rows("pos_world_clean"), meta=meta)
+            pos_world_clean=rows("pos_world_clean"), meta=meta, box_size=rows("box_size"),
+            box_yaw=rows("box_yaw"), frame=str(graph("frame")) if self.has("frame") else "camera")
 
     def pair(self, k: int) -> Pair:
         """Pair ``k`` of the file (not of this view)."""
@@ -388,7 +404,8 @@ def from_pairs(pairs: list[Pair]) -> dict[str, np.ndarray]:
            "graph_name": np.array([f"{p.run}_{p.frame}" for p in pairs for _ in (0, 1)])}
     optional = {"pos_world": ("pos_world", np.float32), "pix": ("pix", np.float32),
                 "label": ("label", np.int16), "actor_id": ("object_id", np.int64),
-                "pos_world_clean": ("pos_world_clean", np.float32)}
+                "pos_world_clean": ("pos_world_clean", np.float32),
+                "box_size": ("box_size", np.float32), "box_yaw": ("box_yaw", np.float32)}
     for name, (attr, dtype) in optional.items():
         if all(getattr(o, attr) is not None for o in obs):
             out[name] = np.concatenate([getattr(o, attr) for o in obs]).astype(dtype)
@@ -397,4 +414,6 @@ def from_pairs(pairs: list[Pair]) -> dict[str, np.ndarray]:
             out[name] = np.stack([getattr(o, name) for o in obs]).astype(np.float64)
     if all("image" in o.meta for o in obs):
         out["image_ref"] = np.array([o.meta["image"] for o in obs])
+    if any(o.frame != "camera" for o in obs):
+        out["frame"] = np.array([o.frame for o in obs])
     return out

@@ -20,7 +20,8 @@ import numpy as np
 from coid.data.npz import GRAPH_ARRAYS, OBJECT_ARRAYS, PAIR_ARRAYS, PairSet, _npz_shapes, load
 from coid.data.types import DataError, Observation, Pair
 
-_ROW_ARRAYS = ("features", "pos", "pos_world", "pix", "label", "object_id", "pos_world_clean")
+_ROW_ARRAYS = ("features", "pos", "pos_world", "pix", "label", "object_id", "pos_world_clean",
+               "box_size", "box_yaw")
 
 
 class ShardedPairSet(PairSet):

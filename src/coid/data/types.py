@@ -1,10 +1,19 @@
 """The shared types: one vehicle's observation, a pair of them, and their ground truth.
 
-Frames (the CAD convention, kept for every origin):
-- camera frame: x right, y down, z forward, metres; the bird's-eye plane is camera x-z;
+Frames: an observation's positions and boxes are in its sensor's frame, tagged ``frame``:
+- ``camera`` (CAD's, the default): x right, y down, z forward, metres;
+- ``lidar`` (OpenCOOD's): x forward, y left, z up, metres;
 - world frame: the map, x-y horizontal, z up, metres, reached through the vehicle's GNSS pose
   (which carries the GNSS noise); CAD's world is left-handed, so the camera-to-world rotation may
   have determinant -1.
+
+The bird's-eye plane (``Observation.bev``) has one meaning in every frame: u right, v forward,
+seen from above (u x v points up). Camera: (x, z); lidar: (-y, x). So a rigid motion about the
+vertical axis is a proper SE(2) rotation in the plane for either frame (and between a camera and a
+lidar observation), and the matchers' field-of-view and pose conventions hold unchanged.
+A box's yaw is its rotation about the frame's own vertical axis: camera, about +y (down), KITTI's
+``rotation_y`` (the length axis is (cos, 0, -sin) at yaw); lidar, about +z (up), OpenCOOD's
+(the length axis is (cos, sin, 0)). ``Observation.heading`` gives it in the plane.
 """
 
 from __future__ import annotations
@@ -17,6 +26,25 @@ import numpy as np
 CLASS_NAMES = {0: "person", 2: "car", 3: "motorcycle", 5: "bus", 7: "truck"}
 
 FEATURE_DIM = 900  # HOG: 48x48 crop, 8x8 cells, 2x2 blocks, 9 orientations
+
+FRAMES = ("camera", "lidar")
+# Rows map sensor coordinates to (u right, v forward, up); both are proper rotations (det +1).
+_TO_BEV_UP = {"camera": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
+              "lidar": np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])}
+
+
+def bev_basis(frame: str) -> np.ndarray:
+    """[3, 3] rotation from a sensor frame's coordinates to (u right, v forward, up)."""
+    if frame not in _TO_BEV_UP:
+        raise DataError(f"unknown frame {frame!r}, expected one of {', '.join(FRAMES)}")
+    return _TO_BEV_UP[frame]
+
+
+def bev_heading(yaw: np.ndarray, frame: str) -> np.ndarray:
+    """[n] bird's-eye heading (radians from u toward v) of boxes of yaw [n] in ``frame``."""
+    bev_basis(frame)
+    yaw = np.asarray(yaw, np.float64)
+    return -yaw if frame == "camera" else yaw + np.pi / 2
 
 
 class DataError(ValueError):
@@ -38,6 +66,11 @@ class Observation:
         clean_pose: [4, 4] the true camera-to-world transform, or None (simulated data only).
         pos_world_clean: [n, 3] world positions through the clean pose, or None.
         meta: free metadata: run, frame, source, image path.
+        box_size: [n, 3] 3D box full sizes (length along the heading, width, height), metres,
+            or None where the detector gives no boxes.
+        box_yaw: [n] box yaw about the frame's vertical axis, radians, or None (see the module
+            docstring; ``heading`` gives it in the bird's-eye plane).
+        frame: the sensor frame of ``pos``, ``box_yaw`` and the poses: ``camera`` or ``lidar``.
     """
 
     features: np.ndarray
@@ -50,14 +83,35 @@ class Observation:
     clean_pose: np.ndarray | None = None
     pos_world_clean: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
+    box_size: np.ndarray | None = None
+    box_yaw: np.ndarray | None = None
+    frame: str = "camera"
 
     def __len__(self) -> int:
         return int(self.pos.shape[0])
 
     @property
     def bev(self) -> np.ndarray:
-        """[n, 2] camera-frame bird's-eye positions (x right, z forward)."""
-        return self.pos[:, [0, 2]]
+        """[n, 2] bird's-eye positions (u right, v forward): camera (x, z), lidar (-y, x)."""
+        if self.frame == "camera":
+            return self.pos[:, [0, 2]]
+        return self.pos @ bev_basis(self.frame)[:2].T.astype(self.pos.dtype)
+
+    @property
+    def height(self) -> np.ndarray:
+        """[n] positions along the vertical axis, up positive (camera -y, lidar z), metres."""
+        return self.pos @ bev_basis(self.frame)[2].astype(self.pos.dtype)
+
+    @property
+    def has_boxes(self) -> bool:
+        return self.box_size is not None and self.box_yaw is not None
+
+    @property
+    def heading(self) -> np.ndarray:
+        """[n] boxes' bird's-eye headings (radians from u toward v, like ``bev``)."""
+        if self.box_yaw is None:
+            raise DataError("this observation has no boxes (no box_yaw)")
+        return bev_heading(self.box_yaw, self.frame)
 
     @property
     def world_xy(self) -> np.ndarray:
