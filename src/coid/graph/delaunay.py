@@ -1,8 +1,8 @@
 """Delaunay graphs over an observation's objects (paper §III-A).
 
-Planes: ``bev`` (the bird's-eye view ``Observation.bev``, camera x-z; the default), ``image``
-(pixel centres) and ``xy`` (camera x-y, as the authors' code did; nearly degenerate, since every
-object sits near the camera's height). Edge attributes: ``sqdist`` (the paper's A_ij = |v_i - v_j|^2, from the 3D
+Planes: ``bev`` (``Observation.bev``, camera x-z; the default), ``image`` (pixel centres) and
+``xy`` (camera x-y, as the authors' code did; nearly degenerate, since every object sits near the
+camera's height). Edge attributes: ``sqdist`` (the paper's A_ij = |v_i - v_j|^2, from the 3D
 camera-frame positions), ``dist_norm`` (distance over the graph's largest edge) or ``cartesian``
 (the spline networks' pseudo-coordinates: the in-plane offset v_i - v_j of each edge, scaled by the
 graph's largest offset component into [0, 1]², as PyG's ``Cartesian(norm=True)``).
