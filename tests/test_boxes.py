@@ -165,3 +165,30 @@ def test_a_lidar_observation_needs_no_conversion(method):
     assert [(m["a"], m["b"]) for m in got["matches"]] == [(m["a"], m["b"]) for m in want["matches"]]
     truth = {tuple(p) for p in cam.ground_truth().tolist()}
     assert len(truth & {(m["a"], m["b"]) for m in got["matches"]}) >= 5
+
+
+def sensor_pose(frame, yaw_deg, t):
+    """[4, 4] sensor-to-world: a vehicle at t (world x-y) heading yaw_deg, sensor 1.6 m up."""
+    g = np.eye(4)
+    rz = np.eye(3)
+    rz[:2, :2] = rot2(yaw_deg)
+    g[:3, :3] = rz @ (CAM_TO_LIDAR if frame == "camera" else np.eye(3))
+    g[:3, 3] = [t[0], t[1], 1.6]
+    return g
+
+
+@pytest.mark.parametrize("frames", [("camera", "camera"), ("lidar", "camera"), ("lidar", "lidar")])
+@pytest.mark.parametrize("method", ["coid", "coid-nognss", "geometric-nognss"])
+def test_the_answer_gives_the_transform_between_the_sensors(frames, method):
+    rng = np.random.default_rng(3)
+    world = np.column_stack([rng.uniform(5, 40, 9), rng.uniform(-12, 12, 9), rng.uniform(0, 1, 9)])
+    poses = [sensor_pose(frames[0], 0.0, (0, 0)), sensor_pose(frames[1], 30.0, (6.0, -4.0))]
+    obs = []
+    for frame, g, keep in zip(frames, poses, (slice(0, 8), slice(1, 9))):
+        p = (world[keep] - g[:3, 3]) @ g[:3, :3]  # world -> sensor
+        boxes = np.column_stack([p, np.tile([4.5, 1.8, 1.5], (len(p), 1)), np.zeros(len(p))])
+        obs.append(coid.observe_boxes(boxes, frame, g, labels=[2] * len(p)))
+    pose = coid.match(*obs, method)["relative_pose"]
+    t_ab = np.asarray(pose["sensor_a_to_b"])
+    want = np.linalg.inv(poses[1]) @ poses[0]
+    np.testing.assert_allclose(t_ab, want, atol=0.05)

@@ -29,6 +29,7 @@ from coid.data.jsonio import answer, dumps
 from coid.data.types import CLASS_NAMES, FEATURE_DIM, FRAMES, DataError, Observation, Pair
 from coid.matchers.cli import method_help, parse_option
 from coid.matchers.registry import get_matcher
+from coid.matchers.sensorpose import sensor_a_to_b
 
 DEFAULT_METHOD = "gnss-consensus"  # the best shipped method on the CAD dev runs (see README)
 DEFAULT_NO_WORLD = "geometric-nognss"  # the best one that needs no world positions
@@ -129,7 +130,8 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
     (its ``DEFAULTS``), checked.
 
     Methods that estimate the relative pose (coid, coid-nognss) return it as ``relative_pose``
-    with its uncertainty; ``prior_pose`` (coid-nognss) starts from an earlier answer's
+    with its uncertainty, and with ``sensor_a_to_b``, the 4x4 transform from a's sensor frame to
+    b's (every method that estimates a pose gives it); ``prior_pose`` (coid-nognss) starts from an earlier answer's
     ``relative_pose`` (in a live stack, the previous frame's), which settles near-ties when
     few objects are covisible."""
     a = obs_a if isinstance(obs_a, Observation) else observation_from_dict(obs_a, "observation a")
@@ -151,8 +153,11 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
         m = m.with_options(**options)
     threshold = m.threshold_for(pair) if threshold is None else threshold
     res = m.match(pair, threshold)
-    return answer(method, threshold, res.pairs, res.confidence, len(a), len(b),
-                  res.extra.get("relative_pose"))
+    pose = res.extra.get("relative_pose")
+    if pose is not None:
+        t_ab = sensor_a_to_b(pair, pose, res.pairs)
+        pose = pose if t_ab is None else {**pose, "sensor_a_to_b": t_ab.tolist()}
+    return answer(method, threshold, res.pairs, res.confidence, len(a), len(b), pose)
 
 
 def _is_number(v) -> bool:
