@@ -53,6 +53,26 @@ def test_format_splits_and_frames(reference):
         assert len(p.ground_truth()) >= 3
 
 
+def test_boxes_follow_the_objects_heading_with_the_detector_noise(reference):
+    """Each detection's box, turned into the world through the true pose, points the same way in
+    both views up to the yaw noise (5 deg a side); sizes are those of the object's kind."""
+    def world_yaw(o):
+        r = o.clean_pose[:3, :3]
+        d = np.cos(o.heading)[:, None] * r[:, 0] + np.sin(o.heading)[:, None] * r[:, 2]
+        return np.arctan2(d[:, 1], d[:, 0])
+
+    diffs = []
+    for p in npz.load(reference).pairs():
+        assert p.a.has_boxes and p.b.has_boxes and p.a.frame == "camera"
+        assert (p.a.box_size > 0).all() and (p.a.box_size[:, 0] < 16).all()
+        gt = p.ground_truth()
+        diffs.append(np.angle(np.exp(1j * (world_yaw(p.a)[gt[:, 0]] - world_yaw(p.b)[gt[:, 1]]))))
+        cars = (p.a.label == 2) & (p.a.box_size[:, 0] > 3)
+        assert np.all(np.abs(np.log(p.a.box_size[cars, 1] / 1.8)) < 0.6)
+    diffs = np.degrees(np.concatenate(diffs))
+    assert np.abs(diffs).max() < 35 and 2 < diffs.std() < 12
+
+
 def _arrays(directory):
     return npz.to_arrays(npz.load(directory))
 

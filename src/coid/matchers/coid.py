@@ -13,6 +13,9 @@
 5. Decision: Hungarian on -logit(p) clipped at -logit(p_min), i.e. the one-to-one assignment with
    dustbins that maximises the summed log-odds; confidence = p.
 
+Where both sides have 3D boxes (option ``box_cues``), size and relative yaw gate the candidates:
+before the pose with GNSS, inside every rigid hypothesis without, and p after it (``boxcues``).
+
 The estimated relative pose is returned with its uncertainty in ``Matches.extra``.
 """
 
@@ -22,7 +25,9 @@ import numpy as np
 
 from coid.data.types import DataError, Matches, Observation, Pair
 from coid.matchers.assign import assign
+from coid.matchers import boxcues
 from coid.matchers.base import Matcher
+from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import class_mask
 from coid.matchers.registration import (
     kabsch_2d,
@@ -59,6 +64,7 @@ DEFAULTS = {
     # "truth": the pose fit on the ground-truth correspondences instead of estimated, a
     # diagnostic bound (what the scorer reaches when the pose is right), never a result
     "pose": "estimate",
+    **boxcues.DEFAULTS,
 }
 
 
@@ -77,7 +83,7 @@ class CoidMatcher(Matcher):
     uses_labels = True
     DEFAULTS = DEFAULTS
     TYPES = {"prior_pose": dict}
-    CHOICES = {"pose": ("estimate", "truth")}
+    CHOICES = {"pose": ("estimate", "truth"), **boxcues.CHOICES}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
         self.checkpoint = checkpoint
@@ -133,12 +139,13 @@ class CoidMatcher(Matcher):
             return pair.a.world_xy.astype(np.float64), pair.b.world_xy.astype(np.float64)
         return pair.a.bev.astype(np.float64), pair.b.bev.astype(np.float64)
 
-    def initial_pose(self, a, b, allowed, s_app, prior=None):
+    def initial_pose(self, a, b, allowed, s_app, prior=None, gate=None):
         k = int(self.options["hypotheses"])
-        return self.pose_hypotheses(a, b, allowed, s_app, prior, k)[0]
+        return self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate)[0]
 
-    def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1) -> list:
-        """Up to k distinct poses [(R, t, n_inliers), ...], the best first."""
+    def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1, gate=None) -> list:
+        """Up to k distinct poses [(R, t, n_inliers), ...], the best first; ``gate``: the box
+        cues' per-hypothesis candidates (``rigid_two_point_poses``)."""
         c = self.options
         if self.variant == "gnss":
             return [translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
@@ -146,11 +153,14 @@ class CoidMatcher(Matcher):
         weight = None if s_app is None else np.exp(c["appearance_weight"] * (s_app - 1.0))
         poses = rigid_two_point_poses(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight,
                                       prior=prior, prior_weight=c["pose_prior_weight"],
-                                      prior_sigma=c["pose_prior_sigma"], k=k)
+                                      prior_sigma=c["pose_prior_sigma"], k=k,
+                                      **({} if gate is None else {"gate": gate}))
         if len(poses) == 1:
             return poses
         rs = np.stack([q[0] for q in poses])
         ts = np.stack([q[1] for q in poses])
+        if gate is not None:
+            weight = gate(rs) * (1.0 if weight is None else weight)
         score = score_poses(a, b, allowed, rs, ts, c["inlier"], weight)
         if prior is not None and c["pose_prior_weight"]:
             score = score + prior_bonus(a, rs, ts, prior, c["pose_prior_weight"],
@@ -185,10 +195,11 @@ class CoidMatcher(Matcher):
                                   np.linalg.norm(pair.b.bev, axis=1), n_in,
                                   names or self.scorer.features)
 
-    def probabilities(self, pair, a, b, r, t, n_in, s_app, hog, scorer=None):
+    def probabilities(self, pair, a, b, r, t, n_in, s_app, hog, scorer=None, cues=None):
         scorer = scorer or self.scorer
-        return scorer.probability(self.features(pair, a, b, r, t, n_in, s_app, hog,
-                                                scorer.features))
+        p = scorer.probability(self.features(pair, a, b, r, t, n_in, s_app, hog,
+                                             scorer.features))
+        return p if cues is None else np.where(cues.gate(r), p, 0.0)
 
     def appearance(self, pairs: list[Pair]) -> list[tuple[np.ndarray | None, np.ndarray]]:
         """(s_app, hog cosine) [n, m] of each pair (s_app None without a learned metric); the
@@ -224,16 +235,21 @@ class CoidMatcher(Matcher):
         scorer = scorer or self.scorer
         a, b = self.planes(pair)
         allowed = class_mask(pair)
-        r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair))
+        cues = BoxCues.of(pair, self.options, world=self.variant == "gnss")
+        gate = None
+        if cues is not None:  # GNSS: the correction's rotation is near zero, gate before it
+            allowed = allowed & (cues.gate() if self.variant == "gnss" else cues.size_ok)
+            gate = None if self.variant == "gnss" else cues.hypothesis_gate
+        r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair), gate)
         if self.options["pose"] == "truth":
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
-        p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer)
+        p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer, cues)
         for _ in range(int(self.options["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
             if len(i) < 2:
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
-            p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog, scorer)
+            p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog, scorer, cues)
         pose = pose_estimate(a, b, p, r, t, self.variant)
         self.remember(pair, r, t, pose["n_matches"])
         return p, {"relative_pose": pose}

@@ -7,6 +7,9 @@
 - ``geometric-nognss``: no GNSS; the relative pose from the camera-frame bird's-eye positions by
   2-point rigid hypotheses, then the distances.
 
+Where both sides have 3D boxes, ``gnss``, ``gnss-consensus`` and ``geometric-nognss`` also gate
+candidates by box size and relative yaw (``boxcues``; option ``box_cues``).
+
 Stored default gates are the values fit on the CAD validation runs 069-083 (``coid evaluate
 cad-val.npz --method NAME --runs 084-087 --calibrate-runs 069-083`` prints them); options were
 chosen there too, never on the runs a figure is reported on.
@@ -17,7 +20,9 @@ from __future__ import annotations
 import numpy as np
 
 from coid.data.types import Pair
+from coid.matchers import boxcues
 from coid.matchers.base import CostMatcher
+from coid.matchers.boxcues import BoxCues
 from coid.matchers.registration import residuals, rigid_two_point, translation_consensus
 from coid.matchers.scorer import cosine
 
@@ -45,9 +50,13 @@ class GnssMatcher(CostMatcher):
     name = "gnss"
     default_threshold = 7.75
     needs_world = True
+    DEFAULTS = {**CostMatcher.DEFAULTS, **boxcues.DEFAULTS}
+    CHOICES = {**CostMatcher.CHOICES, **boxcues.CHOICES}
 
     def cost(self, pair):
-        return distances(pair.a.world_xy.astype(np.float64), pair.b.world_xy.astype(np.float64)), {}
+        cost = distances(pair.a.world_xy.astype(np.float64), pair.b.world_xy.astype(np.float64))
+        cues = BoxCues.of(pair, self.options, world=True)
+        return (cost if cues is None else np.where(cues.gate(), cost, np.inf)), {}
 
     def grid(self):
         return np.arange(0.5, 10.01, 0.25)
@@ -75,12 +84,16 @@ class GnssConsensusMatcher(CostMatcher):
     default_threshold = 3.4
     needs_world = True
     DEFAULTS = {**CostMatcher.DEFAULTS, "candidate_radius": 8.0, "inlier": 3.0,
-                "prior_sigma": 6.0, "rotate": False}
+                "prior_sigma": 6.0, "rotate": False, **boxcues.DEFAULTS}
+    CHOICES = {**CostMatcher.CHOICES, **boxcues.CHOICES}
 
     def cost(self, pair):
         a = pair.a.world_xy.astype(np.float64)
         b = pair.b.world_xy.astype(np.float64)
         allowed = class_mask(pair)
+        cues = BoxCues.of(pair, self.options, world=True)
+        if cues is not None:  # the correction's rotation is near zero: gate once, before it
+            allowed = allowed & cues.gate()
         r, t, n_in = translation_consensus(
             a, b, allowed, candidate_radius=self.options["candidate_radius"],
             inlier=self.options["inlier"], prior_sigma=self.options["prior_sigma"],
@@ -98,14 +111,21 @@ class GeometricNoGnssMatcher(CostMatcher):
     uses_labels = True
     name = "geometric-nognss"
     default_threshold = 3.7
-    DEFAULTS = {**CostMatcher.DEFAULTS, "inlier": 3.0, "length_tol": 1.5}
+    DEFAULTS = {**CostMatcher.DEFAULTS, "inlier": 3.0, "length_tol": 1.5, **boxcues.DEFAULTS}
+    CHOICES = {**CostMatcher.CHOICES, **boxcues.CHOICES}
 
     def cost(self, pair):
         a = pair.a.bev.astype(np.float64)
         b = pair.b.bev.astype(np.float64)
         allowed = class_mask(pair)
+        cues = BoxCues.of(pair, self.options, world=False)
+        gate = {}
+        if cues is not None:
+            allowed, gate = allowed & cues.size_ok, {"gate": cues.hypothesis_gate}
         r, t, n_in = rigid_two_point(a, b, allowed, inlier=self.options["inlier"],
-                                     length_tol=self.options["length_tol"])
+                                     length_tol=self.options["length_tol"], **gate)
+        if cues is not None:
+            allowed = allowed & cues.gate(r)
         cost = np.where(allowed, residuals(a, b, r, t), np.inf)
         return cost, pose_extra(r, t, n_in, "bird's-eye a -> b")
 

@@ -136,12 +136,13 @@ def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0, weigh
 
 def rigid_two_point_poses(a, b, allowed, inlier: float, length_tol: float = 1.0, weight=None,
                           prior=None, prior_weight: float = 2.0, prior_sigma: float = 3.0,
-                          k: int = 1, distinct: float = 1.0, **hypothesis_options):
+                          k: int = 1, distinct: float = 1.0, gate=None, **hypothesis_options):
     """The k best distinct poses of ``rigid_two_point``, best first: [(R, t, n_inliers), ...].
 
     Hypotheses are refit in the order of their support; a refit pose that moves every object of
     a within ``distinct`` metres of an earlier one is a duplicate and skipped. The first entry
-    is ``rigid_two_point``'s answer.
+    is ``rigid_two_point``'s answer. ``gate``: rotations [H, 2, 2] -> [H, n, m] bool, the
+    candidates each hypothesis allows besides ``allowed`` (the box cues' relative yaw).
     """
     rs, ts = two_point_hypotheses(a, b, allowed, length_tol, **hypothesis_options)
     if prior is not None:
@@ -149,17 +150,20 @@ def rigid_two_point_poses(a, b, allowed, inlier: float, length_tol: float = 1.0,
         ts = np.concatenate([ts, np.asarray(prior[1], np.float64)[None]])
     if len(rs) == 0:
         return [(np.eye(2), np.zeros(2), 0)]
+    gated = (lambda h: allowed) if gate is None else (lambda h: allowed & gate(rs[h][None])[0])
+    if gate is not None:
+        weight = gate(rs) * (1.0 if weight is None else weight)
     score = score_poses(a, b, allowed, rs, ts, inlier, weight)
     if prior is not None and prior_weight:
         score = score + prior_bonus(a, rs, ts, prior, prior_weight, prior_sigma)
     if k == 1:
         h = int(np.argmax(score))
-        return [refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)]
+        return [refit(a, b, gated(h), rs[h], ts[h], inlier, rotate=True)]
     poses, seen = [], []  # seen: a moved by every pose tried so far, raw or refit
     for h in np.argsort(-score, kind="stable")[:16 * k]:  # duplicates cluster at the top
         if _near_any(a @ rs[h].T + ts[h], seen, distinct):  # its refit is already known
             continue
-        r, t, n_in = refit(a, b, allowed, rs[h], ts[h], inlier, rotate=True)
+        r, t, n_in = refit(a, b, gated(h), rs[h], ts[h], inlier, rotate=True)
         moved = a @ r.T + t
         if not _near_any(moved, [q[3] for q in poses], distinct):
             poses.append((r, t, n_in, moved))

@@ -50,6 +50,11 @@ def add_parser(subparsers):
                    help="m, standard deviation per axis")
     p.add_argument("--gnss-yaw", type=at_least(0.0, float), default=0.2,
                    help="degrees, standard deviation")
+    p.add_argument("--box-yaw-noise", type=at_least(0.0, float), default=5.0, metavar="DEG",
+                   help="3D boxes: yaw error, degrees, standard deviation (default 5)")
+    p.add_argument("--box-size-noise", type=at_least(0.0, float), default=0.1,
+                   metavar="FRACTION", help="3D boxes: each size times exp(normal(0, FRACTION)) "
+                   "(default 0.1)")
     p.add_argument("--min-objects", type=at_least(0), default=5, help="objects per view, at least")
     p.add_argument("--min-covisible", type=at_least(0), default=3,
                    help="covisible per pair, at least")
@@ -81,9 +86,11 @@ def config_from_args(args):
 
     sensor = {"width": args.width, "height": args.height, "hfov_deg": args.fov,
               "depth_noise": args.depth_noise, "gnss_xy": args.gnss_xy,
-              "gnss_yaw_deg": args.gnss_yaw}
+              "gnss_yaw_deg": args.gnss_yaw, "box_yaw_noise_deg": args.box_yaw_noise,
+              "box_size_noise": args.box_size_noise}
     defaults = {"width": 1920, "height": 1080, "hfov_deg": 120.0, "depth_noise": 0.0,
-                "gnss_xy": 1.2, "gnss_yaw_deg": 0.2}
+                "gnss_xy": 1.2, "gnss_yaw_deg": 0.2, "box_yaw_noise_deg": 5.0,
+                "box_size_noise": 0.1}
     sensor = {k: v for k, v in sensor.items() if v != defaults[k]}  # config.json lists changes
     from coid.sim.traffic import Demand
 

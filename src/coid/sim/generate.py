@@ -106,6 +106,15 @@ def _corners(kind: str, x: float, y: float, yaw: float) -> np.ndarray:
     return np.array(pts)
 
 
+def _box(kind: str, yaw: float) -> np.ndarray:
+    """[4] the true 3D box of a road user: SUMO's length and width of its kind, its height, and
+    its world heading."""
+    from coid.sim.meshes import KINDS
+
+    _, length, width = KINDS[kind]
+    return np.array([length, width, HEIGHTS[kind], yaw])
+
+
 class Episode:
     """One run: a scenario's street, its traffic, and the pairs the two CAVs observe."""
 
@@ -133,7 +142,7 @@ class Episode:
             inst.append(np.full(len(p.mesh.f), oid))
             self.static_objects[oid] = ObjectInfo(M.KINDS[p.kind][0],
                                                   _corners(p.kind, p.x, p.y, p.yaw),
-                                                  mesh_extent(v))
+                                                  mesh_extent(v), _box(p.kind, p.yaw))
         self.static = M.Mesh.concat(parts)
         self.static_inst = np.concatenate(inst)
         self.traffic = Traffic(self.layout, int(self.rng.integers(2**31)), self.rng,
@@ -162,7 +171,7 @@ class Episode:
             parts.append(M.Mesh(v, mesh.f, mesh.c))
             inst.append(np.full(len(mesh.f), oid))
             objects[oid] = ObjectInfo(M.KINDS[a.kind][0], _corners(a.kind, a.x, a.y, a.yaw),
-                                      mesh_extent(v))
+                                      mesh_extent(v), _box(a.kind, a.yaw))
         return Frame(M.Mesh.concat(parts), np.concatenate(inst), threads=1), objects
 
     def _pose(self, vid: str) -> np.ndarray:
@@ -185,7 +194,7 @@ class Episode:
         return bool(np.hypot(*d) < self.cfg.record_radius and along > -5.0)
 
     def pairs(self, out_dir: Path | None = None, on_pair=None) -> list[Pair]:
-        from coid.sim.sensor import candidates, detect, observe_detections
+        from coid.sim.sensor import add_boxes, candidates, detect, observe_detections
         from coid.sim.traffic import Demand, Traffic
 
         cfg, tr = self.cfg, self.traffic
@@ -251,6 +260,10 @@ class Episode:
                     continue  # filtered before the crops are cast: rejected frames cost less
                 obs = [observe_detections(frame, p, ds, self.sensor, self.rng, {"cav": v})
                        for p, ds, v in zip(poses, dets, (a, b), strict=False)]
+                for side, (o, p) in enumerate(zip(obs, poses, strict=True)):
+                    # an RNG of its own: the boxes leave every other draw as it was
+                    add_boxes(o, objects, p, self.sensor,
+                              np.random.default_rng([cfg.seed, self.spec.index, pid, side]))
                 self.render_s += time.perf_counter() - t0
                 self.rays += frame.rays_cast
                 pair = Pair(obs[0], obs[1], pid, self.spec.run, name)

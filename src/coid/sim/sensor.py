@@ -39,6 +39,10 @@ class SensorConfig:
     image_noise: float = 0.01  # grey-level sensor noise (0-1 scale)
     gnss_xy: float = gnss.SIGMA_XY
     gnss_yaw_deg: float = gnss.SIGMA_YAW_DEG
+    # a 3D detector's box errors (the model card says how these were chosen): yaw, normal, in
+    # degrees; each full size times exp(normal(0, box_size_noise))
+    box_yaw_noise_deg: float = 5.0
+    box_size_noise: float = 0.1
 
     @property
     def camera(self) -> Camera:
@@ -56,6 +60,7 @@ class ObjectInfo:
     # [2, 3] world min and max of its mesh's vertices: where its triangles can be; with it for
     # every object, the coarse grid casts only the rays that can hit one (the rest see none)
     extent: np.ndarray | None = None
+    box: np.ndarray | None = None  # [4] its true 3D box: length, width, height, world yaw
 
 
 def mesh_extent(v: np.ndarray) -> np.ndarray:
@@ -277,3 +282,18 @@ def observe_detections(frame: Frame, clean_pose: np.ndarray, dets: list[Detectio
                    depth_noise=cfg.depth_noise, rng=rng, meta=meta)
     obs.meta["boxes"] = np.array([d.box for d in dets]).reshape(-1, 4)
     return obs
+
+
+def add_boxes(obs: Observation, objects: dict[int, ObjectInfo], clean_pose: np.ndarray,
+              cfg: SensorConfig, rng: np.random.Generator) -> None:
+    """Give ``obs`` each detection's 3D box as a detector would: the object's true size and
+    heading, in the camera frame (yaw about +y, down: the length axis is (cos, 0, -sin)), with
+    ``cfg``'s yaw and size noise."""
+    true = np.array([objects[int(i)].box for i in obs.object_id], np.float64).reshape(-1, 4)
+    axis = np.column_stack([np.cos(true[:, 3]), np.sin(true[:, 3]), np.zeros(len(true))])
+    cam = axis @ clean_pose[:3, :3]  # world -> camera (the pose's rotation is orthogonal)
+    yaw = np.arctan2(-cam[:, 2], cam[:, 0])
+    yaw = yaw + np.radians(cfg.box_yaw_noise_deg) * rng.normal(size=len(yaw))
+    size = true[:, :3] * np.exp(cfg.box_size_noise * rng.normal(size=(len(yaw), 3)))
+    obs.box_size = size.astype(np.float32)
+    obs.box_yaw = np.angle(np.exp(1j * yaw)).astype(np.float32)  # wrapped to (-pi, pi]
