@@ -6,16 +6,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_boxes import sensor_pose
 
 import coid
 from coid.data.types import Pair
 from coid.matchers.base import OptionError
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.registry import get_matcher
-from test_boxes import sensor_pose
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "scripts"))
-from boxless_outputs import METHODS, PAIRS, outputs  # noqa: E402
+from boxless_outputs import METHODS, outputs  # noqa: E402
 
 FIXTURE = np.load(Path(__file__).resolve().parent / "fixtures" / "boxless_outputs.npz")
 OPTS = {"box_cues": "auto", "box_yaw_tol_deg": 30.0, "box_size_tol": 0.5}

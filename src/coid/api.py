@@ -131,9 +131,9 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
 
     Methods that estimate the relative pose (coid, coid-nognss) return it as ``relative_pose``
     with its uncertainty, and with ``sensor_a_to_b``, the 4x4 transform from a's sensor frame to
-    b's (every method that estimates a pose gives it); ``prior_pose`` (coid-nognss) starts from an earlier answer's
-    ``relative_pose`` (in a live stack, the previous frame's), which settles near-ties when
-    few objects are covisible."""
+    b's (every method that estimates a pose gives it); ``prior_pose`` (coid-nognss) starts from
+    an earlier answer's ``relative_pose`` (in a live stack, the previous frame's), which settles
+    near-ties when few objects are covisible."""
     a = obs_a if isinstance(obs_a, Observation) else observation_from_dict(obs_a, "observation a")
     b = obs_b if isinstance(obs_b, Observation) else observation_from_dict(obs_b, "observation b")
     if method is None:

@@ -16,9 +16,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(HERE))
 
-from conftest import make_pair  # noqa: E402
-
 from coid.matchers.registry import get_matcher  # noqa: E402
+from conftest import make_pair  # noqa: E402
 
 METHODS = ("gnss", "gnss-consensus", "geometric-nognss", "coid", "coid-nognss")
 PAIRS = [make_pair(seed=s, yaw_b=35.0 + 40 * s, n_only_a=2 + s % 3) for s in range(4)]

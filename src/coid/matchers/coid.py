@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from coid.data.types import DataError, Matches, Observation, Pair
-from coid.matchers.assign import assign
 from coid.matchers import boxcues
+from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import class_mask
