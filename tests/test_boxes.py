@@ -192,3 +192,28 @@ def test_the_answer_gives_the_transform_between_the_sensors(frames, method):
     t_ab = np.asarray(pose["sensor_a_to_b"])
     want = np.linalg.inv(poses[1]) @ poses[0]
     np.testing.assert_allclose(t_ab, want, atol=0.05)
+
+
+def test_concat_keeps_the_frames_of_tagged_and_untagged_parts(tmp_path):
+    from coid.data.npz import concat
+
+    save(tmp_path / "lidar.npz", from_pairs([box_pair("lidar", "lidar")]))
+    save(tmp_path / "camera.npz", from_pairs([box_pair("camera", "camera")]))  # untagged
+    both = concat([load(tmp_path / "lidar.npz"), load(tmp_path / "camera.npz")], "both")
+    assert [(p.a.frame, p.b.frame) for p in both.pairs()] == [("lidar", "lidar"),
+                                                              ("camera", "camera")]
+
+
+def test_simulate_takes_the_box_noise_flags():
+    import argparse
+
+    from coid.sim.cli import add_parser, config_from_args
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    add_parser(sub)
+    parse = sub.choices["simulate"].parse_args
+    assert config_from_args(parse(["--out", "x"])).sensor == {}  # defaults: config.json as before
+    cfg = config_from_args(parse(["--out", "x", "--box-yaw-noise", "2", "--box-size-noise", "0"]))
+    assert cfg.sensor == {"box_yaw_noise_deg": 2.0, "box_size_noise": 0.0}
+    with pytest.raises(SystemExit):
+        parse(["--out", "x", "--box-size-noise", "-1"])

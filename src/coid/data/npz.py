@@ -331,6 +331,9 @@ def _load_dir(path: Path, feature_dim) -> PairSet:
 def concat(parts: list[PairSet], source: str, feature_dim=FEATURE_DIM) -> PairSet:
     """One pair set of several, in order (only the selected pairs of each)."""
     arrays = [to_arrays(p) for p in parts]
+    if any("frame" in a for a in arrays):  # an untagged part is camera-frame, not dropped
+        for a in arrays:
+            a.setdefault("frame", np.full(len(a["graph_ptr"]) - 1, "camera"))
     names = set.intersection(*(set(a) for a in arrays))
     out = {}
     for name in names:
