@@ -153,8 +153,7 @@ class CoidMatcher(Matcher):
         weight = None if s_app is None else np.exp(c["appearance_weight"] * (s_app - 1.0))
         poses = rigid_two_point_poses(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight,
                                       prior=prior, prior_weight=c["pose_prior_weight"],
-                                      prior_sigma=c["pose_prior_sigma"], k=k,
-                                      **({} if gate is None else {"gate": gate}))
+                                      prior_sigma=c["pose_prior_sigma"], k=k, gate=gate)
         if len(poses) == 1:
             return poses
         rs = np.stack([q[0] for q in poses])

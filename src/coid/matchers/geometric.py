@@ -119,11 +119,11 @@ class GeometricNoGnssMatcher(CostMatcher):
         b = pair.b.bev.astype(np.float64)
         allowed = class_mask(pair)
         cues = BoxCues.of(pair, self.options, world=False)
-        gate = {}
+        gate = None
         if cues is not None:
-            allowed, gate = allowed & cues.size_ok, {"gate": cues.hypothesis_gate}
+            allowed, gate = allowed & cues.size_ok, cues.hypothesis_gate
         r, t, n_in = rigid_two_point(a, b, allowed, inlier=self.options["inlier"],
-                                     length_tol=self.options["length_tol"], **gate)
+                                     length_tol=self.options["length_tol"], gate=gate)
         if cues is not None:
             allowed = allowed & cues.gate(r)
         cost = np.where(allowed, residuals(a, b, r, t), np.inf)
