@@ -59,11 +59,11 @@ def test_yaw_is_compared_modulo_a_half_turn_and_size_per_dimension():
 
 
 def square_scene():
-    """Four boxes on a square's corners, two long and two short: positions alone fit four
-    rotations equally; sizes and headings (all along x) fit one."""
-    long, short = (8.5, 2.5, 0.0), (4.5, 1.8, 0.0)
-    world = np.array([[20, -5, *long], [30, -5, *long], [30, 5, *short], [20, 5, *short],
-                      [45, 12, *short]])
+    """Four boxes on a square's corners: positions alone fit four rotations equally; the
+    headings (two along x, two across) fit one, modulo a half turn."""
+    along, across = (4.5, 1.8, 0.0), (4.5, 1.8, np.pi / 2)
+    world = np.array([[20, -5, *along], [30, -5, *along], [30, 5, *across], [20, 5, *across],
+                      [45, 12, *along]])
     a = view(world, "lidar", 0.0, (0, 0), [0, 1, 2, 3])
     b = view(world, "camera", 70.0, (10.0, -25.0), [0, 1, 2, 3, 4])
     return Pair(a, b)

@@ -186,7 +186,9 @@ def test_the_answer_gives_the_transform_between_the_sensors(frames, method):
     obs = []
     for frame, g, keep in zip(frames, poses, (slice(0, 8), slice(1, 9))):
         p = (world[keep] - g[:3, 3]) @ g[:3, :3]  # world -> sensor
-        boxes = np.column_stack([p, np.tile([4.5, 1.8, 1.5], (len(p), 1)), np.zeros(len(p))])
+        d = np.array([1.0, 0, 0]) @ g[:3, :3]  # every box along world x, in this sensor
+        yaw = np.arctan2(d[1], d[0]) if frame == "lidar" else np.arctan2(-d[2], d[0])
+        boxes = np.column_stack([p, np.tile([4.5, 1.8, 1.5, yaw], (len(p), 1))])
         obs.append(coid.observe_boxes(boxes, frame, g, labels=[2] * len(p)))
     pose = coid.match(*obs, method)["relative_pose"]
     t_ab = np.asarray(pose["sensor_a_to_b"])

@@ -20,8 +20,9 @@ from coid.data.types import Pair, bev_basis
 
 DEFAULTS = {
     "box_cues": "auto",  # "auto": use the boxes where both sides have them; "off": never
-    "box_yaw_tol_deg": 30.0,  # |relative-yaw residual| allowed, modulo 180 deg
-    "box_size_tol": 0.5,  # |log size ratio| allowed, per dimension
+    # chosen out of fold on simulated development sets at two box-noise levels (model card)
+    "box_yaw_tol_deg": 45.0,  # |relative-yaw residual| allowed, modulo 180 deg
+    "box_size_tol": 1.5,  # |log size ratio| allowed, per dimension
 }
 CHOICES = {"box_cues": ("auto", "off")}
 ELONGATED = 1.3  # length / width above which a box's heading means something
