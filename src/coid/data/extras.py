@@ -14,7 +14,7 @@ EXTRA_OF_MODULE = {
     "matplotlib": "plot",
     "sumolib": "sim", "libsumo": "sim", "open3d": "sim", "skimage": "sim", "traci": "sim",
     "pytest": "dev", "hypothesis": "dev", "jsonschema": "dev",
-    "pygmtools": "gm", "ray": "cluster", "threadpoolctl": "cluster",
+    "pygmtools": "gm", "ray": "cluster", "threadpoolctl": "cluster", "pypcd4": "v2x",
 }
 
 

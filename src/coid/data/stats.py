@@ -54,10 +54,24 @@ def describe(ps: PairSet) -> dict:
     if views.size:
         out["viewpoint_change_deg"] = spread(views)
         out["viewpoint_change_deg"]["share_below_30"] = float((views < 30).mean())
+    exact = _gnss_equals_clean(ps)
+    if exact is not None:
+        out["graphs_gnss_equals_clean_pose"] = exact
     runs = ps.pair_runs()[ps.index]
     r, c = np.unique(runs, return_counts=True)
     out["pairs_per_run"] = {str(k): int(v) for k, v in zip(r, c)}
     return out
+
+
+def _gnss_equals_clean(ps: PairSet) -> int | None:
+    """How many selected graphs have a GNSS pose equal to their true pose (no localisation error:
+    an OpenCOOD frame whose predicted_ego_pos equals true_ego_pos), or None where the data holds
+    no true pose."""
+    if not (ps.has("gnss_pose") and ps.has("clean_pose")):
+        return None
+    graphs = np.stack([2 * ps.index, 2 * ps.index + 1], 1).ravel()
+    d = np.abs(ps.array("gnss_pose")[graphs] - ps.array("clean_pose")[graphs])
+    return int((d.reshape(len(graphs), -1).max(1) <= 1e-9).sum())
 
 
 def render(info: dict) -> str:
@@ -88,6 +102,11 @@ def render(info: dict) -> str:
         v = info["viewpoint_change_deg"]
         lines.append(line("viewpoint change", v, " deg")
                      + f"  ({100 * v['share_below_30']:.1f} % below 30 deg)")
+    exact = info.get("graphs_gnss_equals_clean_pose")
+    if exact:
+        lines.append(f"{'GNSS pose = true pose':<24} {exact} of {info['n_graphs']} graphs: no "
+                     "localisation error (OpenCOOD: predicted_ego_pos equals true_ego_pos); "
+                     "add one with import-opencood --gnss-noise XY,YAW")
     if "classes" in info:
         total = sum(info["classes"].values())
         lines.append(f"{'classes':<24} " + ", ".join(
