@@ -6,9 +6,10 @@ build.
   (DerrickXuNu/OpenCOOD, opencood/utils/transformation_utils.py); ``carla_matrix`` builds the same
   matrix. coid mirrors CARLA's y axis (``FLIP``) so that every world and sensor frame it stores is
   right-handed: a matrix ``T`` of CARLA's becomes ``FLIP @ T @ FLIP``, a yaw changes sign.
-- A LiDAR frame, once right-handed, is x forward, y left, z up. Until observations carry a frame
-  tag, coid stores positions in its camera convention (x right, y down, z forward):
-  ``p_camera = LIDAR_TO_CAMERA @ p_lidar``, a proper rotation, so no handedness changes.
+- A LiDAR frame, once right-handed, is x forward, y left, z up: the observations' ``lidar``
+  frame, in which the importers store positions, boxes and poses. A camera-frame observation
+  (x right, y down, z forward) relates to it by ``p_camera = LIDAR_TO_CAMERA @ p_lidar``, a
+  proper rotation.
 """
 
 from __future__ import annotations
@@ -70,14 +71,8 @@ def apply(T: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p @ T[:3, :3].T + T[:3, 3]
 
 
-def camera_pose_of(lidar_to_world: np.ndarray) -> np.ndarray:
-    """The camera-convention sensor-to-world pose of a right-handed LiDAR pose."""
-    T = np.array(lidar_to_world, np.float64, copy=True)
-    T[:3, :3] = T[:3, :3] @ LIDAR_TO_CAMERA.T
-    return T
-
-
 def lidar_pose_of(camera_to_world: np.ndarray) -> np.ndarray:
+    """The LiDAR-axes pose (x forward, y left, z up) of a camera-to-world pose."""
     T = np.array(camera_to_world, np.float64, copy=True)
     T[:3, :3] = T[:3, :3] @ LIDAR_TO_CAMERA
     return T
@@ -134,13 +129,16 @@ def pair_arrays(pairs: list[tuple[str, str, AgentView, AgentView]], source: str)
         return np.concatenate(rows).astype(dtype) if rows else np.zeros((0, width), dtype)
 
     return {"graph_ptr": np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
-            "pos": cat(lambda v: v.centre @ LIDAR_TO_CAMERA.T, 3, np.float32),
+            "pos": cat(lambda v: v.centre, 3, np.float32),
+            "box_size": cat(lambda v: v.size, 3, np.float32),
+            "box_yaw": np.concatenate([v.yaw for v in views]).astype(np.float32),
+            "frame": np.array(["lidar"] * len(views)),
             "pos_world": cat(lambda v: apply(v.pose, v.centre), 3, np.float32),
             "pos_world_clean": cat(lambda v: apply(v.clean_pose, v.centre), 3, np.float32),
             "label": np.concatenate([v.label for v in views]).astype(np.int16),
             "actor_id": np.concatenate([v.ids for v in views]).astype(np.int64),
-            "gnss_pose": np.stack([camera_pose_of(v.pose) for v in views]),
-            "clean_pose": np.stack([camera_pose_of(v.clean_pose) for v in views]),
+            "gnss_pose": np.stack([v.pose for v in views]).astype(np.float64),
+            "clean_pose": np.stack([v.clean_pose for v in views]).astype(np.float64),
             # run/agent_frame: Pair.frame is what follows the last "/" and its first "_"
             "graph_name": np.array([f"{run}/{v.agent}_{frame}" for run, frame, a, b in pairs
                                     for v in (a, b)]),

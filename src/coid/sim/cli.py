@@ -61,6 +61,9 @@ def add_parser(subparsers):
                    "arms (default 0.2)")
     p.add_argument("--only-shards", default=None,
                    help="generate only these shard indices, e.g. 7 or 0-9,12 (a cluster job)")
+    p.add_argument("--format", choices=("coid", "opencood"), default="coid",
+                   help="opencood: also write each run as an OpenCOOD scenario, OUT/opencood/"
+                   "<run>/<cav_id>/<timestamp>.yaml, for coid import-opencood (default coid)")
     p.add_argument("--no-progress", action="store_true")
     add_executor_args(p)
     p.set_defaults(func=run_simulate)
@@ -93,7 +96,8 @@ def config_from_args(args):
     return SimConfig(scenarios=[s for s in args.scenarios.split(",") if s], pairs=args.pairs,
                      pairs_per_run=args.pairs_per_run, seed=args.seed,
                      min_objects=args.min_objects, min_covisible=args.min_covisible,
-                     save_images=args.save_images, sensor=sensor, demand=demand)
+                     save_images=args.save_images, sensor=sensor, demand=demand,
+                     format=args.format)
 
 
 def run_simulate(args) -> int:

@@ -8,6 +8,8 @@ Layout of an output directory::
     DIR/train/manifest.json   per split (load DIR/train to get the training pairs)
     DIR/manifest.json         all shards
     DIR/images/<run>/...      rendered frames (--save-images)
+    DIR/opencood/<run>/<cav_id>/<timestamp>.yaml   the same pairs in OpenCOOD's form
+                              (--format opencood; ``coid import-opencood DIR/opencood`` reads it)
 
 Every shard depends only on (seed, shard index), so shards can be generated in any order, by
 any number of processes or cluster jobs; a shard file appears under its final name only when
@@ -55,9 +57,13 @@ class SimConfig:
     demand: dict = field(default_factory=dict)  # coid.sim.traffic.Demand fields to change
     save_images: bool = False
     sensor: dict = field(default_factory=dict)  # SensorConfig fields that differ from defaults
+    format: str = "coid"  # "opencood": the shards, and each run as an OpenCOOD scenario too
 
     def to_json(self) -> dict:
-        return asdict(self)
+        body = asdict(self)
+        if body["format"] == "coid":  # the configs written before the option was there
+            body.pop("format")
+        return body
 
 
 @dataclass
@@ -291,6 +297,10 @@ def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
     _test_crash(spec, out)
     ep = Episode(spec, cfg)
     pairs = ep.pairs(out, on_pair=(lambda: queue.put(1)) if queue is not None else None)
+    if cfg.format == "opencood":  # before the shard: a shard on disk means its run is written
+        from coid.data.opencood_write import write_opencood
+
+        write_opencood(pairs, out / "opencood")
     arrays = npz.from_pairs(pairs)
     arrays["source"] = np.array(f"coid.sim {spec.scenario}")
     path = out / spec.relpath
