@@ -105,8 +105,8 @@ def render(info: dict) -> str:
     exact = info.get("graphs_gnss_equals_clean_pose")
     if exact:
         lines.append(f"{'GNSS pose = true pose':<24} {exact} of {info['n_graphs']} graphs: no "
-                     "localisation error (OpenCOOD: predicted_ego_pos equals true_ego_pos); "
-                     "add one with import-opencood --gnss-noise XY,YAW")
+                     "localisation error in the data (OpenCOOD: predicted_ego_pos equals "
+                     "true_ego_pos, or is absent); the importers' --gnss-noise XY,YAW adds one")
     if "classes" in info:
         total = sum(info["classes"].values())
         lines.append(f"{'classes':<24} " + ", ".join(
