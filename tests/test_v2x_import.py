@@ -256,6 +256,33 @@ def test_writer_round_trip_same_geometry_and_figures(tmp_path):
         assert figures[0] == figures[1], method
 
 
+def test_writer_boxes_round_trip_and_no_made_up_boxes(tmp_path):
+    from dataclasses import replace
+
+    from coid.data.opencood import import_opencood
+    from coid.data.opencood_write import write_opencood
+    from coid.sim.synthetic import generate_pairs
+
+    pairs = generate_pairs(4, seed=5, n_runs=1)
+    write_opencood(pairs, tmp_path / "plain")
+    plain = npz.PairSet(import_opencood(tmp_path / "plain"), "p", feature_dim=None)
+    assert not plain.has("box_size")  # the writer's typical boxes are not read back as boxes
+    rng = np.random.default_rng(0)
+
+    def boxed(o):
+        return replace(o, box_size=rng.uniform(0.5, 5, (len(o), 3)).astype(np.float32),
+                       box_yaw=rng.uniform(-np.pi, np.pi, len(o)).astype(np.float32))
+
+    pairs = [replace(p, a=boxed(p.a), b=boxed(p.b)) for p in pairs]
+    write_opencood(pairs, tmp_path / "boxed")
+    back = npz.PairSet(import_opencood(tmp_path / "boxed"), "b", feature_dim=None)
+    for p, q in zip(pairs, back.pairs()):
+        for o, r in ((p.a, q.a), (p.b, q.b)):
+            np.testing.assert_allclose(o.box_size, r.box_size, atol=1e-5)
+            turn = np.angle(np.exp(1j * (o.heading - r.heading)))
+            np.testing.assert_allclose(turn, 0.0, atol=1e-5)
+
+
 def test_writer_refuses_what_it_cannot_write(tmp_path):
     from coid.data.opencood_write import write_opencood
     from coid.data.types import Observation, Pair

@@ -132,8 +132,10 @@ def frame_view(path: Path, agent: str, rng: np.random.Generator, gnss_noise=(0.0
     else:
         centre, size, yaw, label, ids = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0),
                                          np.zeros(0, np.int16), np.zeros(0, np.int64))
+    # coid's writer marks the boxes it had to make up (observations without boxes)
+    measured = body.get("coid_boxes") != "typical"
     return AgentView(centre.reshape(-1, 3), size.reshape(-1, 3), yaw, label, ids, pose, lidar,
-                     agent), real
+                     agent, measured), real
 
 
 def _box(path, key, obj, real, to_lidar, unlinked):
@@ -216,7 +218,7 @@ def import_opencood(root, gnss_noise=(0.0, 0.0), min_points: int | None = None, 
                     pcd = read_pcd(f.with_suffix(".pcd"), mirror=not real)
                     keep = points_in_boxes(pcd, v) >= min_points
                     v = AgentView(v.centre[keep], v.size[keep], v.yaw[keep], v.label[keep],
-                                  v.ids[keep], v.pose, v.clean_pose, v.agent)
+                                  v.ids[keep], v.pose, v.clean_pose, v.agent, v.measured_boxes)
                 views.append(v)
             for i in range(len(views)):
                 for j in range(i + 1, len(views)):

@@ -104,6 +104,8 @@ class AgentView:
         pose: [4, 4] LiDAR-to-world as measured (GNSS).
         clean_pose: [4, 4] the true LiDAR-to-world.
         agent: the agent's id in the format (its folder name).
+        measured_boxes: False where the sizes and yaws are placeholders (a file coid wrote from
+            observations without boxes): then no graph of the pair set gets boxes.
     """
 
     centre: np.ndarray
@@ -114,6 +116,7 @@ class AgentView:
     pose: np.ndarray
     clean_pose: np.ndarray
     agent: str
+    measured_boxes: bool = True
 
     def __len__(self) -> int:
         return len(self.centre)
@@ -128,20 +131,22 @@ def pair_arrays(pairs: list[tuple[str, str, AgentView, AgentView]], source: str)
         rows = [f(v) for v in views]
         return np.concatenate(rows).astype(dtype) if rows else np.zeros((0, width), dtype)
 
-    return {"graph_ptr": np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
-            "pos": cat(lambda v: v.centre, 3, np.float32),
-            "box_size": cat(lambda v: v.size, 3, np.float32),
-            "box_yaw": np.concatenate([v.yaw for v in views]).astype(np.float32),
-            "frame": np.array(["lidar"] * len(views)),
-            "pos_world": cat(lambda v: apply(v.pose, v.centre), 3, np.float32),
-            "pos_world_clean": cat(lambda v: apply(v.clean_pose, v.centre), 3, np.float32),
-            "label": np.concatenate([v.label for v in views]).astype(np.int16),
-            "actor_id": np.concatenate([v.ids for v in views]).astype(np.int64),
-            "gnss_pose": np.stack([v.pose for v in views]).astype(np.float64),
-            "clean_pose": np.stack([v.clean_pose for v in views]).astype(np.float64),
-            # run/agent_frame: Pair.frame is what follows the last "/" and its first "_"
-            "graph_name": np.array([f"{run}/{v.agent}_{frame}" for run, frame, a, b in pairs
-                                    for v in (a, b)]),
-            "pair_id": np.arange(len(pairs), dtype=np.int64),
-            "pair_run": np.array([run for run, _, _, _ in pairs]),
-            "source": np.array(source)}
+    out = {"graph_ptr": np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+           "pos": cat(lambda v: v.centre, 3, np.float32),
+           "frame": np.array(["lidar"] * len(views)),
+           "pos_world": cat(lambda v: apply(v.pose, v.centre), 3, np.float32),
+           "pos_world_clean": cat(lambda v: apply(v.clean_pose, v.centre), 3, np.float32),
+           "label": np.concatenate([v.label for v in views]).astype(np.int16),
+           "actor_id": np.concatenate([v.ids for v in views]).astype(np.int64),
+           "gnss_pose": np.stack([v.pose for v in views]).astype(np.float64),
+           "clean_pose": np.stack([v.clean_pose for v in views]).astype(np.float64),
+           # run/agent_frame: Pair.frame is what follows the last "/" and its first "_"
+           "graph_name": np.array([f"{run}/{v.agent}_{frame}" for run, frame, a, b in pairs
+                                   for v in (a, b)]),
+           "pair_id": np.arange(len(pairs), dtype=np.int64),
+           "pair_run": np.array([run for run, _, _, _ in pairs]),
+           "source": np.array(source)}
+    if all(v.measured_boxes for v in views):
+        out["box_size"] = cat(lambda v: v.size, 3, np.float32)
+        out["box_yaw"] = np.concatenate([v.yaw for v in views]).astype(np.float32)
+    return out
