@@ -209,6 +209,8 @@ def test_malformed_and_foreign_input_one_line_exit_2(tmp_path, capsys):
     _refused(capsys, ["import-opencood", str(scen), out], "1745/00000.yaml", "lidar_pose")
     frame.write_text(text.replace("location: [10.0, 30.0, 0.9]", "location: [10.0, .nan, 0.9]"))
     _refused(capsys, ["import-opencood", str(scen), out], "NaN")
+    frame.write_text(text.replace("  101:", "  car101:"))
+    _refused(capsys, ["import-opencood", str(scen), out], "must be integers")
     frame.write_text("lidar_pose: [1, 2\n")
     _refused(capsys, ["import-opencood", str(scen), out], "not readable OpenCOOD yaml")
     frame.write_text(text)

@@ -153,12 +153,15 @@ def _box(path, key, obj, real, to_lidar, unlinked):
     box = carla_matrix([*centre, *angle])  # [roll, yaw, pitch], as OpenCOOD reads 'angle'
     in_lidar = box if real else to_lidar @ mirrored(box)
     label = coco_of(obj["obj_type"]) if "obj_type" in obj else 2
-    ass = obj.get("ass_id", None)
-    if real and ass is not None and int(ass) == -1:
+    try:
+        ass = int(obj["ass_id"]) if real and obj.get("ass_id") is not None else None
+        ident = ass if ass is not None else int(key)
+    except (TypeError, ValueError):
+        raise DataError(f"{path}: object {key!r}: actor ids and ass_id must be integers") \
+            from None
+    if ass == -1:
         unlinked.append(None)
         ident = UNLINKED_ID0 + len(unlinked)
-    else:
-        ident = int(ass) if real and ass is not None else int(key)
     return in_lidar[:3, 3], 2 * np.abs(extent), yaw_of(in_lidar[:3, :3]), label, ident
 
 
