@@ -73,12 +73,16 @@ def scenarios(root: Path) -> list[Path]:
     def is_scenario(d):
         return any(FRAME_FILE.match(f.name) for a in _agent_folders(d) for f in a.iterdir())
 
-    if is_scenario(root):
-        return [root]
     found = []
-    for d in sorted(p for p in root.rglob("*") if p.is_dir()):
+
+    def walk(d: Path):  # directories only; a scenario's own folders are not searched
         if is_scenario(d):
             found.append(d)
+            return
+        for sub in sorted(p for p in d.iterdir() if p.is_dir()):
+            walk(sub)
+
+    walk(root)
     if not found:
         raise DataError(f"{root}: no OpenCOOD scenario (<scenario>/<cav_id>/<timestamp>.yaml) "
                         "found under it")
