@@ -49,9 +49,9 @@ def delaunay_edges(points: np.ndarray) -> np.ndarray:
         except (QhullError, ValueError):
             tri = None
     if tri is not None:
-        for s in tri.simplices:
-            a, b, c = (int(v) for v in s)
-            pairs.update({(min(a, b), max(a, b)), (min(b, c), max(b, c)), (min(a, c), max(a, c))})
+        # every triangle's three sides as (low, high), deduplicated in one numpy pass
+        sides = np.sort(tri.simplices[:, [[0, 1], [1, 2], [0, 2]]].reshape(-1, 2), axis=1)
+        pairs.update(map(tuple, np.unique(sides, axis=0).tolist()))
     elif n <= 3:
         pairs.update((i, j) for i in range(n) for j in range(i + 1, n))
     else:

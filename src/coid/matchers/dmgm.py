@@ -24,8 +24,10 @@ import numpy as np
 
 from coid.data.types import DataError, Matches, Pair
 from coid.matchers.assign import hungarian
+from coid.matchers.base import OptionError
 from coid.matchers.network import NetworkMatcher
 from coid.models.common import Batch, unpad
+from coid.models.padded import padded_pairs
 
 DECISIONS = ("paper", "authors")
 
@@ -45,7 +47,9 @@ class DmgmMatcher(NetworkMatcher):
 
     Options: ``decision`` (``authors`` or ``paper``, above), ``gnss_prior`` (the GNSS prior on
     Y before the Hungarian; needs world positions), ``steps`` overrides K (consensus steps) at
-    inference, e.g. 0 for an ablation; ``batch_size``, ``threads`` as every network.
+    inference, e.g. 0 for an ablation; ``precision`` ``fp32`` or ``bf16`` (autocast; pays
+    where the CPU has AMX); ``runtime`` ``torch`` or ``onnx`` (the exported network, cached on
+    first use; ``--checkpoint X.onnx`` takes one); ``batch_size``, ``threads`` as every network.
     """
 
     name = "dmgm"
@@ -55,13 +59,39 @@ class DmgmMatcher(NetworkMatcher):
     default_threshold = 0.11
     needs_world = True
     DEFAULTS = {**NetworkMatcher.DEFAULTS, "steps": None, "decision": "authors",
-                "gnss_prior": True}
+                "gnss_prior": True, "precision": "fp32", "runtime": "torch"}
     TYPES = {**NetworkMatcher.TYPES, "steps": int}
-    CHOICES = {**NetworkMatcher.CHOICES, "decision": DECISIONS}
+    CHOICES = {**NetworkMatcher.CHOICES, "decision": DECISIONS, "precision": ("fp32", "bf16"),
+               "runtime": ("torch", "onnx")}
+
+    def __init__(self, checkpoint=None, threshold: float | None = None, model=None, **options):
+        self.onnx_path = None
+        if checkpoint is not None and str(checkpoint).endswith(".onnx"):
+            from coid.matchers.onnx_runtime import network_of_onnx
+
+            self.onnx_path, model = checkpoint, network_of_onnx(checkpoint, self.arch)
+            options.setdefault("runtime", "onnx")
+        self.source = checkpoint
+        super().__init__(checkpoint, threshold, model, **options)
 
     def _apply(self) -> None:
         super()._apply()
         self.needs_world = bool(getattr(self.cfg, "gnss", False)) or self.options["gnss_prior"]
+        self._session = None  # the ONNX session, opened on first use
+        if self.options["runtime"] == "onnx" and self.options["precision"] != "fp32":
+            raise OptionError(f"method '{self.name}': runtime=onnx runs the exported fp32 "
+                              "network; precision=bf16 is torch's")
+
+    def batch_outputs(self, items: list) -> list[np.ndarray]:
+        """[n, m] Y of every pair: the padded path of ``coid.models.padded`` (or the exported
+        network under ``runtime=onnx``)."""
+        if self.options["runtime"] == "onnx":
+            from coid.matchers.onnx_runtime import onnx_outputs
+
+            return onnx_outputs(self, items)
+        pp = padded_pairs(items)
+        Y = self.model.infer(pp, self.options["steps"], self.options["precision"])
+        return [a[:n, :m] for a, (n, m) in zip(Y.float().numpy(), pp.sizes)]
 
     def check(self, pair: Pair) -> None:
         if self.options["gnss_prior"] and (pair.a.pos_world is None or pair.b.pos_world is None):

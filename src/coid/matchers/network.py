@@ -77,14 +77,17 @@ class NetworkMatcher(Matcher):
     def prepare(self, pair: Pair):
         return self.prepare_many([pair])[0]
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def prepare_many(self, pairs: list[Pair]) -> list:
         out: list = []
         size = self.options["batch_size"]
         for i in range(0, len(pairs), size):
-            b = collate([pair_item(p, self.cfg) for p in pairs[i:i + size]])
-            out.extend(self.outputs(b))
+            out.extend(self.batch_outputs([pair_item(p, self.cfg) for p in pairs[i:i + size]]))
         return out
+
+    def batch_outputs(self, items: list) -> list:
+        """``outputs`` of one batch of pair items (a network with its own batching overrides)."""
+        return self.outputs(collate(items))
 
     def outputs(self, b: Batch) -> list:
         """Per pair, what ``decide`` takes: by default the [n, m] SoftMax correspondence Y."""

@@ -37,6 +37,7 @@ from coid.data.types import FEATURE_DIM
 from coid.models.common import Batch, ModelConfig, correspondence
 from coid.models.consensus import ConsensusMixin
 from coid.models.dense import DenseGraphs, dense_conv, dense_graphs
+from coid.models.padded import PaddedPairs, indicator_table, infer_pairs
 
 
 @dataclass
@@ -140,6 +141,7 @@ class DMGM(ConsensusMixin, nn.Module):
                 phi.append(nn.Dropout(cfg.phi_out_dropout))
             self.phi = nn.Sequential(*phi)
         self._u_table: dict[int, torch.Tensor] = {}
+        self._u_padded: dict[int, torch.Tensor] = {}  # K -> U [K, rows, r], padded.infer's
 
     # S = H H'ᵀ (Eq. 5)
     def gnn(self, net: AttentionalGNN, x: torch.Tensor, b: Batch) -> torch.Tensor:
@@ -149,6 +151,19 @@ class DMGM(ConsensusMixin, nn.Module):
         if b.dense is None:
             b.dense = dense_graphs(b.edge_index, b.edge_attr, b.batch, 2 * b.size)
         return net.forward_dense(x, b.dense)
+
+    def padded_indicators(self, steps: int, n: int) -> torch.Tensor:
+        """U [K, n, r] of the K eval-mode steps, from a table built once per K and grown by
+        whole chunks (``padded.indicator_table``)."""
+        U = self._u_padded.get(steps)
+        if U is None or U.shape[1] < n:
+            U = self._u_padded[steps] = indicator_table(self, steps, n)
+        return U[:, :n]
+
+    def infer(self, pp: PaddedPairs, steps: int | None = None, precision: str = "fp32"):
+        """Y [B, n, m] of padded pairs in eval mode: ``forward``'s Y up to float rounding, by
+        ``coid.models.padded``'s path (no flat batch)."""
+        return infer_pairs(self, pp, steps, precision)
 
     def psi2_flat(self, x: torch.Tensor, b: Batch) -> torch.Tensor:
         return self.gnn(self.psi2, x, b)
