@@ -15,6 +15,7 @@ EXTRA_OF_MODULE = {
     "sumolib": "sim", "libsumo": "sim", "open3d": "sim", "skimage": "sim", "traci": "sim",
     "pytest": "dev", "hypothesis": "dev", "jsonschema": "dev",
     "pygmtools": "gm", "ray": "cluster", "threadpoolctl": "cluster",
+    "onnx": "deploy", "onnxruntime": "deploy", "onnxscript": "deploy",
 }
 
 

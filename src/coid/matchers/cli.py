@@ -35,6 +35,9 @@ def add_method_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", type=parse_option, action="append", default=[], metavar="KEY=VALUE",
                    help="a method option, e.g. rotate=true (repeatable; an unknown one is "
                    "refused with the list of valid ones)")
+    p.add_argument("--runtime", choices=("torch", "onnx"), help="dmgm, dmgm-nognss: run the "
+                   "network in torch (default) or ONNX Runtime (exported to a cache on first "
+                   "use; --checkpoint X.onnx takes an export; the 'deploy' extra)")
 
 
 def matcher_from_args(name: str, args) -> Matcher:
@@ -44,6 +47,8 @@ def matcher_from_args(name: str, args) -> Matcher:
         kwargs["assignment"] = args.assignment
     if getattr(args, "checkpoint", None):
         kwargs["checkpoint"] = args.checkpoint
+    if getattr(args, "runtime", None):
+        kwargs["runtime"] = args.runtime
     return get_matcher(name, **kwargs)
 
 
@@ -66,6 +71,21 @@ def needs_lines() -> list[str]:
 def add_parser(sub) -> None:
     p = sub.add_parser("methods", help="list the methods and what each needs")
     p.set_defaults(func=run_methods)
+    p = sub.add_parser("export-onnx", help="a method's network (dmgm, dmgm-nognss) or coid's "
+                       "scorer MLP as ONNX, dynamic object counts; decisions stay numpy")
+    p.add_argument("method", help="dmgm, dmgm-nognss, coid or coid-nognss (the baselines are "
+                   "refused, with the reason)")
+    p.add_argument("out", help="the .onnx file to write")
+    p.add_argument("--checkpoint", help="weights to export (default: the shipped ones)")
+    p.set_defaults(func=run_export_onnx)
+
+
+def run_export_onnx(args) -> int:
+    from coid.matchers.onnx_export import export_method
+
+    path = export_method(args.method, args.out, args.checkpoint)
+    print(f"wrote {path}")
+    return 0
 
 
 def run_methods(args) -> int:

@@ -77,6 +77,11 @@ def padded_pairs(items: list[PairItem]) -> PaddedPairs:
                        [(len(it.x_a), len(it.x_b)) for it in items])
 
 
+def tracing() -> bool:
+    """Under an exporter's trace (ONNX): one unpadded pair, no data-dependent branch."""
+    return torch.jit.is_tracing() or torch.compiler.is_compiling()
+
+
 def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None):
     """Query, key, value and root projections of both sides' nodes in one product (inference is
     bound by reading the weights: one read serves both graphs), [B, n, d], [B, m, d] ->
@@ -85,9 +90,10 @@ def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None
     w, b = fused_projection(conv)
     rows_a = x_a.reshape(-1, x_a.shape[-1]) if mask_a is None else x_a[mask_a]
     rows_b = x_b.reshape(-1, x_b.shape[-1]) if mask_b is None else x_b[mask_b]
-    if len(rows_a) + len(rows_b) <= JOINT_ROWS:
+    na = rows_a.shape[0]  # not len(): a trace keeps shape[0] symbolic
+    if tracing() or na + rows_b.shape[0] <= JOINT_ROWS:
         flat = F.linear(torch.cat([rows_a, rows_b]), w, b)
-        flat_a, flat_b = flat[:len(rows_a)], flat[len(rows_a):]
+        flat_a, flat_b = flat[:na], flat[na:]
     else:  # enough rows to amortise the weights' read: no copy into one block
         flat_a, flat_b = F.linear(rows_a, w, b), F.linear(rows_b, w, b)
     out = []
@@ -138,6 +144,14 @@ def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None):
     return x_a, x_b
 
 
+def distances(p_a: torch.Tensor, p_b: torch.Tensor) -> torch.Tensor:
+    """[B, n, m] ‖p_i − p'_j‖: one batched ``cdist``; written out where traced (ONNX has no
+    cdist), the same numbers on CoID's sizes (cdist takes the direct form below 25 rows)."""
+    if tracing():
+        return (p_a[:, :, None] - p_b[:, None]).square().sum(-1).sqrt()
+    return torch.cdist(p_a, p_b)
+
+
 def phi(model, o: torch.Tensor, op: torch.Tensor) -> torch.Tensor:
     """φ(o_i − o'_j) [B, n, m] as ``ConsensusMixin.phi_of_difference``; in eval its hidden
     [B, n, m, r'] block is rectified in place (one such block, not three)."""
@@ -170,7 +184,7 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
     S = (H @ Hp.transpose(1, 2)) * valid
     G = None
     if cfg.gnss:
-        G = valid / torch.cdist(p_a, p_b).clamp_min(cfg.gnss_eps)
+        G = valid / distances(p_a, p_b).clamp_min(cfg.gnss_eps)
         if cfg.gnss_in_consensus:
             S = S + G
     n = x_a.shape[1]
