@@ -125,6 +125,33 @@ def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoi
     if hasattr(matcher, "model") and getattr(matcher, "arch", None) == "dmgm":
         # the floor models DMGM's products; the baselines report none
         out["floor_pairs_per_s"] = len(pairs) / matmul_floor(matcher.model, pairs)
+        out.update(dmgm_variants(matcher, pairs, repeat))
+    return out
+
+
+def dmgm_variants(matcher, pairs: list[Pair], repeat: int) -> dict:
+    """DMGM under ONNX Runtime (where the deploy extra is installed) and, where the CPU has
+    AMX, under bf16 autocast, timed in the same run as torch's fp32 figures."""
+    from coid.data.cpu import cpu_flags
+
+    out = {"onnx_single_pair_ms": None, "onnx_batched_pairs_per_s": None,
+           "bf16_batched_pairs_per_s": None}
+    variants = []
+    try:
+        import onnxruntime  # noqa: F401
+
+        variants.append(("onnx", {"runtime": "onnx"}))
+    except ImportError:
+        pass
+    if "amx_bf16" in cpu_flags() and matcher.options["runtime"] == "torch":
+        variants.append(("bf16", {"precision": "bf16"}))
+    for key, options in variants:
+        m = matcher.with_options(**options)
+        if key == "onnx":
+            out["onnx_single_pair_ms"] = 1000 * _best(
+                lambda m=m: m.decide(m.prepare(pairs[0]), m.threshold), repeat)
+        out[f"{key}_batched_pairs_per_s"] = len(pairs) / _best(
+            lambda m=m: [m.decide(p, m.threshold) for p in m.prepare_many(pairs)], 3)
     return out
 
 
@@ -206,11 +233,18 @@ def run(args) -> int:
               threads=args.threads)
     if args.json:
         print(dumps({k: r[k] for k in ("method", "single_pair_ms", "batched_pairs_per_s",
-                                        "floor_pairs_per_s", "gnss_ratio", "cpu")}))
+                                        "floor_pairs_per_s", "gnss_ratio", "cpu",
+                                        "onnx_single_pair_ms", "onnx_batched_pairs_per_s",
+                                        "bf16_batched_pairs_per_s") if k in r}))
     else:
         floor = "n/a" if r["floor_pairs_per_s"] is None else f"{r['floor_pairs_per_s']:.0f}"
         print(f"{r['method']}: one pair {r['single_pair_ms']:.2f} ms; batches of {r['batch']}: "
               f"{r['batched_pairs_per_s']:.0f} pairs/s (matmul floor {floor} pairs/s)")
+        if r.get("onnx_batched_pairs_per_s"):
+            print(f"  onnxruntime: one pair {r['onnx_single_pair_ms']:.2f} ms, "
+                  f"{r['onnx_batched_pairs_per_s']:.0f} pairs/s")
+        if r.get("bf16_batched_pairs_per_s"):
+            print(f"  bf16 autocast: {r['bf16_batched_pairs_per_s']:.0f} pairs/s")
         if r["gnss_ratio"] is not None:
             print(f"  {r['gnss_ratio']:.3g} x gnss's pairs/s, timed in this run; {r['cpu']}")
     return 0

@@ -1,0 +1,79 @@
+"""DMGM inference speed: the padded path (``DMGM.infer``, what the matcher runs) against the
+flat-batch ``DMGM.forward`` (training's path, the matcher's before) and the matmul floor
+(``coid.bench.matmul_floor``), all timed in this run, in wall and process CPU seconds.
+
+CPU seconds are the figure to read on shared cores: other jobs inflate wall time, not this
+process's CPU time (one torch thread).
+
+    PYTHONPATH=src python scripts/dmgm_speed.py [--method dmgm] [--pairs 256] [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+
+def timed(fn, repeat: int) -> tuple[float, float]:
+    """Median (wall, CPU) seconds of ``fn`` over ``repeat`` calls after one warm-up."""
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeat):
+        w, c = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - w)
+        cpu.append(time.process_time() - c)
+    return float(np.median(wall)), float(np.median(cpu))
+
+
+def main() -> None:
+    from coid.bench import cpu_text, matmul_floor, synthetic_pairs
+    from coid.matchers.registry import get_matcher
+    from coid.models.common import collate, pair_item
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--method", default="dmgm")
+    ap.add_argument("--pairs", type=int, default=256)
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    m = get_matcher(args.method)
+    pairs = synthetic_pairs(args.pairs)
+    one = pairs[0]
+
+    def forward_path(ps):  # the matcher's inference before the padded path
+        with torch.inference_mode():
+            b = collate([pair_item(p, m.cfg) for p in ps])
+            return m.model(b)["Y"]
+
+    rows = [("floor (matmuls only)", None, None),
+            ("forward, batched", lambda: forward_path(pairs), None),
+            ("infer, batched", lambda: m.prepare_many(pairs), None),
+            ("infer bf16, batched", lambda: m.with_options(precision="bf16").prepare_many(pairs),
+             None),
+            ("forward, one pair", lambda: forward_path([one]), 1),
+            ("infer, one pair", lambda: m.prepare(one), 1),
+            ("infer, one pair, with decision", lambda: m.decide(m.prepare(one), m.threshold), 1)]
+    print(f"{args.method}, {cpu_text()}, 1 torch thread, synthetic 9-object pairs")
+    floor = None
+    for name, fn, n in rows:
+        if name.startswith("floor"):
+            # matmul_floor runs its products 6 times (a warm-up and 5) and returns wall seconds
+            c = time.process_time()
+            wall = matmul_floor(m.model, pairs)
+            cpu = (time.process_time() - c) / 6
+        else:
+            wall, cpu = timed(fn, args.repeat if n is None else 10 * args.repeat)
+        k = n or len(pairs)
+        if floor is None:
+            floor = k / cpu
+        ratio = "" if n else f"  {k / cpu / floor:.2f} x floor (CPU time)"
+        print(f"{name:<32} wall {1000 * wall / k:7.2f} ms/pair  CPU {1000 * cpu / k:7.2f} ms/pair"
+              f"  {k / cpu:7.1f} pairs/s (CPU){ratio}")
+
+
+if __name__ == "__main__":
+    main()
