@@ -24,7 +24,8 @@ COMMANDS = ("coid.data.cli",  # info, import-dmgm
             "coid.demo",  # demo
             "coid.bench",  # bench
             "coid.api",  # match
-            "coid.matchers.cli")  # methods
+            "coid.matchers.cli",  # methods
+            "coid.matchers.onnx_cli")  # export-onnx
 
 
 # modules a command imports only once under way (after its progress bar, or in workers):

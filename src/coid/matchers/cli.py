@@ -71,21 +71,6 @@ def needs_lines() -> list[str]:
 def add_parser(sub) -> None:
     p = sub.add_parser("methods", help="list the methods and what each needs")
     p.set_defaults(func=run_methods)
-    p = sub.add_parser("export-onnx", help="a method's network (dmgm, dmgm-nognss) or coid's "
-                       "scorer MLP as ONNX, dynamic object counts; decisions stay numpy")
-    p.add_argument("method", help="dmgm, dmgm-nognss, coid or coid-nognss (the baselines are "
-                   "refused, with the reason)")
-    p.add_argument("out", help="the .onnx file to write")
-    p.add_argument("--checkpoint", help="weights to export (default: the shipped ones)")
-    p.set_defaults(func=run_export_onnx)
-
-
-def run_export_onnx(args) -> int:
-    from coid.matchers.onnx_export import export_method
-
-    path = export_method(args.method, args.out, args.checkpoint)
-    print(f"wrote {path}")
-    return 0
 
 
 def run_methods(args) -> int:
