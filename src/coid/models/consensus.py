@@ -31,7 +31,7 @@ class ConsensusMixin:
             key = step * 100_003 + c
             if key not in self._u_table:
                 g = torch.Generator().manual_seed(self.cfg.indicator_seed * 1_000_003 + key)
-                with torch.inference_mode(False):  # cached: must outlive an inference block
+                with torch.inference_mode(False), torch.no_grad():  # cached past an inference block
                     self._u_table[key] = torch.randn(INDICATOR_CHUNK, r, generator=g)
             rows.append(self._u_table[key])
         return torch.cat(rows)[:n].to(device).expand(B, n, r)

@@ -70,7 +70,7 @@ def fused_projection(conv: TransformerConv) -> tuple[torch.Tensor, torch.Tensor]
     hit = _FUSED.get(key)
     if not grad and hit is not None and hit[0] == version:
         return hit[1], hit[2]
-    with torch.inference_mode(False):  # cached: must outlive an inference_mode block
+    with torch.inference_mode(False), torch.no_grad():  # cached past an inference block
         w = torch.cat([lin.weight for lin in lins])
         b = torch.cat([lin.bias for lin in lins])
     if not grad:

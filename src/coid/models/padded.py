@@ -168,7 +168,7 @@ def indicator_table(model, steps: int, n: int) -> torch.Tensor:
     rows = max(1, -(-n // INDICATOR_CHUNK)) * INDICATOR_CHUNK
     if not steps:
         return torch.zeros(0, rows, model.cfg.r)
-    with torch.inference_mode(False):  # a cached table must outlive an inference_mode block
+    with torch.inference_mode(False), torch.no_grad():  # cached past an inference block
         return torch.stack([model.indicators(k, 1, rows)[0] for k in range(steps)])
 
 
