@@ -68,13 +68,14 @@ def fused_projection(conv: TransformerConv) -> tuple[torch.Tensor, torch.Tensor]
     version = tuple((lin.weight._version, lin.bias._version, lin.weight.data_ptr()) for lin in lins)
     grad = torch.is_grad_enabled() and conv.lin_query.weight.requires_grad
     hit = _FUSED.get(key)
-    if not grad and hit is not None and hit[0] == version:
+    if grad:  # training: the products must carry the gradient to each weight
+        return torch.cat([lin.weight for lin in lins]), torch.cat([lin.bias for lin in lins])
+    if hit is not None and hit[0] == version:
         return hit[1], hit[2]
     with torch.inference_mode(False), torch.no_grad():  # cached past an inference block
         w = torch.cat([lin.weight for lin in lins])
         b = torch.cat([lin.bias for lin in lins])
-    if not grad:
-        _FUSED[key] = (version, w, b)
+    _FUSED[key] = (version, w, b)
     return w, b
 
 
