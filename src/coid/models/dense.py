@@ -62,7 +62,9 @@ def fused_projection(conv: TransformerConv) -> tuple[torch.Tensor, torch.Tensor]
     one pass over the input reads them (inference is bound by reading the weights). Cached while
     the weights are unchanged and no gradient is needed."""
     lins = (conv.lin_query, conv.lin_key, conv.lin_value, conv.lin_skip)
-    if torch.compiler.is_compiling():  # traced (ONNX export): weights are symbols, no cache
+    # traced (ONNX export): weights are symbols; inference tensors (a network built inside
+    # torch.inference_mode) keep no version counter: either way, no cache
+    if torch.compiler.is_compiling() or conv.lin_query.weight.is_inference():
         return torch.cat([lin.weight for lin in lins]), torch.cat([lin.bias for lin in lins])
     key = id(conv)
     version = tuple((lin.weight._version, lin.bias._version, lin.weight.data_ptr()) for lin in lins)
