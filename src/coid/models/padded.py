@@ -107,21 +107,29 @@ def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None
     return out
 
 
-def attend(conv, qkvs: torch.Tensor, adj: torch.Tensor, att: torch.Tensor) -> torch.Tensor:
+def graph_blocks(adj: torch.Tensor, att: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """What every attention layer reads of one side's graphs, built once a forward pass:
+    (no edge [B, 1, n, n] bool, a_ij [B, 1, n, n], has a neighbour [B, 1, n, 1])."""
+    edge = adj[:, None]
+    return ~edge, att[:, None], edge.any(-1, keepdim=True).to(att.dtype)
+
+
+def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tensor:
     """``TransformerConv`` (edge_dim 1, root weight) on padded graphs from their projections,
-    [B, n, 3HC + out] -> [B, n, out]: ``dense.dense_conv`` without the flat layout. A node
-    without neighbours gets its root term alone, as in PyG."""
+    [B, n, 3HC + out] -> [B, n, out]: ``dense.dense_conv`` without the flat layout; g is
+    ``graph_blocks``'. A node without neighbours gets its root term alone, as in PyG."""
     H, C = conv.heads, conv.out_channels
     B, n = qkvs.shape[:2]
+    no_edge, a, has_nb = g
     q, k, v = qkvs[..., :3 * H * C].reshape(B, n, 3, H, C).permute(2, 0, 3, 1, 4)
     we = conv.lin_edge.weight.view(H, C).to(q.dtype)  # e_ij = a_ij w_e
-    a = att[:, None].to(q.dtype)  # [B, 1, n, n]
+    a = a.to(q.dtype)
     logit = (q @ k.transpose(-1, -2) + a * (q @ we[None, :, :, None])) / math.sqrt(C)
     # a finite fill and a row mask, not -inf and nan_to_num: exports to ONNX without NaN tricks
-    edge = adj[:, None]
-    logit = logit.masked_fill(~edge, torch.finfo(logit.dtype).min)
-    alpha = torch.softmax(logit, dim=-1) * edge.any(-1, keepdim=True).to(logit.dtype)
-    alpha = F.dropout(alpha, conv.dropout, conv.training)
+    logit = logit.masked_fill(no_edge, torch.finfo(logit.dtype).min)
+    alpha = torch.softmax(logit, dim=-1) * has_nb.to(logit.dtype)
+    if conv.training:
+        alpha = F.dropout(alpha, conv.dropout, True)
     out = alpha @ v + (alpha * a).sum(-1, keepdim=True) * we[None, :, None, :]
     out = out.transpose(1, 2)  # [B, n, H, C]
     out = out.reshape(B, n, H * C) if conv.concat else out.mean(2)
@@ -129,18 +137,21 @@ def attend(conv, qkvs: torch.Tensor, adj: torch.Tensor, att: torch.Tensor) -> to
 
 
 def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None):
-    """``AttentionalGNN._run`` of Ψ or Ψ₂ on both sides at once: g_a, g_b the (adj, att)
-    blocks, masks as ``project``'s."""
+    """``AttentionalGNN._run`` of Ψ or Ψ₂ on both sides at once: g_a, g_b the sides'
+    ``graph_blocks``, masks as ``project``'s."""
     last = len(net.convs) - 1
+    drop = net.training and net.dropout > 0  # F.dropout is a no-op in eval: skip its calls
     for l, conv in enumerate(net.convs):  # noqa: E741
         qa, qb = project(conv, x_a, x_b, mask_a, mask_b)
-        x_a, x_b = attend(conv, qa, *g_a), attend(conv, qb, *g_b)
+        x_a, x_b = attend(conv, qa, g_a), attend(conv, qb, g_b)
         if net.final_linear or l < last:
             x_a, x_b = F.relu(x_a), F.relu(x_b)
-        if not net.final_linear:
-            x_a, x_b = (F.dropout(x, net.dropout, net.training) for x in (x_a, x_b))
+        if drop and not net.final_linear:
+            x_a, x_b = (F.dropout(x, net.dropout, True) for x in (x_a, x_b))
     if net.final_linear:
-        x_a, x_b = (net.final(F.dropout(x, net.dropout, net.training)) for x in (x_a, x_b))
+        if drop:
+            x_a, x_b = (F.dropout(x, net.dropout, True) for x in (x_a, x_b))
+        x_a, x_b = net.final(x_a), net.final(x_b)
     return x_a, x_b
 
 
@@ -179,7 +190,7 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
     no padding, as in the exported graph)."""
     cfg = model.cfg
     valid = (mask_a[:, :, None] & mask_b[:, None, :]).to(x_a.dtype)
-    g_a, g_b = (adj_a, att_a), (adj_b, att_b)
+    g_a, g_b = graph_blocks(adj_a, att_a), graph_blocks(adj_b, att_b)
     H, Hp = gnn_pair(model.psi, x_a, x_b, g_a, g_b, flat_a, flat_b)
     S = (H @ Hp.transpose(1, 2)) * valid
     G = None
