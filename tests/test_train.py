@@ -95,12 +95,15 @@ def test_set_overrides(tmp_path):
         load_config(None, ["epochz=3"])
 
 
-def test_train_and_bench_commands(tiny_npz, tmp_path, capsys):
+def test_train_and_bench_commands(tiny_npz, tmp_path, capsys, monkeypatch):
+    import importlib.util
     import json
 
     import yaml
 
     from coid.cli import main
+
+    monkeypatch.setenv("COID_CACHE_DIR", str(tmp_path / "cache"))  # bench's ONNX export
 
     cfg = config(tiny_npz, tmp_path / "cli", epochs=1)
     path = tmp_path / "tiny.yaml"
@@ -113,7 +116,10 @@ def test_train_and_bench_commands(tiny_npz, tmp_path, capsys):
                  "--batch", "8", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out) == {"method", "single_pair_ms", "batched_pairs_per_s", "floor_pairs_per_s",
-                        "gnss_ratio", "cpu"}
+                        "gnss_ratio", "cpu", "onnx_single_pair_ms", "onnx_batched_pairs_per_s",
+                        "bf16_batched_pairs_per_s"}
+    if importlib.util.find_spec("onnxruntime"):  # the deploy extra: ONNX timed beside torch
+        assert out["onnx_single_pair_ms"] > 0 and out["onnx_batched_pairs_per_s"] > 0
     assert out["gnss_ratio"] > 0
     assert out["single_pair_ms"] > 0 and out["floor_pairs_per_s"] > 0
 
