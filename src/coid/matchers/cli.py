@@ -35,6 +35,9 @@ def add_method_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", type=parse_option, action="append", default=[], metavar="KEY=VALUE",
                    help="a method option, e.g. rotate=true (repeatable; an unknown one is "
                    "refused with the list of valid ones)")
+    p.add_argument("--runtime", choices=("torch", "onnx"), help="dmgm, dmgm-nognss: run the "
+                   "network in torch (default) or ONNX Runtime (exported to a cache on first "
+                   "use; --checkpoint X.onnx takes an export; the 'deploy' extra)")
 
 
 def matcher_from_args(name: str, args) -> Matcher:
@@ -44,6 +47,8 @@ def matcher_from_args(name: str, args) -> Matcher:
         kwargs["assignment"] = args.assignment
     if getattr(args, "checkpoint", None):
         kwargs["checkpoint"] = args.checkpoint
+    if getattr(args, "runtime", None):
+        kwargs["runtime"] = args.runtime
     return get_matcher(name, **kwargs)
 
 
