@@ -147,15 +147,17 @@ def test_distinct_pose_hypotheses_start_with_the_single_best():
 
 
 def test_pose_errors_counts_a_pose_off_by_more_than_the_tolerance():
-    from coid.eval.pose import pose_error, pose_errors
+    from coid.eval.pose import breakdown, pose_error
+    from coid.eval.protocol import evaluate
 
     pair = lookalike_pair(2, yaw_b=90.0, t_b=(5.0, 15.0))
     pair.a.pos_world = pair.b.pos_world = None
     m = get_matcher("coid-nognss")
     pose = m.prepare(pair)[1]["relative_pose"]
-    assert pose_error(pair, pose) < 0.5
+    assert pose_error(pair, pose).rte_m < 0.5
     shifted = dict(pose, t=[pose["t"][0] + 4.0, pose["t"][1]])
-    assert pose_error(pair, shifted) == pytest.approx(4.0, abs=0.5)
-    counts = pose_errors(m, [pair], tol=3.0)
+    assert pose_error(pair, shifted).rte_m == pytest.approx(4.0, abs=0.5)
+    outcomes = evaluate(m, [pair], n_boot=0, show=False).outcomes
+    counts = breakdown(outcomes, "run", tol=3.0)
     assert counts["all"]["pairs"] == 1 and counts["all"]["wrong"] == 0
     assert counts["all"]["true_yaw_deg"] == pytest.approx(90.0, abs=3.0)

@@ -38,12 +38,16 @@ def add_parser(sub) -> None:
     add_executor_args(p)
     p.set_defaults(func=on_executor(run_table))
 
-    p = sub.add_parser("pose-errors", help="pairs whose estimated relative pose is off by more "
-                       "than --tol metres from the ground-truth pose, per run")
+    p = sub.add_parser("pose-errors", help="relative-pose errors (RRE, RTE, success, pairs off "
+                       "by more than --tol m) broken down by run, class, range, covisible count "
+                       "or encounter")
     add_data_args(p, calibration=False)
     p.add_argument("--method", required=True, help=method_help())
     add_method_args(p)
     p.add_argument("--tol", type=at_least(0.0, float), default=3.0, help="metres (default 3)")
+    p.add_argument("--by", type=_by_list, default=("run",), metavar="KEY,...",
+                   help="comma-separated, of run, class, range, covisible, encounter (default: "
+                   "run); class and range group a's truly matched objects")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run_pose_errors)
 
@@ -127,27 +131,45 @@ def run_table(args) -> int:
     return 0
 
 
+def _by_list(text: str) -> tuple[str, ...]:
+    from coid.eval.pose import BY
+
+    keys = tuple(k.strip() for k in text.split(",") if k.strip())
+    bad = [k for k in keys if k not in BY]
+    if bad or not keys:
+        raise argparse.ArgumentTypeError(f"expected some of {','.join(BY)}, got {text!r}")
+    return keys
+
+
 def run_pose_errors(args) -> int:
     from coid.data.jsonio import dumps
     from coid.data.npz import load
-    from coid.eval.pose import pose_errors
-    from coid.matchers.coid import CoidMatcher
+    from coid.eval.pose import breakdown
+    from coid.eval.protocol import evaluate
 
-    matcher = matcher_from_args(args.method, args)
-    if not isinstance(matcher, CoidMatcher):
+    ev = evaluate(matcher_from_args(args.method, args), load(args.data).select(args.runs),
+                  threshold=args.threshold, n_boot=0, show=False)
+    if "pose" not in ev.summary:
         raise DataError(f"method '{args.method}' estimates no relative pose; pose-errors takes "
-                        "coid, coid-nognss or coid-nognss-track")
-    counts = pose_errors(matcher, load(args.data).select(args.runs).pairs(), args.tol)
-    if not counts:
+                        "a method that returns relative_pose (coid methods)")
+    tables = {by: breakdown(ev.outcomes, by, args.tol) for by in args.by}
+    if not tables[args.by[0]]:
         raise DataError(f"{args.data}: no pair has a defined true pose (it needs object ids "
                         "and at least two true correspondences)")
     if args.json:
-        print(dumps(counts))
+        print(dumps({"method": ev.summary["method"], "pose": ev.summary["pose"], "tol_m": args.tol,
+                     "by": tables}))
         return 0
-    for run, row in sorted(counts.items(), key=lambda kv: (kv[0] == "all", kv[0])):
-        print(f"{run}\t{row['wrong']} of {row['pairs']} pairs with the pose off by >= {args.tol} m"
-              f"\t(true pose, medians: |yaw| {row['true_yaw_deg']:.0f} deg, "
-              f"distance {row['true_distance_m']:.1f} m)")
+    for by, rows in tables.items():
+        print(f"by {by}")
+        for key, row in sorted(rows.items(), key=lambda kv: (kv[0] == "all", kv[0])):
+            n = f"{row['objects']} objects of {row['pairs']} pairs" if "objects" in row \
+                else f"{row['pairs']} pairs"
+            ok = ", ".join(f"{v:.1%} {k}" for k, v in row["success"].items())
+            print(f"{key}\t{row['wrong']} of {n} off by >= {args.tol} m\tRRE median "
+                  f"{row['rre_deg_median']:.2f} deg, RTE median {row['rte_m_median']:.2f} m\t"
+                  f"success {ok}\t(true pose, medians: |yaw| {row['true_yaw_deg']:.0f} deg, "
+                  f"distance {row['true_distance_m']:.1f} m)")
     return 0
 
 

@@ -20,7 +20,7 @@ from coid.data.encounter import encounter
 from coid.data.npz import PairSet, runs_text
 from coid.data.progress import progress
 from coid.data.types import CLASS_NAMES, DataError, Pair
-from coid.eval import metrics
+from coid.eval import metrics, pose
 from coid.matchers.base import Matcher
 
 RANGE_BINS = (0.0, 15.0, 30.0, 45.0, 60.0, np.inf)
@@ -42,6 +42,7 @@ class Outcome:
     range_a: np.ndarray  # [n] bird's-eye distance of a's objects from a's camera
     extra: dict = field(default_factory=dict)
     encounter: str = ""  # coid.data.encounter: same arm, crossing, opposite
+    pose_error: object = None  # coid.eval.pose.PoseError; None where the truth defines no pose
 
     def counts(self) -> tuple[int, int, int]:
         return int(self.correct.sum()), len(self.pred), len(self.gt)
@@ -65,7 +66,8 @@ def outcome(pair: Pair, m, with_encounter: bool = True) -> Outcome:
     return Outcome(pair.pair_id, pair.run, gt, m.pairs, m.confidence,
                    metrics.correct_flags(m.pairs, gt), m.scores, pair.gt_matrix(),
                    pair.a.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1), m.extra,
-                   encounter(pair) if with_encounter else "")
+                   encounter(pair) if with_encounter else "",
+                   pose.pose_error(pair, m.extra.get("relative_pose")))
 
 
 def counts_of(outcomes: list[Outcome]) -> np.ndarray:
@@ -281,6 +283,9 @@ def summarize(outcomes: list[Outcome], n_boot: int = 1000, batch_average: bool =
     if batch_average:
         bp, br, bf = metrics.batch_averaged(counts)
         out["batch_averaged"] = {"precision": bp, "recall": br, "f1": bf}
+    pose_summary = pose.of_outcomes(outcomes)
+    if pose_summary is not None:  # methods that return relative_pose: RRE, RTE, success
+        out["pose"] = pose_summary
     if breakdown:
         for by in ("class", "range", "encounter"):
             out[f"by_{by}"] = rates_by(outcomes, by)

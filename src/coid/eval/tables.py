@@ -11,7 +11,7 @@ log = logging.getLogger("coid")
 # keys of the one-line JSON a scripted caller reads (coid evaluate --json)
 JSON_KEYS = ("method", "protocol", "n_pairs", "precision", "recall", "f1", "auc",
              "auc_all_entries", "threshold", "threshold_name", "threshold_source", "pairs_per_s",
-             "ci95",
+             "ci95", "pose",
              "ci95_note", "batch_averaged", "pooled", "by_class", "by_range", "by_encounter",
              "calibration_f1", "data", "runs")
 
@@ -61,6 +61,10 @@ def describe(s: dict) -> str:
         lines.append(f"per-500     P {b['precision']:.4f}  R {b['recall']:.4f}  F1 {b['f1']:.4f}"
                      "  (P and R averaged over batches of 500 pairs, F1 of the two means, as the "
                      "authors' code)")
+    if "pose" in s:
+        from coid.eval.pose import describe as pose_lines
+
+        lines.extend(pose_lines(s["pose"]))
     for title, key in (("by class", "by_class"), ("by range", "by_range"),
                        ("by encounter", "by_encounter")):
         parts = [f"{k}: F1 {v['f1']:.3f} (n={v['n_truth']})" for k, v in s.get(key, {}).items()]
