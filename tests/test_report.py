@@ -63,7 +63,7 @@ def test_report_has_every_section_and_figure(made):
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
     names = {p.split("/")[-1] for p in images}
     for fig in ("pr_curves.png", "depth_noise.png", "gnss_noise.png", "threshold.png",
-                "reliability.png"):
+                "reliability.png", "pose_cdf.png"):
         assert fig in names
     assert sum(n.startswith("pair_") for n in names) == 2
     for rel in images:
@@ -75,6 +75,10 @@ def test_report_has_every_section_and_figure(made):
     g = numbers["methods"]["gnss"]
     assert len(g["depth"]["f1"]) == 3 and len(g["gnss"]["f1"]) == 3
     assert numbers["methods"]["hog"]["gnss"]["flat"]  # no GNSS input: one pass for all levels
+    pose = {n: m["summary"].get("pose") for n, m in numbers["methods"].items()}
+    assert pose["gnss"] is None and pose["hog"] is None  # they estimate no pose
+    assert pose["gnss-consensus"]["n_pairs"] > 0 and "2m_2deg" in pose["geometric-nognss"][
+        "success"]
     for m in numbers["methods"].values():
         lo, hi = m["summary"]["ci95"]["f1"]
         assert lo <= m["summary"]["f1"] + 1e-9 and m["summary"]["f1"] <= hi + 1e-9

@@ -250,3 +250,31 @@ def _bev(ax, pair, pred, truth, missed, centres):
     ax.set_ylabel(f"{unit} y (m)" if unit == "world" else "camera z, forward (m)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
+
+
+def pose_cdf(errors: dict[str, dict], path: Path, bounds=(1.0, 2.0, 3.0)) -> Path:
+    """``errors``: name -> {"rte_m": [P], "rre_deg": [P]} (inf: no pose); the fraction of pairs
+    within each error, one panel per error, the success bounds dotted."""
+    plt = require_matplotlib()
+    col = _colours(list(errors))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, key, unit, top in ((axes[0], "rte_m", "RTE (m)", 6.0),
+                               (axes[1], "rre_deg", "RRE (deg)", 6.0)):
+        for name, e in errors.items():
+            x = np.sort(np.asarray(e[key], np.float64))
+            if not len(x):
+                continue
+            frac = np.arange(1, len(x) + 1) / len(x)
+            ax.step(np.minimum(x, top * 1.5), frac, where="post", color=col[name], lw=1.5,
+                    label=name)
+        for b in bounds:
+            ax.axvline(b, color=PAPER, ls=":", lw=0.8)
+        ax.set_xlim(0, top)
+        ax.set_ylim(0, 1.01)
+        ax.set_xlabel(unit)
+        ax.set_ylabel("fraction of pairs within")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="lower right", fontsize=8, framealpha=0.9)
+    fig.suptitle("Relative-pose error against the pose fit on the true correspondences "
+                 "(a pair without a pose never arrives)", fontsize=10)
+    return _save(fig, path)

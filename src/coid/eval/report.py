@@ -183,7 +183,7 @@ def build_report(data: PairSet, calib: PairSet | None, out: str | os.PathLike,
 def _numbers(results, noise, opts, elapsed) -> dict:
     keys = ("n_pairs", "n_truth", "precision", "recall", "f1", "auc", "auc_all_entries", "ci95",
             "ci95_note", "threshold", "threshold_name", "threshold_source", "pairs_per_s",
-            "calibration_f1")
+            "calibration_f1", "pose")
     return {"seed": opts.seed, "seconds": elapsed,
             "noise_notes": noise.notes if noise else {},
             "methods": {n: {"summary": {k: r.summary[k] for k in keys if k in r.summary},

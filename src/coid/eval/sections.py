@@ -276,8 +276,39 @@ def against_the_paper(doc: Document, c: Context) -> None:
                "best threshold (calibration)"], rows)
 
 
+def relative_pose(doc: Document, c: Context) -> None:
+    from coid.eval.pose import BOUNDS, success_key
+
+    with_pose = {n: r for n, r in c.results.items() if "pose" in r.summary}
+    if not with_pose:
+        doc.para("No method of this report returns a relative pose.")
+        return
+    doc.para("Methods that return `relative_pose`, against the pose fit on each pair's true "
+             "correspondences (`coid.eval.pose`: the bird's-eye rigid fit without GNSS, the "
+             "mean world x-y translation with it): RRE in degrees, RTE in metres at vehicle "
+             "a's camera, and the share of pairs within both bounds. A pair with a defined truth "
+             "and no estimated pose counts as a failure.")
+    errors = {}
+    for n, r in with_pose.items():
+        es = [o.pose_error for o in r.outcomes if o.pose_error is not None]
+        errors[n] = {"rte_m": [e.rte_m for e in es], "rre_deg": [e.rre_deg for e in es]}
+    f = plots.pose_cdf(errors, c.figs / "pose_cdf.png")
+    doc.figure(f, "Cumulative distribution of the relative-pose errors")
+    rows = []
+    for n, r in with_pose.items():
+        p = r.summary["pose"]
+        if "success" not in p:
+            continue
+        rows.append([f"`{n}`", p["frame"], str(p["n_pairs"]), f"{p['rre_deg_median']:.2f}",
+                     f"{p['rte_m_median']:.2f}"]
+                    + [f"{p['success'][success_key(m, d)]:.1%}" for m, d in BOUNDS])
+    doc.table(["method", "frame", "pairs", "RRE median (deg)", "RTE median (m)"]
+              + [f"success ({m:g} m, {d:g}°)" for m, d in BOUNDS], rows)
+
+
 SECTIONS = {"Data and protocol": data_and_protocol, "Table II": table_ii,
-            "Precision-recall curves": pr_curves, "Depth-noise study": depth_noise,
+            "Precision-recall curves": pr_curves, "Relative pose": relative_pose,
+            "Depth-noise study": depth_noise,
             "GNSS-noise study": gnss_noise, "Threshold study": threshold_study,
             "Qualitative results": qualitative, "Runtime": runtime,
             "Confidence calibration": confidence_calibration,
