@@ -73,3 +73,21 @@ def test_the_filter_follows_a_drifting_correction():
     x, _, s = kf.predict(31)
     assert x[0] == pytest.approx(3.1, abs=0.2) and x[2] == pytest.approx(0.1, abs=0.03)
     assert np.sqrt(s[0, 0]) < 1.0
+
+
+def test_drifting_gnss_normals_are_correlated_in_frame_order_and_stationary():
+    from coid.data.perturb import markov_gnss_normals
+
+    n = 4000
+    runs = np.array(["001"] * n + ["002"] * n)
+    frames = np.concatenate([np.arange(n), np.arange(n)[::-1]]).astype(float)  # 002 reversed
+    arrays = {"graph_ptr": np.arange(4 * n + 1)}
+    z = markov_gnss_normals(arrays, runs, frames, tau_frames=20.0, seed=0)
+    a = z[0:2 * n:2, 0]  # vehicle a of run 001, in frame order
+    assert np.corrcoef(a[:-1], a[1:])[0, 1] == pytest.approx(np.exp(-1 / 20), abs=0.03)
+    assert z[:, :2].std() == pytest.approx(1.0, abs=0.1)
+    b = z[2 * n::2, 0][::-1]  # run 002's pairs were given in reverse frame order
+    assert np.corrcoef(b[:-1], b[1:])[0, 1] > 0.9
+    assert abs(np.corrcoef(z[0:2 * n:2, 0], z[1:2 * n:2, 0])[0, 1]) < 0.1  # vehicles apart
+    fresh = markov_gnss_normals(arrays, runs, frames, tau_frames=1e-6, seed=0)[0:2 * n:2, 0]
+    assert abs(np.corrcoef(fresh[:-1], fresh[1:])[0, 1]) < 0.05

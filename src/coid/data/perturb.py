@@ -188,3 +188,27 @@ def gnss_reference(arrays: dict) -> tuple[dict, str]:
     if pose is not None:
         out["gnss_pose"] = pose
     return out, "each pair's relative GNSS error removed by a rigid x-y fit of its true pairs"
+
+
+def markov_gnss_normals(arrays: dict, runs: np.ndarray, frames: np.ndarray, tau_frames: float,
+                        seed: int) -> np.ndarray:
+    """[G, 3] standard normals for ``add_gnss_noise`` that drift over a run's frames instead of
+    being drawn afresh: per vehicle (graph 2k: a, 2k+1: b) and run, a first-order Gauss-Markov
+    process in frame order, correlation exp(-gap / tau_frames), stationary N(0, 1). ``runs``,
+    ``frames`` [P]: each pair's run and frame number."""
+    rng = np.random.default_rng([seed, 31])
+    z = np.zeros((len(arrays["graph_ptr"]) - 1, 3))
+    for run in np.unique(runs):
+        ks = np.nonzero(runs == run)[0]
+        ks = ks[np.argsort(frames[ks], kind="stable")]
+        for side in (0, 1):
+            last, prev = None, None
+            for k in ks:
+                e = rng.standard_normal(3)
+                if last is None:
+                    cur = e
+                else:
+                    rho = np.exp(-max(float(frames[k] - last), 0.0) / tau_frames)
+                    cur = rho * prev + np.sqrt(1 - rho ** 2) * e
+                z[2 * k + side], last, prev = cur, frames[k], cur
+    return z
