@@ -5,8 +5,9 @@ Two folds of whole runs of 069-083 (those of scripts/coid-noapp-oof.sh). For eac
 noises with the best F1 there is chosen, and it, with its p_min, is scored on this fold. coid is
 scored the same way (p_min fit on the other fold). The shipped scorer weights are used for both
 (they were fit on all of 069-083: a caveat both share). Pose success at (2 m, 2 deg) is printed
-beside F1. Usage: python scripts/track_oof.py [DATA] [--check] (--check: also the choice made on
-all of 069-083, scored once on 084-087). About 5 minutes on one core.
+beside F1. Usage: python scripts/track_oof.py [DATA] [--check] [--json] (--check instead: the
+choice made on all of 069-083, scored once on 084-087, the shipped defaults' check). About 5
+minutes on one idle core.
 """
 
 from __future__ import annotations
@@ -44,23 +45,26 @@ def choose(path, report_runs, calib_runs):
 def main(argv):
     path = next((a for a in argv if not a.startswith("--")), "../shared/data/cad/cad-val.npz")
     out = {}
-    for k, runs in FOLDS.items():
+    for k, runs in ({} if "--check" in argv else FOLDS).items():
         other = FOLDS["B" if k == "A" else "A"]
         out[k] = choose(path, runs, other)
         c, t = out[k]["coid"], out[k]["coid-track"]
         print(f"fold {k} ({runs}): coid F1 {c['f1']:.4f} (success 2m/2deg "
               f"{c['success_2m_2deg']:.3f}); coid-track F1 {t['f1']:.4f} (success "
               f"{t['success_2m_2deg']:.3f}), chosen process_sigma {t['process_sigma']}, "
-              f"measurement_sigma {t['measurement_sigma']}, p_min {t['p_min']}", flush=True)
+              f"measurement_sigma {t['measurement_sigma']}, p_min {t['p_min']:.3g}", flush=True)
     for m in ("coid", "coid-track"):
-        f = [out[k][m]["f1"] for k in FOLDS]
-        print(f"{m:10} mean out-of-fold F1 {sum(f) / 2:.4f}")
+        f = [out[k][m]["f1"] for k in out]
+        if f:
+            print(f"{m:10} mean out-of-fold F1 {sum(f) / 2:.4f}")
     if "--check" in argv:  # once per finished change: the choice on 069-083, scored on 084-087
         out["check"] = choose(path, "084-087", "069-083")
         c, t = out["check"]["coid"], out["check"]["coid-track"]
-        print(f"check 084-087: coid F1 {c['f1']:.4f}, coid-track F1 {t['f1']:.4f} "
-              f"(process_sigma {t['process_sigma']}, measurement_sigma "
-              f"{t['measurement_sigma']})")
+        print(f"check 084-087: coid F1 {c['f1']:.4f} (success 2m/2deg "
+              f"{c['success_2m_2deg']:.3f}), coid-track F1 {t['f1']:.4f} (success "
+              f"{t['success_2m_2deg']:.3f}); chosen on 069-083: process_sigma "
+              f"{t['process_sigma']}, measurement_sigma {t['measurement_sigma']}, p_min "
+              f"{t['p_min']:.3g}")
     json.dump(out, sys.stdout if "--json" in argv else open("/dev/null", "w"), indent=1)
 
 

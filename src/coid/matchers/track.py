@@ -58,7 +58,7 @@ class CorrectionFilter:
 
 class CoidTrackMatcher(CoidMatcher):
     name = "coid-track"
-    DEFAULTS = {**DEFAULTS, "track": True, "process_sigma": 0.5, "measurement_sigma": 2.0}
+    DEFAULTS = {**DEFAULTS, "track": True, "process_sigma": 0.2, "measurement_sigma": 4.0}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
         super().__init__(threshold, checkpoint, **options)
