@@ -6,10 +6,10 @@ the pose fit on the true correspondences, in the plane the method estimates in:
 - bird's-eye a -> b (no GNSS): the least-squares rigid fit (Kabsch);
 - world x-y correction (GNSS): the mean translation b - a of the true pairs, with no rotation.
   The two GNSS yaw errors (0.2 deg each in CAD) are smaller than what a rigid fit on 3-12
-  detected positions can resolve: such a fit turns a median 0.66 deg on runs 069-083, nearly
-  all of it the detections' noise, which every translation-only correction (``coid``,
-  ``gnss-consensus``) would then carry as its RRE. A method that also corrects yaw (``cbm``)
-  is charged with the yaw it adds.
+  detected positions can resolve (``cbm``'s, on its consensus set, turns a median 0.66 deg on
+  runs 069-083, nearly all of it the detections' noise), which every translation-only
+  correction (``coid``, ``gnss-consensus``) would then carry as its RRE. A method that also
+  corrects yaw (``cbm``) is charged with the yaw it adds (model card ``checkpoints/pose.md``).
 
 The errors:
 

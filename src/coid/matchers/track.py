@@ -11,7 +11,7 @@ filtered: ``coid`` corrects translation only (GNSS yaw is good to 0.2 deg).
 
 Options: ``process_sigma`` (m per frame^1.5: the white acceleration of the correction),
 ``measurement_sigma`` (m: one frame's estimate about the filtered correction). The defaults and
-why are in the model card (``checkpoints/coid.md``, "coid-track").
+why are in the model card ``checkpoints/pose.md``.
 """
 
 from __future__ import annotations
