@@ -139,6 +139,43 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
                   res.extra.get("relative_pose"))
 
 
+def match_many(observations: list, method: str | None = None, threshold: float | None = None,
+               checkpoint=None, **options) -> dict:
+    """One identity per physical object across N agents' observations (Observations or dicts),
+    cycle-consistent (``coid.matchers.joint``): ``identities`` lists, per identity, each
+    agent's object index or -1 where that agent did not see it; ``pairs`` gives, for every agent
+    pair a < b, the matches the identities imply and the relative pose (bird's-eye a -> b, fit
+    on them where two or more; else the pairwise matcher's own, where it has one)."""
+    from coid.matchers.joint import bev_pose, solve
+
+    if not isinstance(observations, (list, tuple)) or len(observations) < 2:
+        raise DataError("match_many takes a list of two or more observations")
+    obs = [o if isinstance(o, Observation) else observation_from_dict(o, f"observation {k}")
+           for k, o in enumerate(observations)]
+    if method is None:
+        method = DEFAULT_METHOD if all(o.pos_world is not None for o in obs) \
+            else DEFAULT_NO_WORLD
+    if threshold is not None and not _is_number(threshold):
+        raise DataError(f"threshold must be a number, got {threshold!r}")
+    m = _matcher(method, checkpoint)
+    if options:
+        m = m.with_options(**options)
+    threshold = m.threshold_for(Pair(obs[0], obs[1])) if threshold is None else threshold
+    res = solve(m, obs, float(threshold))
+    pairs = []
+    for (k, l), found in res.joint.items():
+        pose = bev_pose(obs[k], obs[l], found.pairs) or \
+            res.pairwise[k, l].extra.get("relative_pose")
+        entry = {"a": k, "b": l, "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
+                                             for (i, j), c in zip(found.pairs, found.confidence,
+                                                                  strict=True)]}
+        if pose is not None:
+            entry["relative_pose"] = pose
+        pairs.append(entry)
+    return {"method": method, "threshold": float(threshold), "agents": len(obs),
+            "identities": res.identities().tolist(), "pairs": pairs}
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) \
         and bool(np.isfinite(v))

@@ -11,6 +11,11 @@ Optional per graph: ``graph_name``, ``gnss_pose`` [G, 4, 4], ``clean_pose`` [G, 
 ``image_ref`` (path of the rendered frame, relative to the file).
 Optional per pair: ``pair_id``, ``pair_run``. Scalar: ``format_version``, ``source``.
 A directory holds shards and a ``manifest.json`` listing them in order.
+
+Scenes of more than two agents: per graph ``scene_id`` [G] and ``agent_id`` [G] (a scene's graphs
+consecutive, in agent-id order), each agent's graph stored once; the pairs are then every
+unordered agent pair of each scene, the lower agent id as ``a``, scene by scene, and the
+per-pair arrays have one row per such pair. Without them a file is two-agent scenes as above.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from coid.data.types import CLASS_NAMES, FEATURE_DIM, DataError, Observation, Pa
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
 OBJECT_ARRAYS = ("x", "pos", "pos_world", "pix", "label", "actor_id", "pos_world_clean")
-GRAPH_ARRAYS = ("graph_name", "gnss_pose", "clean_pose", "image_ref")
+GRAPH_ARRAYS = ("graph_name", "gnss_pose", "clean_pose", "image_ref", "scene_id", "agent_id")
 PAIR_ARRAYS = ("pair_id", "pair_run")
 FINITE_ARRAYS = ("pos", "pos_world", "x", "pix", "pos_world_clean", "actor_id")
 UNKNOWN_LABEL = -1  # a detection without a class (the authors' importer writes it)
@@ -99,7 +104,8 @@ class PairSet:
                 self._fail(f"missing array '{name}': not a coid/CAD pair file")
         (g1,) = self.shapes["graph_ptr"]
         n_graphs = g1 - 1
-        if n_graphs < 0 or n_graphs % 2:
+        scenes = self.has("scene_id") or self.has("agent_id")
+        if n_graphs < 0 or (n_graphs % 2 and not scenes):
             self._fail(f"graph_ptr has {g1} entries: expected 2 graphs per pair, plus one")
         ptr = self.array("graph_ptr")
         if ptr.dtype.kind not in "iu":
@@ -121,12 +127,30 @@ class PairSet:
         for name in GRAPH_ARRAYS:
             if name in self.shapes and self.shapes[name][0] != n_graphs:
                 self._fail(f"array '{name}' has {self.shapes[name][0]} rows for {n_graphs} graphs")
+        self.pair_graphs = self._scene_pairs(n_graphs) if scenes else \
+            np.arange(n_graphs, dtype=np.int64).reshape(-1, 2)
         for name in PAIR_ARRAYS:
-            if name in self.shapes and self.shapes[name][0] != n_graphs // 2:
+            if name in self.shapes and self.shapes[name][0] != len(self.pair_graphs):
                 self._fail(f"array '{name}' has {self.shapes[name][0]} rows "
-                           f"for {n_graphs // 2} pairs")
+                           f"for {len(self.pair_graphs)} pairs")
 
         self._validate_objects()
+
+    def _scene_pairs(self, n_graphs: int) -> np.ndarray:
+        """[P, 2] the graphs of every unordered agent pair of each scene, lower agent first."""
+        if not (self.has("scene_id") and self.has("agent_id")):
+            self._fail("has one of 'scene_id' and 'agent_id' without the other")
+        scene, agent = self.array("scene_id"), self.array("agent_id")
+        starts = np.flatnonzero(np.r_[True, scene[1:] != scene[:-1]]) if n_graphs else []
+        ends = np.r_[starts[1:], n_graphs] if n_graphs else []
+        if len(np.unique(scene)) != len(starts):
+            self._fail("a scene's graphs ('scene_id') are not consecutive")
+        out = []
+        for s, e in zip(starts, ends, strict=True):
+            if (np.diff(agent[s:e]) <= 0).any():
+                self._fail(f"scene {scene[s]}: 'agent_id' not strictly increasing")
+            out.extend((i, j) for i in range(s, e) for j in range(i + 1, e))
+        return np.array(out, np.int64).reshape(-1, 2)
 
     def _validate_objects(self):
         """Classes among the known ones; actor ids whole numbers, unique within each graph
@@ -155,7 +179,35 @@ class PairSet:
     # -- pairs ------------------------------------------------------------------------------
     @property
     def n_pairs_total(self) -> int:
-        return (self.shapes["graph_ptr"][0] - 1) // 2
+        return len(self.pair_graphs)
+
+    @property
+    def multi_agent(self) -> bool:
+        """Whether the file stores scenes of agents (``scene_id``), not two-graph pairs."""
+        return self.has("scene_id")
+
+    def pair_scenes(self) -> np.ndarray:
+        """[P] the scene of every pair of the file (a two-agent file: the pair's index)."""
+        if not self.multi_agent:
+            return np.arange(self.n_pairs_total)
+        return self.array("scene_id")[self.pair_graphs[:, 0]]
+
+    def graph_agents(self) -> np.ndarray:
+        """[G] the agent id of every graph (a two-agent file: 0 for a, 1 for b)."""
+        if not self.multi_agent:
+            return np.tile([0, 1], self.n_pairs_total)
+        return self.array("agent_id")
+
+    def scenes(self):
+        """Each scene of the selected pairs as (scene id, run, [Observation per agent], agent
+        ids), the agents in id order; ``pairs()`` yields the same scenes' agent pairs."""
+        graphs = self.pair_graphs[self.index]
+        scene_of = self.pair_scenes()[self.index]
+        agents, runs = self.graph_agents(), self.pair_runs()[self.index]
+        for s in dict.fromkeys(scene_of.tolist()):
+            mine = scene_of == s
+            g = np.unique(graphs[mine])
+            yield s, str(runs[mine][0]), [self.observation(int(k)) for k in g], agents[g]
 
     def __len__(self) -> int:
         return len(self.index)
@@ -166,7 +218,7 @@ class PairSet:
             if self.has("pair_run"):
                 runs = self.array("pair_run").astype(str)
             elif self.has("graph_name"):
-                names = self.array("graph_name")[::2].astype(str)
+                names = self.array("graph_name")[self.pair_graphs[:, 0]].astype(str)
                 runs = np.array([n.rsplit("/", 1)[-1].split("_")[0] for n in names])
             else:
                 runs = np.full(self.n_pairs_total, "0")
@@ -204,6 +256,9 @@ class PairSet:
             meta["name"] = str(self.array("graph_name")[g])
         if self.has("image_ref"):
             meta["image"] = str(self.array("image_ref")[g])
+        if self.multi_agent:
+            meta["scene_id"] = int(self.array("scene_id")[g])
+            meta["agent_id"] = int(self.array("agent_id")[g])
         return Observation(
             features=self.array("x")[s] if self.has("x") else np.zeros((s.stop - s.start, 0)),
             pos=self.array("pos")[s], pos_world=rows("pos_world"),
@@ -214,9 +269,10 @@ class PairSet:
     def pair(self, k: int) -> Pair:
         """Pair ``k`` of the file (not of this view)."""
         pid = int(self.array("pair_id")[k]) if self.has("pair_id") else k
-        name = str(self.array("graph_name")[2 * k]) if self.has("graph_name") else ""
+        ga, gb = (int(g) for g in self.pair_graphs[k])
+        name = str(self.array("graph_name")[ga]) if self.has("graph_name") else ""
         frame = name.rsplit("/", 1)[-1].partition("_")[2]
-        return Pair(self.observation(2 * k), self.observation(2 * k + 1), pid,
+        return Pair(self.observation(ga), self.observation(gb), pid,
                     str(self.pair_runs()[k]), frame)
 
     def pairs(self):
@@ -225,13 +281,12 @@ class PairSet:
 
     def graph_sizes(self) -> np.ndarray:
         """[P, 2] object counts of the two graphs of every selected pair."""
-        sizes = np.diff(self.array("graph_ptr")).reshape(-1, 2)
-        return sizes[self.index]
+        return np.diff(self.array("graph_ptr"))[self.pair_graphs[self.index]]
 
     def pair_images(self, k: int) -> tuple[Path | None, Path | None]:
         """The rendered frames of pair ``k``'s two views (a global pair index), each None where
         the data stores none or the file is missing."""
-        paths = (self.image_path(2 * k), self.image_path(2 * k + 1))
+        paths = tuple(self.image_path(int(g)) for g in self.pair_graphs[k])
         return tuple(p if p is not None and p.exists() else None for p in paths)
 
     def position_of(self, pair_id: int) -> int:
@@ -334,7 +389,9 @@ def concat(parts: list[PairSet], source: str, feature_dim=FEATURE_DIM) -> PairSe
 def to_arrays(ps: PairSet) -> dict[str, np.ndarray]:
     """The selected pairs of ``ps`` as a dict of flat arrays in the layout above."""
     ptr = ps.array("graph_ptr")
-    graphs = np.stack([2 * ps.index, 2 * ps.index + 1], 1).reshape(-1)
+    # a scene set is selected by whole runs, so whole scenes: each graph once
+    graphs = np.unique(ps.pair_graphs[ps.index]) if ps.multi_agent else \
+        ps.pair_graphs[ps.index].reshape(-1)
     sizes = ptr[graphs + 1] - ptr[graphs]
     rows = np.concatenate([np.arange(ptr[g], ptr[g + 1]) for g in graphs]) if len(graphs) else \
         np.zeros(0, np.int64)
@@ -377,9 +434,26 @@ def write_manifest(directory: str | os.PathLike, shards: list[str], extra: dict 
     os.replace(tmp, directory / MANIFEST)
 
 
-def from_pairs(pairs: list[Pair]) -> dict[str, np.ndarray]:
-    """Flat arrays of a list of pairs (the inverse of ``PairSet.pairs``)."""
-    obs = [o for p in pairs for o in (p.a, p.b)]
+def from_scenes(scenes: list[tuple[int, str, str, list[Observation]]]) -> dict[str, np.ndarray]:
+    """Flat arrays of scenes of agents, each ``(scene_id, run, frame, [Observation per agent])``,
+    agent ids 0.. in list order: each graph once, with ``scene_id`` and ``agent_id``."""
+    pairs = [Pair(obs[0], obs[1], -1, run, frame) for _, run, frame, obs in scenes]
+    out = from_pairs(pairs, [o for *_, obs in scenes for o in obs])
+    out["scene_id"] = np.array([s for s, *_, obs in scenes for _ in obs], np.int64)
+    out["agent_id"] = np.array([k for *_, obs in scenes for k in range(len(obs))], np.int64)
+    out["graph_name"] = np.array([f"{run}_{frame}" for _, run, frame, obs in scenes
+                                  for _ in obs])
+    n_pairs = [len(obs) * (len(obs) - 1) // 2 for *_, obs in scenes]
+    out["pair_run"] = np.repeat([run for _, run, _, _ in scenes], n_pairs)
+    out["pair_id"] = np.concatenate([s * 10 + np.arange(k) for (s, *_), k
+                                     in zip(scenes, n_pairs, strict=True)]).astype(np.int64)
+    return out
+
+
+def from_pairs(pairs: list[Pair], obs: list[Observation] | None = None) -> dict[str, np.ndarray]:
+    """Flat arrays of a list of pairs (the inverse of ``PairSet.pairs``); ``obs`` the graphs in
+    their stored order where they are not each pair's a and b (``from_scenes``)."""
+    obs = [o for p in pairs for o in (p.a, p.b)] if obs is None else obs
     out = {"graph_ptr": np.concatenate([[0], np.cumsum([len(o) for o in obs])]).astype(np.int64),
            "x": np.concatenate([o.features for o in obs]).astype(np.float16),
            "pos": np.concatenate([o.pos for o in obs]).astype(np.float32),

@@ -32,11 +32,12 @@ class ShardedPairSet(PairSet):
         self._feature_dim = feature_dim
         self._cache: dict[str, np.ndarray] = {}
         self._open: tuple[int, PairSet] | None = None
-        shapes, n_pairs = [], []
+        shapes, n_pairs, pair_graphs = [], [], []
         for f in self._files:  # each shard's layout checked now, its big arrays left on disk
             ps = load(f, feature_dim)
             shapes.append(ps.shapes)
             n_pairs.append(ps.n_pairs_total)
+            pair_graphs.append(ps.pair_graphs)
         for f, s in zip(self._files[1:], shapes[1:]):
             differ = set(s) ^ set(shapes[0])
             if differ:
@@ -51,11 +52,15 @@ class ShardedPairSet(PairSet):
         self._has_ids = all("pair_id" in s for s in shapes)
         self.pair_offsets = np.concatenate([[0], np.cumsum(n_pairs)]).astype(np.int64)
         total = int(self.pair_offsets[-1])
+        n_graphs = [s["graph_ptr"][0] - 1 for s in shapes]
+        self.graph_offsets = np.concatenate([[0], np.cumsum(n_graphs)]).astype(np.int64)
+        self.pair_graphs = np.concatenate([g + o for g, o in zip(pair_graphs, self.graph_offsets,
+                                                                 strict=False)])
 
         def rows(name):
             return sum(s[name][0] for s in shapes)
 
-        self.shapes = {"graph_ptr": (2 * total + 1,), "pair_run": (total,)}
+        self.shapes = {"graph_ptr": (int(self.graph_offsets[-1]) + 1,), "pair_run": (total,)}
         for name in common - {"graph_ptr", "pair_run"}:
             first = shapes[0][name]
             if name in OBJECT_ARRAYS or name in GRAPH_ARRAYS or name in PAIR_ARRAYS:
@@ -84,8 +89,8 @@ class ShardedPairSet(PairSet):
         return Pair(_owned(p.a), _owned(p.b), p.pair_id if self._has_ids else k, p.run, p.frame)
 
     def observation(self, g: int) -> Observation:
-        j, local = self._locate(g // 2)
-        return _owned(self.shard(j).observation(2 * local + g % 2))
+        j = int(np.searchsorted(self.graph_offsets, g, side="right")) - 1
+        return _owned(self.shard(j).observation(g - int(self.graph_offsets[j])))
 
     # -- arrays of the whole set -------------------------------------------------------------
     def array(self, name: str) -> np.ndarray:

@@ -57,6 +57,15 @@ def describe(ps: PairSet) -> dict:
     runs = ps.pair_runs()[ps.index]
     r, c = np.unique(runs, return_counts=True)
     out["pairs_per_run"] = {str(k): int(v) for k, v in zip(r, c)}
+    if ps.multi_agent:  # two-agent sets: one scene a pair, their figures as before
+        scenes = ps.pair_scenes()[ps.index]
+        graphs = np.unique(ps.pair_graphs[ps.index])
+        agents = np.unique(ps.array("scene_id")[graphs], return_counts=True)[1]
+        sizes = np.diff(ps.array("graph_ptr"))[graphs]
+        out["n_graphs"], out["n_objects"] = int(len(graphs)), int(sizes.sum())
+        out["objects_per_graph"] = spread(sizes)
+        out["n_scenes"] = int(len(np.unique(scenes)))
+        out["agents_per_scene"] = spread(agents)
     return out
 
 
@@ -71,6 +80,9 @@ def render(info: dict) -> str:
     lines = [f"{info['source']}",
              f"{'pairs':<24} {info['n_pairs']}  ({info['n_graphs']} graphs, {info['n_objects']} "
              f"objects, features {info['feature_dim']} wide)",
+             *([f"{'scenes':<24} {info['n_scenes']}  (agents per scene: min "
+                f"{info['agents_per_scene']['min']:.0f}, mean {info['agents_per_scene']['mean']:.2f}"
+                f", max {info['agents_per_scene']['max']:.0f})"] if "n_scenes" in info else []),
              f"{'runs':<24} {len(runs)}: " + ", ".join(f"{k} ({v})" for k, v in
                                                       info["pairs_per_run"].items()),
              line("objects per graph", info["objects_per_graph"]),

@@ -164,7 +164,8 @@ def check_disjoint(report: PairSet, calib: PairSet) -> None:
 def _fingerprints(ps: PairSet, runs: set) -> set[bytes]:
     """The bytes of each pair's positions, for the selected pairs of ``runs``."""
     pos, ptr, run_of = ps.array("pos"), ps.array("graph_ptr"), ps.pair_runs()
-    return {np.ascontiguousarray(pos[ptr[2 * k]:ptr[2 * k + 2]]).tobytes()
+    return {b"".join(np.ascontiguousarray(pos[ptr[g]:ptr[g + 1]]).tobytes()
+                     for g in ps.pair_graphs[k])
             for k in ps.index if run_of[k] in runs}
 
 

@@ -134,6 +134,16 @@ class Matcher:
     def grid(self) -> np.ndarray:
         raise NotImplementedError
 
+    def pair_weights(self, prepared: Any, threshold: float) -> np.ndarray:
+        """[n, m] the evidence that object i of a and j of b are one, positive where this
+        pair's decision alone would take the match; the joint solver of many agents
+        (``joint.py``) sums it within an identity. By default the decision itself: a match's
+        confidence (at least 0.001) where it matches, -1 elsewhere."""
+        m = self.decide(prepared, threshold)
+        w = -np.ones(m.scores.shape)
+        w[m.pairs[:, 0], m.pairs[:, 1]] = np.maximum(m.confidence, 1e-3)
+        return w
+
     def authors_grid(self) -> np.ndarray:
         """The thresholds ``--protocol authors`` sweeps on the report pairs: the method's own
         grid, except where the authors' code fixed one (DMGM's θ)."""
@@ -164,3 +174,10 @@ class CostMatcher(Matcher):
     def decide(self, prepared, threshold: float) -> Matches:
         cost, extra = prepared
         return gated_matches(cost, threshold, self.options["assignment"], extra)
+
+    def pair_weights(self, prepared, threshold: float) -> np.ndarray:
+        """1 - cost / gate: the confidence of ``gated_matches``, negative beyond the gate."""
+        if type(self).decide is not CostMatcher.decide:
+            return super().pair_weights(prepared, threshold)
+        with np.errstate(invalid="ignore"):
+            return 1.0 - np.asarray(prepared[0], np.float64) / threshold

@@ -259,6 +259,10 @@ class CoidMatcher(Matcher):
         i, j = assign(-_logit(p), float(-_logit(np.array(threshold))))
         return Matches(np.stack([i, j], 1), p[i, j], p, extra)
 
+    def pair_weights(self, prepared, threshold: float) -> np.ndarray:
+        """The log-odds beyond p_min that ``decide``'s assignment sums."""
+        return _logit(prepared[0]) - _logit(np.array(threshold))
+
 
 class CoidNoGnssMatcher(CoidMatcher):
     name = "coid-nognss"

@@ -59,6 +59,10 @@ def add_parser(subparsers):
     p.add_argument("--opposite-share", type=float, default=0.2,
                    help="share of encounters from opposite arms; the rest come from crossing "
                    "arms (default 0.2)")
+    p.add_argument("--agents", type=at_least(2), default=2,
+                   help="connected vehicles per scene, 2 to 5, all at one intersection (default "
+                   "2); above 2, --pairs and --pairs-per-run count scenes, each kept when every "
+                   "view holds --min-objects and shares --min-covisible with another view")
     p.add_argument("--only-shards", default=None,
                    help="generate only these shard indices, e.g. 7 or 0-9,12 (a cluster job)")
     p.add_argument("--no-progress", action="store_true")
@@ -93,7 +97,8 @@ def config_from_args(args):
     return SimConfig(scenarios=[s for s in args.scenarios.split(",") if s], pairs=args.pairs,
                      pairs_per_run=args.pairs_per_run, seed=args.seed,
                      min_objects=args.min_objects, min_covisible=args.min_covisible,
-                     save_images=args.save_images, sensor=sensor, demand=demand)
+                     save_images=args.save_images, sensor=sensor, demand=demand,
+                     agents=args.agents)
 
 
 def run_simulate(args) -> int:
@@ -104,6 +109,10 @@ def run_simulate(args) -> int:
     if bad:
         print(f"coid simulate: unknown scenario(s) {', '.join(bad)}; known: "
               f"{', '.join(SCENARIOS)}", file=sys.stderr)
+        return 2
+    if args.agents > 5 or (args.agents > 2 and args.save_images):
+        print("coid simulate: --agents takes 2 to 5, and above 2 no --save-images",
+              file=sys.stderr)
         return 2
     shares = (args.same_arm_share, args.opposite_share)
     if min(shares) < 0 or sum(shares) > 1:

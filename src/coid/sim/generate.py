@@ -55,9 +55,14 @@ class SimConfig:
     demand: dict = field(default_factory=dict)  # coid.sim.traffic.Demand fields to change
     save_images: bool = False
     sensor: dict = field(default_factory=dict)  # SensorConfig fields that differ from defaults
+    # connected agents per scene; above 2, `pairs` and `pairs_per_run` count scenes (frames)
+    agents: int = 2
 
     def to_json(self) -> dict:
-        return asdict(self)
+        body = asdict(self)
+        if self.agents == 2:  # the config.json of two-agent sets, as before agents existed
+            body.pop("agents")
+        return body
 
 
 @dataclass
@@ -145,6 +150,11 @@ class Episode:
         self.rejected = 0
         self.early_rejected = 0  # of those, rejected on the coarse candidates alone
         self.reasons: list[tuple] = []
+        self.scenes: list[tuple] = []  # more than two agents: (scene id, run, frame, [obs])
+
+    def _reason(self, ids: list[set]) -> None:
+        self.reasons.append((len(ids[0]), len(ids[1]), len(ids[0] & ids[1])) if len(ids) == 2
+                            else tuple(len(s) for s in ids))
 
     def _frame(self):
         from coid.sim import meshes as M
@@ -174,9 +184,13 @@ class Episode:
                            self.sensor.mount_height)
 
     def _fails(self, ids: list[set]) -> bool:
-        """Whether a pair with these object ids per view fails the dataset's filter."""
-        return (min(len(ids[0]), len(ids[1])) < self.cfg.min_objects
-                or len(ids[0] & ids[1]) < self.cfg.min_covisible)
+        """Whether a scene with these object ids per view fails the dataset's filter: every view
+        holds ``min_objects``, and each shares ``min_covisible`` with at least one other (of two
+        views: with the other)."""
+        if min(len(s) for s in ids) < self.cfg.min_objects:
+            return True
+        return any(max(len(s & t) for j, t in enumerate(ids) if j != i) < self.cfg.min_covisible
+                   for i, s in enumerate(ids))
 
     def _meeting(self, vid: str) -> bool:
         x, y, yaw = self.traffic.front(vid)
@@ -206,19 +220,19 @@ class Episode:
                 dry = 0
             n_before = len(out)
             dry += 1
-            a, b = tr.add_cavs()
+            cavs = tr.add_cavs(cfg.agents)
             met, seen = False, set()
             for step in range(3000):  # at most 5 min per encounter
                 tr.step()
-                alive = {v for v in (a, b) if tr.alive(v)}
+                alive = {v for v in cavs if tr.alive(v)}
                 seen |= alive
-                if len(alive) < 2:
+                if len(alive) < len(cavs):
                     if seen - alive or step > 600:
                         break  # one has left the map (or never got in): next encounter
                     continue  # still waiting to be inserted
                 if step % cfg.frame_stride:
                     continue
-                both = self._meeting(a) and self._meeting(b)
+                both = all(self._meeting(v) for v in cavs)
                 if met and not both:
                     break  # one of them has gone through the junction
                 if not both:
@@ -228,7 +242,7 @@ class Episode:
                 frame, objects = self._frame()
                 pid = self.spec.index * cfg.pairs_per_run + len(out)
                 name = f"{int(round(tr.t.simulation.getTime() * 10)):05d}"
-                poses = [self._pose(v) for v in (a, b)]
+                poses = [self._pose(v) for v in cavs]
                 # the coarse candidates bound the detections: a frame they already fail is
                 # skipped before the finer rays and the detector's random draws
                 cands = [candidates(frame, p, objects, self.sensor) for p in poses]
@@ -238,7 +252,7 @@ class Episode:
                     self.rays += frame.rays_cast
                     self.rejected += 1
                     self.early_rejected += 1
-                    self.reasons.append((len(ids[0]), len(ids[1]), len(ids[0] & ids[1])))
+                    self._reason(ids)
                     continue
                 dets = [detect(frame, p, objects, self.sensor, self.rng, cs)
                         for p, cs in zip(poses, cands, strict=True)]
@@ -247,13 +261,15 @@ class Episode:
                     self.render_s += time.perf_counter() - t0
                     self.rays += frame.rays_cast
                     self.rejected += 1
-                    self.reasons.append((len(ids[0]), len(ids[1]), len(ids[0] & ids[1])))
+                    self._reason(ids)
                     continue  # filtered before the crops are cast: rejected frames cost less
                 obs = [observe_detections(frame, p, ds, self.sensor, self.rng, {"cav": v})
-                       for p, ds, v in zip(poses, dets, (a, b), strict=False)]
+                       for p, ds, v in zip(poses, dets, cavs, strict=False)]
                 self.render_s += time.perf_counter() - t0
                 self.rays += frame.rays_cast
                 pair = Pair(obs[0], obs[1], pid, self.spec.run, name)
+                if cfg.agents > 2:
+                    self.scenes.append((pid, self.spec.run, name, obs))
                 if cfg.save_images and out_dir is not None:
                     self._save_images(frame, pair, out_dir)
                 out.append(pair)
@@ -263,7 +279,7 @@ class Episode:
                     break
             if len(out) > n_before:
                 dry = 0
-            for v in (a, b):
+            for v in cavs:
                 if tr.alive(v):
                     tr.t.vehicle.remove(v)  # a fresh encounter next: no pair twice in one place
         tr.close()
@@ -291,7 +307,7 @@ def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
     _test_crash(spec, out)
     ep = Episode(spec, cfg)
     pairs = ep.pairs(out, on_pair=(lambda: queue.put(1)) if queue is not None else None)
-    arrays = npz.from_pairs(pairs)
+    arrays = npz.from_scenes(ep.scenes) if cfg.agents > 2 else npz.from_pairs(pairs)
     arrays["source"] = np.array(f"coid.sim {spec.scenario}")
     path = out / spec.relpath
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -319,7 +335,7 @@ def _done(out: Path, spec: ShardSpec) -> bool:
         return False
     try:
         ps = npz.load(path)
-        return len(ps) == spec.n_pairs
+        return len(np.unique(ps.pair_scenes())) == spec.n_pairs
     except Exception:  # unreadable: generate it again (its name is replaced atomically)
         return False
 
@@ -453,7 +469,13 @@ def generate(cfg: SimConfig, out: str | Path, workers: int = 1, only: set[int] |
                     len(shards), "s" if len(shards) > 1 else "", cfg.pairs_per_run,
                     ", ".join(f"{sp}/ {k} pairs" for sp, k in splits.items() if k),
                     " or ".join(f"{sp}/" for sp in empty))
-    return {"shards_written": len(stats), "pairs_written": n, "splits": splits, "wall_s": wall,
+    extra = {}
+    if cfg.agents > 2:  # a scene of more agents passes the keep rule less often
+        extra = {"agents": cfg.agents, "scenes_written": n, "pairs_written": n * cfg.agents
+                 * (cfg.agents - 1) // 2, "rejected_frames_per_kept_scene":
+                 sum(st["rejected_frames"] for st in stats) / n if n else 0.0}
+    return {"shards_written": len(stats), "pairs_written": n, **extra, "splits": splits,
+            "wall_s": wall,
             "pairs_per_s": n / wall if wall > 0 and n else 0.0, "complete": complete,
             "cpu_s_per_pair": per("cpu_s"), "render_wall_s_per_pair": per("render_s"),
             "rays_per_pair": per("rays"), "shards": stats}

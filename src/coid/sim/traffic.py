@@ -157,7 +157,22 @@ class Traffic:
         for _ in range(int(seconds / STEP)):
             self.step()
 
-    def add_cavs(self) -> tuple[str, str]:
+    def add_cavs(self, n: int = 2) -> tuple[str, ...]:
+        """``n`` connected cars entering the map towards the junction; two as ``_add_two``, more
+        from the arms in a random order, one per arm, then a second lane (or a file) of each."""
+        if n == 2:
+            return self._add_two()
+        arms = [str(e) for e in self.rng.permutation(self.layout.fringe_in)]
+        cavs = []
+        for k in range(n):
+            edge = arms[k % len(arms)]
+            lanes = self._driving_lanes(edge)
+            lane = lanes[(k // len(arms)) % len(lanes)]
+            cavs.append(self._add_vehicle(self._route_from(edge), "car", f"cav{self.n}",
+                                          lane=str(int(lane))))
+        return tuple(cavs)
+
+    def _add_two(self) -> tuple[str, str]:
         """Two connected cars entering the map towards the junction: on the same arm (side by
         side on an arm of two lanes or more where the layout has one, else one behind the other),
         from opposite arms or from crossing arms, drawn with the demand's shares."""

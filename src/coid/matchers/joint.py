@@ -1,0 +1,170 @@
+"""Joint matching of N agents: one identity per physical object, cycle-consistent.
+
+Every agent pair is prepared by the pairwise matcher as usual; its ``pair_weights`` give the
+evidence w_ij that object i of one agent and j of another are one object, positive where the
+pair's own decision alone would match them (coid: the log-odds beyond p_min that its Hungarian
+sums). The joint answer is the partition of all agents' objects into identities that maximises
+the summed w over the pairs inside each identity, under one constraint: no identity holds two
+objects of one agent. An object in no positive identity stays a singleton (the dustbin).
+
+The solver is greedy agglomerative correlation clustering: start from singletons, merge the two
+identities whose cross pairs sum highest while that sum is positive and their agents differ,
+then move single objects between identities while that raises the sum. A merge needs the
+*summed* evidence of all agent pairs, so a wrong pairwise match that the third agent contradicts
+is outvoted. Identities are a partition, so every triple of answers agrees by construction.
+
+pygmtools 0.6.0 (checked offline): ``cao`` and ``mgm_floyd`` need graphs of one size;
+``gamgm`` takes graphs of different sizes with an outlier threshold, but solves its own quadratic
+affinities of node and edge features rather than a matcher's pairwise scores, so it cannot join
+the scores of coid's matchers; it is not used.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coid.data.types import Matches, Observation, Pair
+from coid.matchers.registration import kabsch_2d
+
+CLIP = 30.0  # weights beyond this say nothing more (a forbidden pair is -CLIP)
+
+
+@dataclass
+class JointResult:
+    """The identities of N agents' objects.
+
+    Attributes:
+        labels: per agent, [n_k] identity index of each object (0..n_identities-1).
+        pairwise: (k, l) -> the pairwise matcher's own Matches for agents k < l.
+        joint: (k, l) -> Matches implied by the identities (objects sharing one).
+        weights: (k, l) -> [n_k, n_l] the pair weights the solver summed.
+    """
+
+    labels: list[np.ndarray]
+    pairwise: dict = field(default_factory=dict)
+    joint: dict = field(default_factory=dict)
+    weights: dict = field(default_factory=dict)
+
+    @property
+    def n_identities(self) -> int:
+        return int(max((lab.max() + 1 for lab in self.labels if len(lab)), default=0))
+
+    def identities(self) -> np.ndarray:
+        """[n_identities, N] the object index of each identity in each agent, -1 where unseen."""
+        out = -np.ones((self.n_identities, len(self.labels)), np.int64)
+        for k, lab in enumerate(self.labels):
+            out[lab, k] = np.arange(len(lab))
+        return out
+
+
+def cluster(sizes: list[int], weights: dict) -> list[np.ndarray]:
+    """Identity labels per agent maximising the summed ``weights`` inside identities.
+
+    Args:
+        sizes: the object count of each of the N agents.
+        weights: (k, l) with k < l -> [n_k, n_l] pair weights, positive = evidence of one object.
+    Returns:
+        per agent, [n_k] identity labels, numbered 0.. in order of first appearance.
+    """
+    off = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+    agent = np.repeat(np.arange(len(sizes)), sizes)
+    a = np.full((off[-1], off[-1]), -np.inf)  # same agent: forbidden, and stays so when summed
+    for (k, l), w in weights.items():
+        w = np.clip(np.nan_to_num(np.asarray(w, np.float64), nan=-CLIP), -CLIP, CLIP)
+        a[off[k]:off[k + 1], off[l]:off[l + 1]] = w
+        a[off[l]:off[l + 1], off[k]:off[k + 1]] = w.T
+    labels = _agglomerate(a)
+    labels = _move_singles(a, labels, agent)
+    _, first = np.unique(labels, return_index=True)
+    rank = np.empty(len(first), np.int64)
+    rank[np.argsort(np.argsort(first))] = np.arange(len(first))
+    labels = rank[np.searchsorted(np.unique(labels), labels)]
+    return [labels[off[k]:off[k + 1]] for k in range(len(sizes))]
+
+
+def _agglomerate(a: np.ndarray) -> np.ndarray:
+    """Greedy merges of the two clusters of highest positive summed weight."""
+    n = len(a)
+    g = a.copy()  # cluster-by-cluster summed weights; row c of a dead cluster is unused
+    np.fill_diagonal(g, -np.inf)
+    alive = np.ones(n, bool)
+    labels = np.arange(n)
+    while n > 1:
+        masked = np.where(alive[:, None] & alive[None, :], g, -np.inf)
+        c, d = np.unravel_index(int(np.argmax(masked)), masked.shape)
+        if not masked[c, d] > 0:
+            break
+        g[c] += g[d]
+        g[:, c] += g[:, d]
+        g[c, c] = -np.inf
+        alive[d] = False
+        labels[labels == d] = c
+    return labels
+
+
+def _move_singles(a: np.ndarray, labels: np.ndarray, agent: np.ndarray, rounds: int = 3):
+    """Move one object at a time to the identity (or a new singleton) it gains most in."""
+    a = np.where(np.isfinite(a), a, 0.0)
+    for _ in range(rounds):
+        moved = False
+        for i in range(len(labels)):
+            ids = np.unique(labels)
+            gain = np.array([a[i, (labels == c) & (np.arange(len(labels)) != i)].sum()
+                             for c in ids])
+            taken = np.array([((labels == c) & (agent == agent[i])
+                               & (np.arange(len(labels)) != i)).any() for c in ids])
+            gain[taken] = -np.inf
+            here = gain[ids == labels[i]][0]
+            best = int(np.argmax(gain))
+            if gain[best] > max(here, 0.0) + 1e-9:
+                labels[i], moved = ids[best], True
+            elif here < 0:  # better alone
+                labels[i], moved = labels.max() + 1, True
+        if not moved:
+            break
+    return labels
+
+
+def implied_matches(labels: list[np.ndarray], k: int, l: int, weights=None) -> Matches:
+    """The matches between agents k and l that shared identities imply."""
+    lk, ll = labels[k], labels[l]
+    i, j = np.nonzero(lk[:, None] == ll[None, :])
+    scores = np.zeros((len(lk), len(ll))) if weights is None else weights
+    conf = 1.0 / (1.0 + np.exp(-np.clip(scores[i, j], -CLIP, CLIP))) if weights is not None \
+        else np.ones(len(i))
+    return Matches(np.stack([i, j], 1).astype(np.int64), conf, scores)
+
+
+def bev_pose(a: Observation, b: Observation, pairs: np.ndarray) -> dict | None:
+    """The rigid bird's-eye transform of a's frame onto b's fit on matched objects (two or
+    more), with its RMS residual."""
+    if len(pairs) < 2:
+        return None
+    pa, pb = a.bev[pairs[:, 0]], b.bev[pairs[:, 1]]
+    r, t = kabsch_2d(pa, pb)
+    rms = float(np.sqrt(((pa @ r.T + t - pb) ** 2).sum(1).mean()))
+    return {"frame": "bird's-eye a -> b", "yaw_deg": float(np.degrees(np.arctan2(r[1, 0],
+                                                                                 r[0, 0]))),
+            "t": [float(t[0]), float(t[1])], "n_matches": int(len(pairs)), "rms_m": rms}
+
+
+def solve(matcher, observations: list[Observation], threshold: float,
+          prepared: dict | None = None) -> JointResult:
+    """Joint identities of ``observations`` (one per agent) with ``matcher``'s pair weights at
+    ``threshold``; ``prepared`` (k, l) -> the matcher's prepared pair, where already computed."""
+    prepared = dict(prepared or {})
+    res = JointResult(labels=[])
+    for k, l in itertools.combinations(range(len(observations)), 2):
+        if (k, l) not in prepared:
+            pair = Pair(observations[k], observations[l])
+            matcher.check(pair)
+            prepared[k, l] = matcher.prepare(pair)
+        res.pairwise[k, l] = matcher.decide(prepared[k, l], threshold)
+        res.weights[k, l] = matcher.pair_weights(prepared[k, l], threshold)
+    res.labels = cluster([len(o) for o in observations], res.weights)
+    for k, l in res.weights:
+        res.joint[k, l] = implied_matches(res.labels, k, l, res.weights[k, l])
+    return res
