@@ -163,10 +163,10 @@ def match_many(observations: list, method: str | None = None, threshold: float |
     threshold = m.threshold_for(Pair(obs[0], obs[1])) if threshold is None else threshold
     res = solve(m, obs, float(threshold))
     pairs = []
-    for (k, l), found in res.joint.items():
-        pose = bev_pose(obs[k], obs[l], found.pairs) or \
-            res.pairwise[k, l].extra.get("relative_pose")
-        entry = {"a": k, "b": l, "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
+    for (k, q), found in res.joint.items():
+        pose = bev_pose(obs[k], obs[q], found.pairs) or \
+            res.pairwise[k, q].extra.get("relative_pose")
+        entry = {"a": k, "b": q, "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
                                              for (i, j), c in zip(found.pairs, found.confidence,
                                                                   strict=True)]}
         if pose is not None:

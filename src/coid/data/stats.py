@@ -69,6 +69,12 @@ def describe(ps: PairSet) -> dict:
     return out
 
 
+def _scenes_line(info: dict) -> str:
+    a = info["agents_per_scene"]
+    return (f"{'scenes':<24} {info['n_scenes']}  (agents per scene: min {a['min']:.0f}, "
+            f"mean {a['mean']:.2f}, max {a['max']:.0f})")
+
+
 def render(info: dict) -> str:
     def line(name, s, unit=""):
         if not s:
@@ -80,9 +86,7 @@ def render(info: dict) -> str:
     lines = [f"{info['source']}",
              f"{'pairs':<24} {info['n_pairs']}  ({info['n_graphs']} graphs, {info['n_objects']} "
              f"objects, features {info['feature_dim']} wide)",
-             *([f"{'scenes':<24} {info['n_scenes']}  (agents per scene: min "
-                f"{info['agents_per_scene']['min']:.0f}, mean {info['agents_per_scene']['mean']:.2f}"
-                f", max {info['agents_per_scene']['max']:.0f})"] if "n_scenes" in info else []),
+             *([_scenes_line(info)] if "n_scenes" in info else []),
              f"{'runs':<24} {len(runs)}: " + ", ".join(f"{k} ({v})" for k, v in
                                                       info["pairs_per_run"].items()),
              line("objects per graph", info["objects_per_graph"]),

@@ -22,6 +22,8 @@ def add_parser(sub) -> None:
                    help="also report P/R/F1 averaged over batches of 500 pairs (authors' code)")
     p.add_argument("--save-predictions", metavar="FILE", help="every pair's matches, JSON lines")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--joint", action="store_true", help="a multi-agent set: joint matching of "
+                   "each scene's agents (coid.match_many) as the headline, not pairwise")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_protocol_arg(p)
     add_executor_args(p)
@@ -98,6 +100,10 @@ def run_evaluate(args) -> int:
     from coid.eval.tables import describe, to_json, warn_intervals
 
     data, calib = open_data(args)
+    if data.multi_agent or args.joint:
+        from coid.eval.joint import print_joint
+
+        return print_joint(args, matcher_from_args(args.method, args), data, calib)
     ev = _evaluate(args, args.method, data, calib, batch_average=args.batch_average)
     if args.save_predictions:
         save_predictions(args.save_predictions, ev.outcomes, ev.summary["method"],

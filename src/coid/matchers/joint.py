@@ -38,9 +38,9 @@ class JointResult:
 
     Attributes:
         labels: per agent, [n_k] identity index of each object (0..n_identities-1).
-        pairwise: (k, l) -> the pairwise matcher's own Matches for agents k < l.
-        joint: (k, l) -> Matches implied by the identities (objects sharing one).
-        weights: (k, l) -> [n_k, n_l] the pair weights the solver summed.
+        pairwise: (k, q) -> the pairwise matcher's own Matches for agents k < q.
+        joint: (k, q) -> Matches implied by the identities (objects sharing one).
+        weights: (k, q) -> [n_k, n_q] the pair weights the solver summed.
     """
 
     labels: list[np.ndarray]
@@ -65,17 +65,17 @@ def cluster(sizes: list[int], weights: dict) -> list[np.ndarray]:
 
     Args:
         sizes: the object count of each of the N agents.
-        weights: (k, l) with k < l -> [n_k, n_l] pair weights, positive = evidence of one object.
+        weights: (k, q) with k < q -> [n_k, n_q] pair weights, positive = evidence of one object.
     Returns:
         per agent, [n_k] identity labels, numbered 0.. in order of first appearance.
     """
     off = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
     agent = np.repeat(np.arange(len(sizes)), sizes)
     a = np.full((off[-1], off[-1]), -np.inf)  # same agent: forbidden, and stays so when summed
-    for (k, l), w in weights.items():
+    for (k, q), w in weights.items():
         w = np.clip(np.nan_to_num(np.asarray(w, np.float64), nan=-CLIP), -CLIP, CLIP)
-        a[off[k]:off[k + 1], off[l]:off[l + 1]] = w
-        a[off[l]:off[l + 1], off[k]:off[k + 1]] = w.T
+        a[off[k]:off[k + 1], off[q]:off[q + 1]] = w
+        a[off[q]:off[q + 1], off[k]:off[k + 1]] = w.T
     labels = _agglomerate(a)
     labels = _move_singles(a, labels, agent)
     _, first = np.unique(labels, return_index=True)
@@ -128,9 +128,9 @@ def _move_singles(a: np.ndarray, labels: np.ndarray, agent: np.ndarray, rounds: 
     return labels
 
 
-def implied_matches(labels: list[np.ndarray], k: int, l: int, weights=None) -> Matches:
-    """The matches between agents k and l that shared identities imply."""
-    lk, ll = labels[k], labels[l]
+def implied_matches(labels: list[np.ndarray], k: int, q: int, weights=None) -> Matches:
+    """The matches between agents k and q that shared identities imply."""
+    lk, ll = labels[k], labels[q]
     i, j = np.nonzero(lk[:, None] == ll[None, :])
     scores = np.zeros((len(lk), len(ll))) if weights is None else weights
     conf = 1.0 / (1.0 + np.exp(-np.clip(scores[i, j], -CLIP, CLIP))) if weights is not None \
@@ -154,17 +154,17 @@ def bev_pose(a: Observation, b: Observation, pairs: np.ndarray) -> dict | None:
 def solve(matcher, observations: list[Observation], threshold: float,
           prepared: dict | None = None) -> JointResult:
     """Joint identities of ``observations`` (one per agent) with ``matcher``'s pair weights at
-    ``threshold``; ``prepared`` (k, l) -> the matcher's prepared pair, where already computed."""
+    ``threshold``; ``prepared`` (k, q) -> the matcher's prepared pair, where already computed."""
     prepared = dict(prepared or {})
     res = JointResult(labels=[])
-    for k, l in itertools.combinations(range(len(observations)), 2):
-        if (k, l) not in prepared:
-            pair = Pair(observations[k], observations[l])
+    for k, q in itertools.combinations(range(len(observations)), 2):
+        if (k, q) not in prepared:
+            pair = Pair(observations[k], observations[q])
             matcher.check(pair)
-            prepared[k, l] = matcher.prepare(pair)
-        res.pairwise[k, l] = matcher.decide(prepared[k, l], threshold)
-        res.weights[k, l] = matcher.pair_weights(prepared[k, l], threshold)
+            prepared[k, q] = matcher.prepare(pair)
+        res.pairwise[k, q] = matcher.decide(prepared[k, q], threshold)
+        res.weights[k, q] = matcher.pair_weights(prepared[k, q], threshold)
     res.labels = cluster([len(o) for o in observations], res.weights)
-    for k, l in res.weights:
-        res.joint[k, l] = implied_matches(res.labels, k, l, res.weights[k, l])
+    for k, q in res.weights:
+        res.joint[k, q] = implied_matches(res.labels, k, q, res.weights[k, q])
     return res
