@@ -207,7 +207,9 @@ class Episode:
         out: list[Pair] = []
         dry, restarts = 0, 0
         while len(out) < self.spec.n_pairs:
-            if dry >= 15:  # traffic stuck (a jam) or too sparse: the same street, fresh traffic
+            # traffic stuck (a jam) or too sparse: the same street, fresh traffic; more agents
+            # need more encounters before all of them meet in view of each other
+            if dry >= (15 if cfg.agents == 2 else 40):
                 restarts += 1
                 if restarts > 3:
                     raise RuntimeError(f"run {self.spec.run} ({self.spec.scenario}): only "
