@@ -34,49 +34,91 @@ def evaluate_joint(matcher, data: PairSet, calib: PairSet | None = None,
                    threshold: float | None = None, *, headline: str = "pairwise",
                    n_boot: int = 1000, seed: int = 0, show: bool = True) -> dict:
     """The summary with top-level ``pairwise`` and ``joint`` blocks; ``headline`` copies one
-    block's precision, recall, f1 and ci95 to the top level."""
-    if not data.multi_agent:
-        raise DataError(f"{data.source}: not a multi-agent set (no 'scene_id'): joint matching "
-                        "needs scenes of three agents or more")
+    block's precision, recall, f1 and ci95 to the top level. Each answer has its threshold fit
+    on ``calib`` (the joint one by its own F1 there), else the given or stored one."""
+    for ps in (data, calib):
+        if ps is not None and not ps.multi_agent:
+            raise DataError(f"{ps.source}: not a multi-agent set (no 'scene_id'): joint "
+                            "matching needs scenes of three agents or more")
     ev = evaluate(matcher, data, calib, threshold, show=show, keep=True, n_boot=0,
                   breakdown=False)
     t = ev.summary["threshold"]
-    scenes: dict[int, dict] = {}
-    for pair, prep, out in zip(ev.pairs, ev.prepared, ev.outcomes, strict=True):
-        s = scenes.setdefault(pair.a.meta["scene_id"], {"run": pair.run, "obs": {}, "prep": {},
-                                                         "pairwise": {}})
-        ka, kb = pair.a.meta["agent_id"], pair.b.meta["agent_id"]
-        s["obs"][ka], s["obs"][kb] = pair.a, pair.b
-        s["prep"][ka, kb] = prep
-        s["pairwise"][ka, kb] = out.pred
+    t_joint, source = t, ev.summary["threshold_source"]
+    if calib is not None and threshold is None:
+        t_joint, calib_f1 = fit_joint_threshold(matcher, calib, show)
+        source = f"fit by joint F1 on runs {ev.summary['threshold_source'].split('runs ', 1)[1]}"
+    scenes = group_scenes(ev)
     answers = {"pairwise": [], "joint": []}
     solve_s = 0.0
-    for s in scenes.values():
-        agents = sorted(s["obs"])
-        obs = [s["obs"][k] for k in agents]
+    for s in scenes:
         t0 = time.perf_counter()
-        weights = {(i, j): matcher.pair_weights(s["prep"][agents[i], agents[j]], t)
-                   for i, j in itertools.combinations(range(len(agents)), 2)}
-        labels = cluster([len(o) for o in obs], weights)
+        labels = joint_labels(matcher, s, t_joint)
         solve_s += time.perf_counter() - t0
-        joint = {(i, j): implied_matches(labels, i, j).pairs for i, j in weights}
-        pairwise = {(i, j): s["pairwise"][agents[i], agents[j]] for i, j in weights}
-        for name, found in (("pairwise", pairwise), ("joint", joint)):
-            answers[name].append((s["run"], obs, found))
-    pair_s = 1.0 / ev.summary["pairs_per_s"] * len(ev.outcomes) if ev.outcomes else 0.0
+        answers["joint"].append((s["run"], s["obs"], {
+            key: implied_matches(labels, *key).pairs for key in s["prep"]}))
+        answers["pairwise"].append((s["run"], s["obs"], s["pairwise"]))
+    pair_s = len(ev.outcomes) / ev.summary["pairs_per_s"] if ev.outcomes else 0.0
     out = {"method": matcher.name, "threshold_name": matcher.threshold_name,
            "threshold": float(t), "threshold_source": ev.summary["threshold_source"],
            "data": data.source, "runs": ev.summary["runs"], "n_scenes": len(scenes),
            "n_pairs": len(ev.outcomes), "headline": headline,
-           "agents_per_scene": _spread([len(s["obs"]) for s in scenes.values()])}
+           "agents_per_scene": _spread([len(s["obs"]) for s in scenes])}
     for name in HEADLINES:
         out[name] = measure(answers[name], n_boot, seed)
-    # time: the pairwise answers' prepare and decide; joint adds the weights and the clustering
+    out["joint"].update({"threshold": float(t_joint), "threshold_source": source})
+    if calib is not None and threshold is None:
+        out["joint"]["calibration_f1"] = calib_f1
+    # time: the pairwise answers' prepare and decide; joint adds its weights and clustering
     out["pairwise"]["seconds_per_scene"] = pair_s / max(len(scenes), 1)
     out["joint"]["seconds_per_scene"] = (pair_s + solve_s) / max(len(scenes), 1)
     out.update({k: out[headline][k] for k in ("precision", "recall", "f1", "ci95")
                 if k in out[headline]})
     return out
+
+
+def group_scenes(ev) -> list[dict]:
+    """The kept pairs of an ``evaluate(..., keep=True)`` by scene: run, the agents'
+    observations in agent order, and per agent pair (i, j) of that order the prepared output
+    and the pairwise matches."""
+    scenes: dict[int, dict] = {}
+    for pair, prep, out in zip(ev.pairs, ev.prepared, ev.outcomes, strict=True):
+        s = scenes.setdefault(pair.a.meta["scene_id"], {"run": pair.run, "by_agent": {},
+                                                         "raw": []})
+        ka, kb = pair.a.meta["agent_id"], pair.b.meta["agent_id"]
+        s["by_agent"][ka], s["by_agent"][kb] = pair.a, pair.b
+        s["raw"].append((ka, kb, prep, out.pred))
+    for s in scenes.values():
+        order = {k: i for i, k in enumerate(sorted(s["by_agent"]))}
+        s["obs"] = [s["by_agent"][k] for k in sorted(s["by_agent"])]
+        s["prep"] = {(order[a], order[b]): p for a, b, p, _ in s["raw"]}
+        s["pairwise"] = {(order[a], order[b]): m for a, b, _, m in s["raw"]}
+    return list(scenes.values())
+
+
+def joint_labels(matcher, scene: dict, threshold: float) -> list[np.ndarray]:
+    weights = {key: matcher.pair_weights(p, threshold) for key, p in scene["prep"].items()}
+    return cluster([len(o) for o in scene["obs"]], weights)
+
+
+def fit_joint_threshold(matcher, calib: PairSet, show: bool = True) -> tuple[float, float]:
+    """The threshold of ``matcher.grid()`` of the best pooled joint F1 on ``calib`` (the first
+    on ties), and that F1."""
+    ev = evaluate(matcher, calib, threshold=matcher.threshold, show=show, keep=True, n_boot=0,
+                  breakdown=False)
+    scenes = group_scenes(ev)
+    best = (-1.0, matcher.threshold)
+    for t in matcher.grid():
+        counts = np.zeros(3, np.int64)
+        for s in scenes:
+            labels = joint_labels(matcher, s, float(t))
+            for i, j in s["prep"]:
+                pred = implied_matches(labels, i, j).pairs
+                gt = _truth(s["obs"][i], s["obs"][j])
+                counts += (int(metrics.correct_flags(pred, gt).sum()), len(pred), len(gt))
+        f1 = metrics.prf(*counts)[2]
+        if f1 > best[0]:
+            best = (f1, float(t))
+    return best[1], best[0]
 
 
 def _spread(v) -> dict:
