@@ -142,6 +142,7 @@ def test_evaluate_multi_agent_json(tmp_path, capsys):
     held = evaluate_joint(get_matcher("gnss"), ps.select("0001"), ps.select("0000"),
                           show=False, n_boot=0)
     assert held["joint"]["threshold_source"].startswith("fit by joint F1 on runs 0000")
+    assert held["threshold_source"].startswith("calibrated on runs 0000")
     assert held["joint"]["threshold"] in get_matcher("gnss").grid()
     assert main(["evaluate", str(path), "--method", "gnss", "--joint", "--json",
                  "--no-progress"]) == 0

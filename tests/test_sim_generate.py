@@ -53,6 +53,34 @@ def test_format_splits_and_frames(reference):
         assert len(p.ground_truth()) >= 3
 
 
+def test_two_agents_write_the_shards_of_before(reference, tmp_path):
+    # the agents setting must not reach two-agent data: the same bytes, the same config.json
+    generate(SimConfig(**SMALL, agents=2), tmp_path, workers=1, progress=False)
+    shards = sorted(reference.rglob("*.npz"))
+    assert shards and all((tmp_path / f.relative_to(reference)).read_bytes() == f.read_bytes()
+                          for f in shards)
+    assert (tmp_path / "config.json").read_bytes() == (reference / "config.json").read_bytes()
+    assert not npz.load(reference).multi_agent
+
+
+def test_three_agents_one_intersection(tmp_path):
+    cfg = SimConfig(scenarios=["cross"], pairs=2, pairs_per_run=2, seed=4, warmup_s=20.0,
+                    sensor={"width": 320, "height": 180}, agents=3, min_objects=4,
+                    min_covisible=2)
+    res = generate(cfg, tmp_path, workers=1, progress=False)
+    assert res["scenes_written"] == 2 and res["pairs_written"] == 6
+    assert res["rejected_frames_per_kept_scene"] >= 0
+    ps = npz.load(tmp_path)
+    assert ps.multi_agent and len(ps) == 6
+    for _, _, obs, agents in ps.scenes():  # the keep rule
+        assert agents.tolist() == [0, 1, 2]
+        ids = [set(o.object_id.tolist()) for o in obs]
+        assert min(map(len, ids)) >= 4
+        for i, s in enumerate(ids):
+            assert max(len(s & t) for j, t in enumerate(ids) if j != i) >= 2
+        assert len({o.meta["name"] for o in obs}) == 1  # one frame
+
+
 def _arrays(directory):
     return npz.to_arrays(npz.load(directory))
 

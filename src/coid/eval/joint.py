@@ -21,10 +21,10 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from coid.data.npz import PairSet
+from coid.data.npz import PairSet, runs_text
 from coid.data.types import DataError
 from coid.eval import metrics
-from coid.eval.protocol import evaluate
+from coid.eval.protocol import check_disjoint, evaluate, fit_threshold
 from coid.matchers.joint import cluster, implied_matches
 
 HEADLINES = ("pairwise", "joint")
@@ -40,13 +40,23 @@ def evaluate_joint(matcher, data: PairSet, calib: PairSet | None = None,
         if ps is not None and not ps.multi_agent:
             raise DataError(f"{ps.source}: not a multi-agent set (no 'scene_id'): joint "
                             "matching needs scenes of three agents or more")
-    ev = evaluate(matcher, data, calib, threshold, show=show, keep=True, n_boot=0,
+    t_joint = calib_f1 = None
+    if calib is not None and threshold is None:  # one prepare of the calibration pairs for both
+        check_disjoint(data, calib)
+        cev = evaluate(matcher, calib, threshold=matcher.threshold, show=show, keep=True,
+                       n_boot=0, breakdown=False)
+        threshold = fit_threshold(matcher, cev.pairs, cev.prepared)["threshold"]
+        t_joint, calib_f1 = fit_joint_threshold(matcher, group_scenes(cev))
+        del cev
+    ev = evaluate(matcher, data, None, threshold, show=show, keep=True, n_boot=0,
                   breakdown=False)
     t = ev.summary["threshold"]
-    t_joint, source = t, ev.summary["threshold_source"]
-    if calib is not None and threshold is None:
-        t_joint, calib_f1 = fit_joint_threshold(matcher, calib, show)
-        source = f"fit by joint F1 on runs {ev.summary['threshold_source'].split('runs ', 1)[1]}"
+    source = ev.summary["threshold_source"]
+    if t_joint is None:
+        t_joint, joint_source = t, source
+    else:
+        source = f"calibrated on runs {runs_text(calib.runs())} of {calib.source}"
+        joint_source = f"fit by joint F1 on runs {runs_text(calib.runs())} of {calib.source}"
     scenes = group_scenes(ev)
     answers = {"pairwise": [], "joint": []}
     solve_s = 0.0
@@ -59,14 +69,14 @@ def evaluate_joint(matcher, data: PairSet, calib: PairSet | None = None,
         answers["pairwise"].append((s["run"], s["obs"], s["pairwise"]))
     pair_s = len(ev.outcomes) / ev.summary["pairs_per_s"] if ev.outcomes else 0.0
     out = {"method": matcher.name, "threshold_name": matcher.threshold_name,
-           "threshold": float(t), "threshold_source": ev.summary["threshold_source"],
+           "threshold": float(t), "threshold_source": source,
            "data": data.source, "runs": ev.summary["runs"], "n_scenes": len(scenes),
            "n_pairs": len(ev.outcomes), "headline": headline,
            "agents_per_scene": _spread([len(s["obs"]) for s in scenes])}
     for name in HEADLINES:
         out[name] = measure(answers[name], n_boot, seed)
-    out["joint"].update({"threshold": float(t_joint), "threshold_source": source})
-    if calib is not None and threshold is None:
+    out["joint"].update({"threshold": float(t_joint), "threshold_source": joint_source})
+    if calib_f1 is not None:
         out["joint"]["calibration_f1"] = calib_f1
     # time: the pairwise answers' prepare and decide; joint adds its weights and clustering
     out["pairwise"]["seconds_per_scene"] = pair_s / max(len(scenes), 1)
@@ -100,12 +110,9 @@ def joint_labels(matcher, scene: dict, threshold: float) -> list[np.ndarray]:
     return cluster([len(o) for o in scene["obs"]], weights)
 
 
-def fit_joint_threshold(matcher, calib: PairSet, show: bool = True) -> tuple[float, float]:
-    """The threshold of ``matcher.grid()`` of the best pooled joint F1 on ``calib`` (the first
-    on ties), and that F1."""
-    ev = evaluate(matcher, calib, threshold=matcher.threshold, show=show, keep=True, n_boot=0,
-                  breakdown=False)
-    scenes = group_scenes(ev)
+def fit_joint_threshold(matcher, scenes: list[dict]) -> tuple[float, float]:
+    """The threshold of ``matcher.grid()`` of the best pooled joint F1 on ``scenes`` (of
+    ``group_scenes``; the first on ties), and that F1."""
     best = (-1.0, matcher.threshold)
     for t in matcher.grid():
         counts = np.zeros(3, np.int64)

@@ -108,21 +108,22 @@ def _agglomerate(a: np.ndarray) -> np.ndarray:
 def _move_singles(a: np.ndarray, labels: np.ndarray, agent: np.ndarray, rounds: int = 3):
     """Move one object at a time to the identity (or a new singleton) it gains most in."""
     a = np.where(np.isfinite(a), a, 0.0)
+    n = len(labels)
     for _ in range(rounds):
         moved = False
-        for i in range(len(labels)):
-            ids = np.unique(labels)
-            gain = np.array([a[i, (labels == c) & (np.arange(len(labels)) != i)].sum()
-                             for c in ids])
-            taken = np.array([((labels == c) & (agent == agent[i])
-                               & (np.arange(len(labels)) != i)).any() for c in ids])
+        for i in range(n):
+            size = max(int(labels.max()) + 2, 1)
+            gain = np.bincount(labels, weights=a[i], minlength=size)
+            others = (agent == agent[i]) & (np.arange(n) != i)
+            taken = np.bincount(labels[others], minlength=size) > 0
+            here = gain[labels[i]]
             gain[taken] = -np.inf
-            here = gain[ids == labels[i]][0]
+            gain[labels[i]] = -np.inf
             best = int(np.argmax(gain))
             if gain[best] > max(here, 0.0) + 1e-9:
-                labels[i], moved = ids[best], True
-            elif here < 0:  # better alone
-                labels[i], moved = labels.max() + 1, True
+                labels[i], moved = best, True
+            elif here < -1e-9 and (labels == labels[i]).sum() > 1:  # better alone
+                labels[i], moved = size - 1, True
         if not moved:
             break
     return labels
