@@ -37,11 +37,14 @@ def main() -> int:
     ap.add_argument("--agents", default="3,5")
     ap.add_argument("--noise", default="1.2,3", help="of: " + ", ".join(NOISE))
     ap.add_argument("--methods", default="coid,coid-nognss")
+    ap.add_argument("--box-cues", choices=("auto", "off"), default="off",
+                    help="the matchers' box_cues option (default off: geometry as without boxes)")
     args = ap.parse_args()
     from coid.data.cpu import cpu_model_and_flags
 
     model, flags = cpu_model_and_flags()
     print(f"CPU: {model}; flags: {' '.join(sorted(f for f in flags if 'avx' in f or 'amx' in f))}")
+    print(f"box cues: {args.box_cues}")
     print("\n| agents | GNSS sigma | method | pairwise F1 [95 %] | joint F1 [95 %] | "
           "cycle consistency pairwise / joint | purity p / j | completeness p / j | "
           "time joint / pairwise |\n|---|---|---|---|---|---|---|---|---|")
@@ -53,7 +56,8 @@ def main() -> int:
                  str(data), *SIM)
             for method in args.methods.split(","):
                 s = json.loads(coid("evaluate", str(data), "--method", method, "--runs", REPORT,
-                                    "--calibrate-runs", CALIB, "--json", "--no-progress"))
+                                    "--calibrate-runs", CALIB, "--option",
+                                    f"box_cues={args.box_cues}", "--json", "--no-progress"))
                 p, j = s["pairwise"], s["joint"]
 
                 def f1(b):
