@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.data.types import common_ids
+from coid.data.types import DataError, common_ids
 
 
 def procrustes(src: np.ndarray, dst: np.ndarray, det: float | None = None):
@@ -163,6 +163,8 @@ def gnss_reference(arrays: dict) -> tuple[dict, str]:
         if "clean_pose" in arrays:
             out["gnss_pose"] = arrays["clean_pose"]
         return out, "the clean poses of the simulation"
+    if "scene_id" in arrays:  # the fit below pairs graphs 2k and 2k+1
+        raise DataError("a multi-agent set without clean poses has no GNSS reference here")
     ptr = arrays["graph_ptr"]
     w = np.array(arrays["pos_world"], np.float64)
     ids = arrays["actor_id"]
