@@ -46,8 +46,8 @@ def main() -> int:
     print(f"CPU: {model}; flags: {' '.join(sorted(f for f in flags if 'avx' in f or 'amx' in f))}")
     print(f"box cues: {args.box_cues}")
     print("\n| agents | GNSS sigma | method | pairwise F1 [95 %] | joint F1 [95 %] | "
-          "cycle consistency pairwise / joint | purity p / j | completeness p / j | "
-          "time joint / pairwise |\n|---|---|---|---|---|---|---|---|---|")
+          "joint - pairwise F1 [95 %, paired] | cycle consistency pairwise / joint | "
+          "purity p / j | completeness p / j | time joint / pairwise |\n" + "|---" * 10 + "|")
     for n in args.agents.split(","):
         for noise in args.noise.split(","):
             xy, yaw = NOISE[noise]
@@ -65,7 +65,10 @@ def main() -> int:
                     lo, hi = ci.get("f1", (float("nan"),) * 2)
                     return f"{b['f1']:.3f} [{lo:.3f}, {hi:.3f}]"
 
+                g = s["f1_gain"]
+                lo, hi = g.get("ci95", (float("nan"),) * 2)
                 print(f"| {n} | {xy} m, {yaw} deg | {method} | {f1(p)} | {f1(j)} | "
+                      f"{g['f1']:+.3f} [{lo:+.3f}, {hi:+.3f}] | "
                       f"{p['cycle_consistency']:.3f} / {j['cycle_consistency']:.3f} | "
                       f"{p['purity']:.3f} / {j['purity']:.3f} | "
                       f"{p['completeness']:.3f} / {j['completeness']:.3f} | "

@@ -148,6 +148,7 @@ def test_evaluate_multi_agent_json(tmp_path, capsys):
                  "--no-progress"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["headline"] == "joint" and out["f1"] == out["joint"]["f1"]
+    assert out["f1_gain"]["f1"] == pytest.approx(out["joint"]["f1"] - out["pairwise"]["f1"])
 
 
 def test_two_agent_sets_evaluate_as_before(tmp_path, capsys):

@@ -73,8 +73,10 @@ def evaluate_joint(matcher, data: PairSet, calib: PairSet | None = None,
            "data": data.source, "runs": ev.summary["runs"], "n_scenes": len(scenes),
            "n_pairs": len(ev.outcomes), "headline": headline,
            "agents_per_scene": _spread([len(s["obs"]) for s in scenes])}
+    counts = {}
     for name in HEADLINES:
-        out[name] = measure(answers[name], n_boot, seed)
+        out[name], counts[name], runs = measure(answers[name], n_boot, seed)
+    out["f1_gain"] = f1_gain(counts["pairwise"], counts["joint"], runs, n_boot, seed)
     out["joint"].update({"threshold": float(t_joint), "threshold_source": joint_source})
     if calib_f1 is not None:
         out["joint"]["calibration_f1"] = calib_f1
@@ -133,13 +135,27 @@ def _spread(v) -> dict:
     return {"min": float(v.min()), "mean": float(v.mean()), "max": float(v.max())}
 
 
-def measure(scenes: list, n_boot: int = 1000, seed: int = 0) -> dict:
-    """The figures of one kind of answer; ``scenes``: (run, [Observation per agent],
-    {(i, j): [k, 2] matched index pairs}) each."""
+def f1_gain(before: np.ndarray, after: np.ndarray, runs: list, n_boot: int = 1000,
+            seed: int = 0) -> dict:
+    """F1 of ``after`` minus F1 of ``before`` ([P, 3] counts of the same pairs), with its 95 %
+    interval over runs, both answers resampled by the same draws (paired)."""
+    out = {"f1": metrics.pooled(after)[2] - metrics.pooled(before)[2]}
+    _, rc = metrics.per_run(np.stack([before, after]), np.asarray(runs))
+    if n_boot and rc.shape[-2] >= 2:
+        idx = np.random.default_rng(seed).integers(0, rc.shape[-2], (n_boot, rc.shape[-2]))
+        f = metrics.prf_arrays(rc[:, idx, :].sum(-2))[..., 2]  # [2, B]
+        lo, hi = np.percentile(f[1] - f[0], [2.5, 97.5])
+        out["ci95"] = (float(lo), float(hi))
+    return out
+
+
+def measure(scenes: list, n_boot: int = 1000, seed: int = 0) -> tuple[dict, np.ndarray, list]:
+    """The figures of one kind of answer, its [P, 3] per-pair counts and their runs;
+    ``scenes``: (run, [Observation per agent], {(i, j): [k, 2] matched index pairs}) each."""
     counts, runs, triples, agree = [], [], 0, 0
     pure = complete = n_obj = 0
     for run, obs, found in scenes:
-        for (i, j), pred in found.items():
+        for (i, j), pred in sorted(found.items()):
             gt = _truth(obs[i], obs[j])
             ok = metrics.correct_flags(pred, gt)
             counts.append((int(ok.sum()), len(pred), len(gt)))
@@ -160,7 +176,7 @@ def measure(scenes: list, n_boot: int = 1000, seed: int = 0) -> dict:
         note = metrics.interval_note(len(set(runs)))
         if note:
             out["ci95_note"] = note
-    return out
+    return out, counts, runs
 
 
 def _truth(a, b) -> np.ndarray:
