@@ -47,6 +47,17 @@ def test_object_seen_by_one_agent_stays_a_singleton():
     assert len({labels[0][1], labels[1][1]} - {labels[0][0]}) == 2  # each alone
 
 
+def test_one_pair_against_is_outvoted_but_forbidden_stays_forbidden():
+    # a-b and b-c agree; a-c's pose went wrong (log-odds -13 for the true match)
+    w = {(0, 1): np.array([[5.0]]), (1, 2): np.array([[5.0]]), (0, 2): np.array([[-13.0]])}
+    labels = cluster([1, 1, 1], w)
+    assert labels[0][0] == labels[1][0] == labels[2][0]
+    assert cluster([1, 1, 1], w, floor=-30.0)[2][0] != labels[0][0]  # without the floor: vetoed
+    w[0, 2] = np.array([[-np.inf]])  # another class
+    labels = cluster([1, 1, 1], w)
+    assert labels[0][0] != labels[2][0]
+
+
 def test_no_identity_holds_two_objects_of_one_agent_and_triples_agree():
     rng = np.random.default_rng(3)
     for _ in range(20):

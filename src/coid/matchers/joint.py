@@ -5,7 +5,10 @@ evidence w_ij that object i of one agent and j of another are one object, positi
 pair's own decision alone would match them (coid: the log-odds beyond p_min that its Hungarian
 sums). The joint answer is the partition of all agents' objects into identities that maximises
 the summed w over the pairs inside each identity, under one constraint: no identity holds two
-objects of one agent. An object in no positive identity stays a singleton (the dustbin).
+objects of one agent, nor two whose pair is forbidden (weight -inf). An object in no positive
+identity stays a singleton (the dustbin). Evidence against a pair counts no less than
+``FLOOR``: a pair of agents whose relative pose went wrong gives its true matches p near 0, and
+would otherwise veto what the other agent pairs agree on.
 
 The solver is greedy agglomerative correlation clustering: start from singletons, merge the two
 identities whose cross pairs sum highest while that sum is positive and their agents differ,
@@ -29,7 +32,10 @@ import numpy as np
 from coid.data.types import Matches, Observation, Pair
 from coid.matchers.registration import kabsch_2d
 
-CLIP = 30.0  # weights beyond this say nothing more (a forbidden pair is -CLIP)
+CLIP = 30.0  # evidence for a pair beyond this says nothing more
+# evidence against a pair counts at most this much: an agent pair whose pose went wrong would
+# otherwise veto every true match it missed (chosen on calibration runs only: checkpoints/coid.md)
+FLOOR = -1.0
 
 
 @dataclass
@@ -60,24 +66,26 @@ class JointResult:
         return out
 
 
-def cluster(sizes: list[int], weights: dict) -> list[np.ndarray]:
+def cluster(sizes: list[int], weights: dict, floor: float = FLOOR) -> list[np.ndarray]:
     """Identity labels per agent maximising the summed ``weights`` inside identities.
 
     Args:
         sizes: the object count of each of the N agents.
         weights: (k, q) with k < q -> [n_k, n_q] pair weights, positive = evidence of one object.
+        floor: the least a pair's weight counts (clipped there).
     Returns:
         per agent, [n_k] identity labels, numbered 0.. in order of first appearance.
     """
     off = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-    agent = np.repeat(np.arange(len(sizes)), sizes)
     a = np.full((off[-1], off[-1]), -np.inf)  # same agent: forbidden, and stays so when summed
     for (k, q), w in weights.items():
-        w = np.clip(np.nan_to_num(np.asarray(w, np.float64), nan=-CLIP), -CLIP, CLIP)
+        w = np.asarray(w, np.float64)
+        # -inf (a forbidden pair: another class, say) stays forbidden, as one agent's two objects
+        w = np.where(w == -np.inf, -np.inf, np.clip(np.nan_to_num(w, nan=floor), floor, CLIP))
         a[off[k]:off[k + 1], off[q]:off[q + 1]] = w
         a[off[q]:off[q + 1], off[k]:off[k + 1]] = w.T
     labels = _agglomerate(a)
-    labels = _move_singles(a, labels, agent)
+    labels = _move_singles(a, labels)
     _, first = np.unique(labels, return_index=True)
     rank = np.empty(len(first), np.int64)
     rank[np.argsort(np.argsort(first))] = np.arange(len(first))
@@ -105,16 +113,18 @@ def _agglomerate(a: np.ndarray) -> np.ndarray:
     return labels
 
 
-def _move_singles(a: np.ndarray, labels: np.ndarray, agent: np.ndarray, rounds: int = 3):
-    """Move one object at a time to the identity (or a new singleton) it gains most in."""
-    a = np.where(np.isfinite(a), a, 0.0)
+def _move_singles(a: np.ndarray, labels: np.ndarray, rounds: int = 3):
+    """Move one object at a time to the identity (or a new singleton) it gains most in, never
+    one holding an object it is forbidden with (-inf: its own agent's, another class)."""
+    forbid = ~np.isfinite(a)
+    a = np.where(forbid, 0.0, a)
     n = len(labels)
     for _ in range(rounds):
         moved = False
         for i in range(n):
             size = max(int(labels.max()) + 2, 1)
             gain = np.bincount(labels, weights=a[i], minlength=size)
-            others = (agent == agent[i]) & (np.arange(n) != i)
+            others = forbid[i] & (np.arange(n) != i)
             taken = np.bincount(labels[others], minlength=size) > 0
             here = gain[labels[i]]
             gain[taken] = -np.inf
