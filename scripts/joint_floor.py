@@ -5,7 +5,7 @@ For each multi-agent set and method: the pairs of runs 0000-0004 (never the runs
 over the method's threshold grid is printed, and the mean over the sets and methods at the end.
 
     python scripts/joint_floor.py /tmp/coid-joint/n3-g3 /tmp/coid-joint/n5-g3 \\
-        [--methods coid,coid-nognss] [--floors 30,10,5,3,2,1,0.5]
+        [--methods coid,coid-nognss] [--floors 30,10,5,3,2,1,0.5] [--box-cues off]
 """
 
 from __future__ import annotations
@@ -46,12 +46,14 @@ def main() -> None:
     ap.add_argument("data", nargs="+", help="multi-agent sets (runs 0000-0004 are read)")
     ap.add_argument("--methods", default="coid,coid-nognss")
     ap.add_argument("--floors", default="30,10,5,3,2,1,0.5")
+    ap.add_argument("--box-cues", choices=("auto", "off"), default="off",
+                    help="the matchers' box_cues option (default off, as joint_agents.py)")
     args = ap.parse_args()
     floors = [float(v) for v in args.floors.split(",")]
     table = []
     for data in args.data:
         for method in args.methods.split(","):
-            m = get_matcher(method)
+            m = get_matcher(method).with_options(box_cues=args.box_cues)
             ev = evaluate(m, npz.load(data).select(CALIB), threshold=m.threshold, show=False,
                           keep=True, n_boot=0, breakdown=False)
             scenes = group_scenes(ev)
