@@ -60,6 +60,15 @@ def describe(ps: PairSet) -> dict:
     runs = ps.pair_runs()[ps.index]
     r, c = np.unique(runs, return_counts=True)
     out["pairs_per_run"] = {str(k): int(v) for k, v in zip(r, c)}
+    if ps.multi_agent:  # two-agent sets: one scene a pair, their figures as before
+        scenes = ps.pair_scenes()[ps.index]
+        graphs = np.unique(ps.pair_graphs[ps.index])
+        agents = np.unique(ps.array("scene_id")[graphs], return_counts=True)[1]
+        sizes = np.diff(ps.array("graph_ptr"))[graphs]
+        out["n_graphs"], out["n_objects"] = int(len(graphs)), int(sizes.sum())
+        out["objects_per_graph"] = spread(sizes)
+        out["n_scenes"] = int(len(np.unique(scenes)))
+        out["agents_per_scene"] = spread(agents)
     return out
 
 
@@ -69,9 +78,15 @@ def _gnss_equals_clean(ps: PairSet) -> int | None:
     no true pose."""
     if not (ps.has("gnss_pose") and ps.has("clean_pose")):
         return None
-    graphs = np.stack([2 * ps.index, 2 * ps.index + 1], 1).ravel()
+    graphs = np.unique(ps.pair_graphs[ps.index].ravel())
     d = np.abs(ps.array("gnss_pose")[graphs] - ps.array("clean_pose")[graphs])
     return int((d.reshape(len(graphs), -1).max(1) <= 1e-9).sum())
+
+
+def _scenes_line(info: dict) -> str:
+    a = info["agents_per_scene"]
+    return (f"{'scenes':<24} {info['n_scenes']}  (agents per scene: min {a['min']:.0f}, "
+            f"mean {a['mean']:.2f}, max {a['max']:.0f})")
 
 
 def render(info: dict) -> str:
@@ -85,6 +100,7 @@ def render(info: dict) -> str:
     lines = [f"{info['source']}",
              f"{'pairs':<24} {info['n_pairs']}  ({info['n_graphs']} graphs, {info['n_objects']} "
              f"objects, features {info['feature_dim']} wide)",
+             *([_scenes_line(info)] if "n_scenes" in info else []),
              f"{'runs':<24} {len(runs)}: " + ", ".join(f"{k} ({v})" for k, v in
                                                       info["pairs_per_run"].items()),
              line("objects per graph", info["objects_per_graph"]),
