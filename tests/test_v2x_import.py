@@ -320,3 +320,23 @@ def test_simulate_opencood_import_evaluate_same_figures(tmp_path):
                    for ev in (evaluate(get_matcher(method, **kw), ps, n_boot=0, breakdown=False,
                                        show=False) for ps in (own, back))]
         assert figures[0] == figures[1], method
+
+
+def test_simulate_opencood_writes_every_agent_of_a_scene(tmp_path):
+    """With --agents 3 each timestamp has three CAV files, and the import yields every agent
+    pair of the scene, as the simulator's own shards do."""
+    pytest.importorskip("open3d")
+    pytest.importorskip("libsumo")
+    out = tmp_path / "sim"
+    assert main(["simulate", "--scenarios", "cross", "--pairs", "2", "--agents", "3",
+                 "--seed", "4", "--width", "320", "--height", "180", "--out", str(out),
+                 "--format", "opencood", "--no-progress"]) == 0
+    frames: dict[tuple, int] = {}
+    for f in (out / "opencood").glob("*/*/*.yaml"):
+        frames[(f.parts[-3], f.stem)] = frames.get((f.parts[-3], f.stem), 0) + 1
+    assert len(frames) == 2 and set(frames.values()) == {3}
+    back = _import(tmp_path, "opencood", out / "opencood")
+    own = npz.load(out)
+    assert len(back) == len(own) == 6
+    assert sorted(p.ground_truth().shape[0] for p in back.pairs()) == \
+        sorted(p.ground_truth().shape[0] for p in own.pairs())

@@ -330,7 +330,10 @@ def run_shard(spec: ShardSpec, cfg: SimConfig, out: Path, queue=None) -> dict:
     if cfg.format == "opencood":  # before the shard: a shard on disk means its run is written
         from coid.data.opencood_write import write_opencood
 
-        write_opencood(pairs, out / "opencood")
+        # every agent of a scene, through all of its agent pairs (a CAV's file is the same in each)
+        write_opencood(pairs if cfg.agents == 2 else
+                       [Pair(o[i], o[j], pid, run, frame) for pid, run, frame, o in ep.scenes
+                        for i in range(len(o)) for j in range(i + 1, len(o))], out / "opencood")
     arrays = npz.from_scenes(ep.scenes) if cfg.agents > 2 else npz.from_pairs(pairs)
     arrays["source"] = np.array(f"coid.sim {spec.scenario}")
     path = out / spec.relpath
