@@ -23,7 +23,7 @@ import numpy as np
 from coid.data.types import DataError, Matches, Observation, Pair
 from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
-from coid.matchers.geometric import class_mask
+from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
 from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
@@ -60,6 +60,14 @@ DEFAULTS = {
     # diagnostic bound (what the scorer reaches when the pose is right), never a result
     "pose": "estimate",
 }
+
+
+# The most objects a view of the CAD pairs the shipped MLPs were fit on: beyond, their count
+# and margin features leave the range they saw (at 20 objects they already miss half the true
+# pairs of a crowd), so coid falls back to the learning-free matcher with the same pose stage.
+TRAINED_OBJECTS = 18
+FALLBACK_GATE = {"gnss": GnssConsensusMatcher.default_threshold,
+                 "nognss": GeometricNoGnssMatcher.default_threshold}
 
 
 def _logit(p: np.ndarray) -> np.ndarray:
@@ -186,7 +194,16 @@ class CoidMatcher(Matcher):
                                   names or self.scorer.features)
 
     def probabilities(self, pair, a, b, r, t, n_in, s_app, hog, scorer=None):
+        """[n, m] match probabilities: the MLP's within its training range; beyond it (a side
+        with more than ``TRAINED_OBJECTS``), the learning-free matcher's on the same pose:
+        logit(p) = logit(p_min) + (gate - residual) / 1 m, class mismatches 0, so that p_min
+        is crossed at that matcher's gate (fit on runs 069-083) and, -logit(p) being affine in
+        the residual there, the Hungarian picks that matcher's assignment."""
         scorer = scorer or self.scorer
+        if max(len(a), len(b)) > TRAINED_OBJECTS:
+            gate = FALLBACK_GATE[self.variant]
+            z = _logit(np.array(scorer.p_min)) + gate - np.minimum(residuals(a, b, r, t), 1e3)
+            return np.where(class_mask(pair), 1.0 / (1.0 + np.exp(-z)), 0.0)
         return scorer.probability(self.features(pair, a, b, r, t, n_in, s_app, hog,
                                                 scorer.features))
 

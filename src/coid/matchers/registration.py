@@ -4,6 +4,12 @@ Both estimators score a hypothesis (R, t) mapping a's points onto b's by a soft 
 count: each object's nearest allowed partner within ``inlier`` metres contributes
 1 - (residual / inlier)^2, and the count is the smaller of the row and column sums (so one object
 of b cannot support many of a). The best hypothesis is refit on its assigned inliers.
+
+Memory stays O(n·m) per pair at any scene size. Up to ``DENSE_PAIRS`` candidate pairs (n·m) the
+support is computed densely, in blocks of at most ``BLOCK`` hypothesis × n × m elements, which
+gives the same numbers as one block; CAD's pairs (at most 18 × 18 objects) never leave this path.
+Beyond it, and for hypothesis generation beyond ``EXACT_SPANS`` pairs of candidates, the sampled
+paths of ``scale.py`` take over.
 """
 
 from __future__ import annotations
@@ -11,6 +17,16 @@ from __future__ import annotations
 import numpy as np
 
 from coid.matchers.assign import assign
+from coid.matchers.scale import (
+    DENSE_PAIRS,
+    EXACT_SPANS,
+    blocks,
+    local_spans,
+    nearest_support,
+    needed_draws,
+    preselect,
+    sparse_candidates,
+)
 
 
 def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
@@ -72,51 +88,98 @@ def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
             |t|^2 / (2 prior_sigma^2), which breaks near-ties toward the smaller correction.
     """
     eye = np.eye(2)
+    if len(a) * len(b) > DENSE_PAIRS:
+        return _translation_consensus_sampled(a, b, allowed, candidate_radius, inlier,
+                                              prior_sigma, rotate)
     d = b[None] - a[:, None]  # [n, m, 2]: the translation each pair implies
     cand = allowed & (np.linalg.norm(d, axis=2) < candidate_radius)
     if not cand.any():
         return eye, np.zeros(2), 0
     ts = d[cand]  # [H, 2]
     # |a_i + t - b_j|^2 = |d_ij|^2 - 2 d_ij . t + |t|^2, without an [H, n, m, 2] tensor
-    res2 = ((d ** 2).sum(2)[None] - 2 * np.einsum("nmk,hk->hnm", d, ts)
-            + (ts ** 2).sum(1)[:, None, None])
-    score = soft_support(res2, allowed, inlier)
+    d2 = (d ** 2).sum(2)[None]
+    score = np.concatenate([
+        soft_support(d2 - 2 * np.einsum("nmk,hk->hnm", d, ts[h])
+                     + (ts[h] ** 2).sum(1)[:, None, None], allowed, inlier)
+        for h in blocks(len(ts), d2.size)])
     if prior_sigma:
         score = score - 0.5 * (ts ** 2).sum(1) / prior_sigma ** 2
     t0 = ts[int(np.argmax(score))]
     return refit(a, b, allowed, eye, t0, inlier, rotate)
 
 
+def _translation_consensus_sampled(a, b, allowed, candidate_radius, inlier, prior_sigma, rotate,
+                                   seed: int = 0):
+    """``translation_consensus`` of a large scene: candidates from a k-d tree, scored by their
+    nearest allowed partners in a seeded random order, a block at a time, until RANSAC's rule
+    says a better one would have been drawn by now (the best support over the candidates'
+    count taken as the chance that a candidate is a true pair)."""
+    eye = np.eye(2)
+    ci, cj = sparse_candidates(a, b, allowed, candidate_radius)
+    if len(ci) == 0:
+        return eye, np.zeros(2), 0
+    ts = (b[cj] - a[ci])[np.random.default_rng(seed).permutation(len(ci))]
+    best_t, best_score, best_support = ts[0], -np.inf, 0.0
+    for h in blocks(len(ts), 64 * (len(a) + len(b))):
+        rs = np.broadcast_to(eye, (len(ts[h]), 2, 2))
+        support = nearest_support(a, b, allowed, rs, ts[h], inlier)
+        score = support - (0.5 * (ts[h] ** 2).sum(1) / prior_sigma ** 2 if prior_sigma else 0)
+        k = int(np.argmax(score))
+        if score[k] > best_score:
+            best_t, best_score, best_support = ts[h][k], float(score[k]), float(support[k])
+        if h.stop >= needed_draws(best_support / len(ts), 1):
+            break
+    return refit(a, b, allowed, eye, best_t, inlier, rotate)
+
+
 def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float = 2.0,
                          max_hypotheses: int = 4000, seed: int = 0):
-    """Rigid poses (R [H, 2, 2], t [H, 2]) from pairs of candidates whose spans agree in length."""
+    """Rigid poses (R [H, 2, 2], t [H, 2]) from pairs of candidates whose spans agree in length.
+
+    Every pair of candidates is tried where there are at most ``EXACT_SPANS`` (then at most
+    ``max_hypotheses`` of those passing, drawn at random); beyond, the local spans of
+    ``scale.local_spans`` (16 draws per hypothesis wanted), the first ``max_hypotheses`` that
+    pass kept.
+    """
     ci, cj = np.nonzero(allowed)
-    p, q = np.triu_indices(len(ci), 1)
-    ok = (ci[p] != ci[q]) & (cj[p] != cj[q])
-    p, q = p[ok], q[ok]
-    va = a[ci[q]] - a[ci[p]]
-    vb = b[cj[q]] - b[cj[p]]
+    exact = len(ci) * (len(ci) - 1) // 2 <= EXACT_SPANS
+    if exact:
+        p, q = np.triu_indices(len(ci), 1)
+        ok = (ci[p] != ci[q]) & (cj[p] != cj[q])
+        p, q = p[ok], q[ok]
+        ip, jp, iq, jq = ci[p], cj[p], ci[q], cj[q]
+    else:
+        ip, jp, iq, jq = local_spans(a, b, allowed, 16 * max_hypotheses, seed)
+    va = a[iq] - a[ip]
+    vb = b[jq] - b[jp]
     la, lb = np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1)
     ok = (np.abs(la - lb) < length_tol + 0.05 * la) & (la > min_span)
-    p, q, va, vb = p[ok], q[ok], va[ok], vb[ok]
-    if len(p) > max_hypotheses:
-        pick = np.random.default_rng(seed).choice(len(p), max_hypotheses, replace=False)
-        p, q, va, vb = p[pick], q[pick], va[pick], vb[pick]
+    ip, jp, iq, jq, va, vb = ip[ok], jp[ok], iq[ok], jq[ok], va[ok], vb[ok]
+    if len(ip) > max_hypotheses:
+        pick = (np.random.default_rng(seed).choice(len(ip), max_hypotheses, replace=False)
+                if exact else slice(max_hypotheses))
+        ip, jp, iq, jq, va, vb = ip[pick], jp[pick], iq[pick], jq[pick], va[pick], vb[pick]
     ang = np.arctan2(vb[:, 1], vb[:, 0]) - np.arctan2(va[:, 1], va[:, 0])
     c, s = np.cos(ang), np.sin(ang)
     rs = np.stack([np.stack([c, -s], 1), np.stack([s, c], 1)], 1)
-    mid_a = 0.5 * (a[ci[p]] + a[ci[q]])
-    mid_b = 0.5 * (b[cj[p]] + b[cj[q]])
+    mid_a = 0.5 * (a[ip] + a[iq])
+    mid_b = 0.5 * (b[jp] + b[jq])
     return rs, mid_b - np.einsum("hij,hj->hi", rs, mid_a)
 
 
 def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
     """[H] soft one-to-one inlier count of each pose (R [H, 2, 2], t [H, 2]) mapping a onto b;
     ``weight`` [n, m] scales each candidate's contribution (an appearance likelihood, say)."""
-    moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]  # a in b's frame, [H, n, 2]
-    res2 = ((moved ** 2).sum(2)[:, :, None] - 2 * np.einsum("hnk,mk->hnm", moved, b)
-            + (b ** 2).sum(1)[None, None])
-    return soft_support(res2, allowed if weight is None else allowed * weight, inlier)
+    if len(a) * len(b) > DENSE_PAIRS:
+        return nearest_support(a, b, allowed, rs, ts, inlier, weight)
+    allowed = allowed if weight is None else allowed * weight
+    b2 = (b ** 2).sum(1)[None, None]
+    out = []
+    for h in blocks(len(rs), len(a) * len(b)):
+        moved = np.einsum("hij,nj->hni", rs[h], a) + ts[h][:, None, :]  # a in b's frame
+        res2 = (moved ** 2).sum(2)[:, :, None] - 2 * np.einsum("hnk,mk->hnm", moved, b) + b2
+        out.append(soft_support(res2, allowed, inlier))
+    return np.concatenate(out) if out else np.zeros(0)
 
 
 def rigid_two_point(a, b, allowed, inlier: float, length_tol: float = 1.0, weight=None,
@@ -144,6 +207,8 @@ def rigid_two_point_poses(a, b, allowed, inlier: float, length_tol: float = 1.0,
     is ``rigid_two_point``'s answer.
     """
     rs, ts = two_point_hypotheses(a, b, allowed, length_tol, **hypothesis_options)
+    if len(a) * len(b) > DENSE_PAIRS:
+        rs, ts = preselect(a, b, allowed, rs, ts, inlier, weight)
     if prior is not None:
         rs = np.concatenate([rs, np.asarray(prior[0], np.float64)[None]])
         ts = np.concatenate([ts, np.asarray(prior[1], np.float64)[None]])
