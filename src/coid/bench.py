@@ -1,12 +1,18 @@
-"""``coid bench --method NAME [--json]``: single-pair latency and batched throughput on this CPU.
+"""``coid bench``: single-pair latency, batched throughput and their floor on this CPU; with
+``--objects``, time and peak memory as the scene grows.
 
 Pairs are CAD-sized synthetic ones (9 objects each, 900-d features) unless ``--data`` gives real
-ones. The floor is the network's dense matrix products alone, at the same shapes, timed in the
-same run: what the batched figure could reach if everything but the matmuls were free.
+ones. Every figure comes with its yardstick timed in the same run, since the cores may be shared:
+a network's floor (``FLOORS``: its dense matrix products alone at the same shapes, timed right
+before and after it) and, for every method, ``gnss`` on the same pairs. Another runtime of a
+method (``RUNTIMES``) or another network's floor is one entry there.
 """
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -14,6 +20,10 @@ import numpy as np
 from coid.data.jsonio import dumps
 from coid.data.types import Observation, Pair
 from coid.matchers.cli import method_help
+
+SINGLE_PAIRS = 200  # latency: median and p95 over this many pairs, each timed once
+OBJECTS = (10, 50, 100, 500, 2000)
+SCALE_METHODS = ("gnss", "hog", "gnss-consensus", "geometric-nognss", "coid", "coid-nognss")
 
 
 def synthetic_pairs(n_pairs: int, n: int = 9, seed: int = 0) -> list[Pair]:
@@ -76,19 +86,6 @@ def matmul_floor(model, pairs: list[Pair]) -> float:
         return _best(run, 5)
 
 
-def gnss_ratio(pairs: list[Pair], seconds: float) -> float | None:
-    """The method's batched pairs/s over ``gnss``'s on the same pairs, timed now (None where
-    the pairs have no world positions)."""
-    from coid.matchers.registry import get_matcher
-
-    if any(p.a.pos_world is None or p.b.pos_world is None for p in pairs):
-        return None
-    gnss = get_matcher("gnss")
-    # gnss takes milliseconds a batch: more repeats keep its median steady on shared cores
-    base = _best(lambda: [gnss.decide(p, gnss.threshold) for p in gnss.prepare_many(pairs)], 21)
-    return base / seconds
-
-
 def cpu_text() -> str:
     """The CPU model and its vector extensions, for reading a speed beside another's."""
     from coid.data.cpu import cpu_model_and_flags
@@ -98,34 +95,229 @@ def cpu_text() -> str:
     return f"{model} [{' '.join(f for f in wanted if f in flags)}]"
 
 
-def bench(method: str, n_batch: int = 256, repeat: int = 20, data=None, checkpoint=None,
-          threads: int | None = None) -> dict:
+FLOORS = {"dmgm": matmul_floor}  # a network's arch -> seconds of its dense products
+
+
+def default_runtime(method: str, checkpoint=None):
     from coid.matchers.registry import get_matcher
 
-    if threads:
+    return get_matcher(method, **({"checkpoint": checkpoint} if checkpoint else {}))
+
+
+RUNTIMES = {"default": default_runtime}  # name -> (method, checkpoint) -> a matcher
+
+
+def set_threads(threads: int | None) -> None:
+    """``threads`` for torch (where installed) and numpy's BLAS (through threadpoolctl where
+    installed)."""
+    if not threads:
+        return
+    try:
         import torch
 
         torch.set_num_threads(threads)
-    kwargs = {"checkpoint": checkpoint} if checkpoint else {}
-    matcher = get_matcher(method, **kwargs)
-    if data is not None:
-        from coid.data.npz import load
+    except ImportError:
+        pass
+    try:
+        from threadpoolctl import threadpool_limits
 
-        ps = load(data)
-        pairs = [p for _, p in zip(range(n_batch), ps.pairs(), strict=False)]
+        threadpool_limits(threads)
+    except ImportError:
+        pass
+
+
+def torch_threads() -> int | None:
+    return sys.modules["torch"].get_num_threads() if "torch" in sys.modules else None
+
+
+def observation_dict(obs: Observation) -> dict:
+    """An observation in the JSON form ``coid match`` reads (``coid.api``)."""
+    d = {"pos": obs.pos.tolist()}
+    if obs.features is not None and obs.features.size:
+        d["features"] = obs.features.astype(np.float32).tolist()
+    for key in ("pos_world", "label", "pix"):
+        if getattr(obs, key) is not None:
+            d[key] = getattr(obs, key).tolist()
+    return d
+
+
+def latencies(matcher, pairs: list[Pair], method: str, single: bool,
+              checkpoint=None) -> np.ndarray:
+    """Milliseconds for one pair, each of ``pairs`` timed once after one warm-up: the matcher's
+    ``match``, or with ``single`` the path of ``coid match`` (the two observations' JSON parsed,
+    matched, the answer written as JSON) without the process start-up."""
+    if single:
+        from coid.api import match
+
+        texts = [(json.dumps(observation_dict(p.a)), json.dumps(observation_dict(p.b)))
+                 for p in pairs]
+
+        def one(k):
+            dumps(match(json.loads(texts[k][0]), json.loads(texts[k][1]), method,
+                        checkpoint=checkpoint))
     else:
-        pairs = synthetic_pairs(n_batch)
-    one = pairs[0]
-    single = _best(lambda: matcher.decide(matcher.prepare(one), matcher.threshold), repeat)
-    batched = _best(lambda: [matcher.decide(p, matcher.threshold)
-                             for p in matcher.prepare_many(pairs)], 3)
-    out = {"method": method, "single_pair_ms": 1000 * single,
-           "batched_pairs_per_s": len(pairs) / batched, "floor_pairs_per_s": None,
-           "batch": len(pairs), "gnss_ratio": gnss_ratio(pairs, batched), "cpu": cpu_text()}
-    if hasattr(matcher, "model") and getattr(matcher, "arch", None) == "dmgm":
-        # the floor models DMGM's products; the baselines report none
-        out["floor_pairs_per_s"] = len(pairs) / matmul_floor(matcher.model, pairs)
-    return out
+        def one(k):
+            matcher.match(pairs[k])
+    one(0)
+    out = []
+    for k in range(len(pairs)):
+        t0 = time.perf_counter()
+        one(k)
+        out.append(time.perf_counter() - t0)
+    return 1000 * np.array(out)
+
+
+def batched_seconds(matcher, pairs: list[Pair], repeat: int = 3) -> float:
+    return _best(lambda: [matcher.decide(p, matcher.threshold)
+                          for p in matcher.prepare_many(pairs)], repeat)
+
+
+def load_pairs(data, n: int) -> list[Pair]:
+    if data is None:
+        return synthetic_pairs(n)
+    from coid.data.npz import load
+
+    return [p for _, p in zip(range(n), load(data).pairs(), strict=False)]
+
+
+def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: int | None = None,
+          single: bool = False, runtime: str = "default") -> dict:
+    """The issue's keys: single-pair latency (median, p95 over ``SINGLE_PAIRS`` pairs), batched
+    pairs/s, the floor's pairs/s and their ratio, ``gnss``'s pairs/s on the same pairs, the
+    threads and the CPU's flags."""
+    from coid.data.cpu import cpu_flags
+
+    set_threads(threads)
+    matcher = RUNTIMES[runtime](method, checkpoint)
+    pairs = load_pairs(data, max(n_batch, SINGLE_PAIRS))
+    batch = pairs[:n_batch]
+    floor_fn = FLOORS.get(getattr(matcher, "arch", None)) if hasattr(matcher, "model") else None
+    floor = [floor_fn(matcher.model, batch)] if floor_fn else []
+    ms = latencies(matcher, pairs[:SINGLE_PAIRS], method, single, checkpoint)
+    batched = batched_seconds(matcher, batch)
+    if floor_fn:
+        floor.append(floor_fn(matcher.model, batch))  # right after too: the cores may be shared
+    gnss = None
+    if all(p.a.pos_world is not None and p.b.pos_world is not None for p in batch):
+        # gnss takes milliseconds a batch: more repeats keep its median steady on shared cores
+        gnss = len(batch) / batched_seconds(default_runtime("gnss"), batch, 21)
+    floor_ps = len(batch) / min(floor) if floor else None
+    rate = len(batch) / batched
+    return {"method": method, "runtime": runtime, "batch": len(batch), "single": single,
+            "single_ms_median": float(np.median(ms)), "single_ms_p95": float(np.percentile(ms, 95)),
+            "batched_pairs_per_s": rate, "floor_pairs_per_s": floor_ps,
+            "ratio_to_floor": rate / floor_ps if floor_ps else None,
+            "gnss_pairs_per_s": gnss, "ratio_to_gnss": rate / gnss if gnss else None,
+            "torch_threads": torch_threads(),
+            "cpu_flags": sorted(f for f in cpu_flags() if f.startswith(("amx", "avx512"))),
+            "cpu": cpu_text()}
+
+
+def scale_one(method: str, n: int, seed: int = 0) -> dict:
+    """Seconds and peak memory of one ``match`` of a crowd pair with ``n`` objects a side (the
+    median of 3 where one takes under a second), in this process: run it in a fresh one
+    (``scale``) for its peak RSS to mean anything."""
+    import resource
+
+    from coid.sim.crowd import crowd_pair
+
+    pair = crowd_pair(n, seed)
+    matcher = default_runtime(method)
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0 = time.perf_counter()
+    found = matcher.match(pair)
+    seconds = [time.perf_counter() - t0]
+    while sum(seconds) < 1.0 and len(seconds) < 3:
+        t0 = time.perf_counter()
+        matcher.match(pair)
+        seconds.append(time.perf_counter() - t0)
+    truth = {tuple(x) for x in pair.ground_truth().tolist()}
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return {"method": method, "objects": n, "seconds": float(np.median(seconds)),
+            "peak_rss_mb": peak / 1024, "match_rss_mb": (peak - rss_before) / 1024,
+            "matches": len(found.pairs),
+            "true_matches": sum(tuple(x) in truth for x in found.pairs.tolist())}
+
+
+def scale(methods, objects=OBJECTS, threads: int | None = 1, timeout: float = 600) -> list[dict]:
+    """``scale_one`` of every method at every size, each in its own process (peak RSS is the
+    honest memory figure: it counts what numpy and scipy allocate outside Python), with
+    ``gnss`` timed at each size in the same run."""
+    import os
+
+    env = dict(os.environ)
+    if threads:
+        env.update(OMP_NUM_THREADS=str(threads), OPENBLAS_NUM_THREADS=str(threads),
+                   MKL_NUM_THREADS=str(threads))
+    rows = []
+    for n in objects:
+        for method in dict.fromkeys(["gnss", *methods]):
+            code = (f"import json; from coid.bench import scale_one; "
+                    f"print(json.dumps(scale_one({method!r}, {int(n)})))")
+            try:
+                r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                   env=env, timeout=timeout)
+            except subprocess.TimeoutExpired:
+                rows.append({"method": method, "objects": n, "error": f"over {timeout:.0f} s"})
+                continue
+            if r.returncode != 0:
+                last = (r.stderr.strip().splitlines() or [f"exit {r.returncode}"])[-1]
+                rows.append({"method": method, "objects": n, "error": last})
+                continue
+            rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
+        gnss = next((x for x in rows if x["method"] == "gnss" and x["objects"] == n
+                     and "seconds" in x), None)
+        for x in rows:
+            if x["objects"] == n and "seconds" in x and gnss:
+                x["ratio_to_gnss"] = gnss["seconds"] / x["seconds"]
+    return rows
+
+
+def scale_text(rows: list[dict]) -> str:
+    lines = ["| method | objects a side | seconds | peak RSS (MB) | of it, the match (MB) | "
+             "× gnss pairs/s | true matches found |", "|---|---|---|---|---|---|---|"]
+    for x in rows:
+        if "error" in x:
+            lines.append(f"| `{x['method']}` | {x['objects']} | failed: {x['error']} | | | | |")
+            continue
+        lines.append(f"| `{x['method']}` | {x['objects']} | {x['seconds']:.3g} | "
+                     f"{x['peak_rss_mb']:.0f} | {x['match_rss_mb']:.0f} | "
+                     f"{x.get('ratio_to_gnss', float('nan')):.3g} | {x['true_matches']} of "
+                     f"{x['matches']} |")
+    return "\n".join(lines)
+
+
+def batch_curve(method: str, sizes=(1, 4, 16, 64, 256), data=None) -> list[tuple[int, float]]:
+    """(batch size, pairs/s) of ``method``'s prepare-and-decide on batches of each size."""
+    matcher = default_runtime(method)
+    pairs = load_pairs(data, max(sizes))
+    return [(b, b / batched_seconds(matcher, pairs[:b], 3 if b >= 16 else 15)) for b in sizes]
+
+
+def plot(methods, path: str, objects=(10, 50, 100, 500), data=None) -> None:
+    """Pairs/s against batch size (CAD-sized pairs) and against objects a side, one line a
+    method, written to ``path``."""
+    import matplotlib  # the plot extra; cli names it where missing
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = scale(methods, objects)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    for method in dict.fromkeys(["gnss", *methods]):
+        curve = batch_curve(method, data=data)
+        left.plot(*zip(*curve), marker="o", label=method)
+        pts = [(x["objects"], 1 / x["seconds"]) for x in rows
+               if x["method"] == method and "seconds" in x]
+        right.plot(*zip(*pts), marker="o", label=method)
+    for ax, xlabel in ((left, "pairs per batch (9 objects a side)"),
+                       (right, "objects a side (one pair)")):
+        ax.set(xscale="log", yscale="log", xlabel=xlabel, ylabel="pairs/s")
+        ax.grid(True, which="both", alpha=0.3)
+    left.legend(fontsize=8)
+    fig.suptitle(f"coid bench --plot, one thread; {cpu_text()}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
 
 
 def bench_train(method: str, n_batch: int = 64, steps: int = 5, data=None, checkpoint=None,
@@ -174,13 +366,22 @@ def bench_train(method: str, n_batch: int = 64, steps: int = 5, data=None, check
 def add_parser(subparsers):
     from coid.data.argtypes import at_least
 
-    p = subparsers.add_parser("bench", help="single-pair latency and batched pairs/s")
-    p.add_argument("--method", required=True, help=method_help())
+    p = subparsers.add_parser("bench", help="single-pair latency and batched pairs/s against "
+                              "their floor; --objects: cost as the scene grows")
+    p.add_argument("--method", action="append", required=True,
+                   help=method_help("repeatable; "))
     p.add_argument("--checkpoint")
     p.add_argument("--data", help="time real pairs from this file (default: synthetic 9-object)")
     p.add_argument("--batch", type=at_least(1), help="pairs per batch (default 256; 64 with "
                    "--train, the shipped configs' training batch)")
-    p.add_argument("--threads", type=at_least(1), help="torch CPU threads")
+    p.add_argument("--threads", type=at_least(1), help="torch and BLAS threads (--objects: "
+                   "default 1)")
+    p.add_argument("--single", action="store_true", help="time coid match's path: each pair's "
+                   "two observations as JSON, parsed, matched, answered (no process start-up)")
+    p.add_argument("--objects", type=object_list, metavar="N,N,...",
+                   help="seconds and peak RSS of one crowd pair of N objects a side, per method "
+                   f"(e.g. {','.join(map(str, OBJECTS))})")
+    p.add_argument("--plot", metavar="PNG", help="pairs/s against batch size and objects a side")
     p.add_argument("--train", action="store_true", help="training pairs/s instead (forward, "
                    "backward, Adam step; fp32, and bf16 autocast where the CPU has AMX)")
     p.add_argument("--json", action="store_true")
@@ -188,9 +389,35 @@ def add_parser(subparsers):
     return p
 
 
+def object_list(text: str) -> list[int]:
+    import argparse
+
+    try:
+        out = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N,N,... object counts, got {text!r}") from None
+    if not out or min(out) < 1:
+        raise argparse.ArgumentTypeError(f"object counts must be at least 1, got {text!r}")
+    return out
+
+
 def run(args) -> int:
+    if args.objects or args.plot:
+        if args.plot:
+            plot(args.method, args.plot, args.objects or (10, 50, 100, 500), args.data)
+            print(f"wrote {args.plot}")
+        if args.objects:
+            rows = scale(args.method, args.objects, args.threads or 1)
+            print(dumps(rows) if args.json else scale_text(rows) + f"\n{cpu_text()}")
+        return 0
+    for method in args.method:
+        run_one(args, method)
+    return 0
+
+
+def run_one(args, method: str) -> None:
     if args.train:
-        r = bench_train(args.method, args.batch or 64, data=args.data,
+        r = bench_train(method, args.batch or 64, data=args.data,
                         checkpoint=args.checkpoint, threads=args.threads)
         if args.json:
             print(dumps(r))
@@ -201,16 +428,18 @@ def run(args) -> int:
             print(f"{r['method']} training, batches of {r['train_batch']}: fp32 "
                   f"{r['train_pairs_per_s']:.1f} pairs/s{bf_text}; CPU flags "
                   f"{' '.join(r['cpu_flags']) or 'none of amx/avx512'}")
-        return 0
-    r = bench(args.method, args.batch or 256, data=args.data, checkpoint=args.checkpoint,
-              threads=args.threads)
+        return
+    r = bench(method, args.batch or 256, data=args.data, checkpoint=args.checkpoint,
+              threads=args.threads, single=args.single)
     if args.json:
-        print(dumps({k: r[k] for k in ("method", "single_pair_ms", "batched_pairs_per_s",
-                                        "floor_pairs_per_s", "gnss_ratio", "cpu")}))
-    else:
-        floor = "n/a" if r["floor_pairs_per_s"] is None else f"{r['floor_pairs_per_s']:.0f}"
-        print(f"{r['method']}: one pair {r['single_pair_ms']:.2f} ms; batches of {r['batch']}: "
-              f"{r['batched_pairs_per_s']:.0f} pairs/s (matmul floor {floor} pairs/s)")
-        if r["gnss_ratio"] is not None:
-            print(f"  {r['gnss_ratio']:.3g} x gnss's pairs/s, timed in this run; {r['cpu']}")
-    return 0
+        print(dumps(r))
+        return
+    floor = ("" if r["floor_pairs_per_s"] is None else
+             f" (floor {r['floor_pairs_per_s']:.0f} pairs/s: {r['ratio_to_floor']:.2f} of it)")
+    path = "coid match's path" if r["single"] else "one pair"
+    print(f"{r['method']}: {path} {r['single_ms_median']:.2f} ms median, "
+          f"{r['single_ms_p95']:.2f} ms p95; batches of {r['batch']}: "
+          f"{r['batched_pairs_per_s']:.0f} pairs/s{floor}")
+    if r["gnss_pairs_per_s"] is not None:
+        print(f"  gnss {r['gnss_pairs_per_s']:.0f} pairs/s in this run: {r['ratio_to_gnss']:.3g} "
+              f"x gnss; torch threads {r['torch_threads']}; {r['cpu']}")

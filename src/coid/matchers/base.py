@@ -12,12 +12,28 @@ type than its default's, is refused with one line (``OptionError``) naming the v
 from __future__ import annotations
 
 import copy
+import os
 from typing import Any, ClassVar
 
 import numpy as np
 
 from coid.data.types import DataError, Matches, Pair
 from coid.matchers.assign import ASSIGNMENTS, gated_matches
+
+
+# The most objects a side may have: every method's cost is bounded up to here (at 2,000 a side
+# each learning-free and coid matcher needs seconds and well under 1 GB, README "Speed"); a
+# larger scene is refused in one line, not left to the kernel. COID_MAX_OBJECTS sets another.
+MAX_OBJECTS = 2000
+
+
+def max_objects() -> int:
+    """The size guard's limit: ``COID_MAX_OBJECTS`` where set, else ``MAX_OBJECTS``."""
+    value = os.environ.get("COID_MAX_OBJECTS", "")
+    try:
+        return int(value) if value else MAX_OBJECTS
+    except ValueError:
+        raise DataError(f"COID_MAX_OBJECTS must be an integer, got {value!r}") from None
 
 
 class OptionError(DataError):
@@ -109,6 +125,10 @@ class Matcher:
         return new
 
     def check(self, pair: Pair) -> None:
+        limit = max_objects()
+        if max(len(pair.a), len(pair.b)) > limit:
+            raise DataError(f"method '{self.name}': {len(pair.a)} and {len(pair.b)} objects, "
+                            f"more than {limit} a side (COID_MAX_OBJECTS raises the limit)")
         if self.needs_world and (pair.a.pos_world is None or pair.b.pos_world is None):
             raise DataError(f"method '{self.name}' needs world positions (a GNSS pose) "
                             "on both sides")
