@@ -112,10 +112,13 @@ def test_train_and_bench_commands(tiny_npz, tmp_path, capsys):
     assert main(["bench", "--method", "dmgm", "--checkpoint", str(tmp_path / "cli.pt"),
                  "--batch", "8", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"method", "single_pair_ms", "batched_pairs_per_s", "floor_pairs_per_s",
-                        "gnss_ratio", "cpu"}
-    assert out["gnss_ratio"] > 0
-    assert out["single_pair_ms"] > 0 and out["floor_pairs_per_s"] > 0
+    assert {"single_ms_median", "single_ms_p95", "batched_pairs_per_s", "floor_pairs_per_s",
+            "ratio_to_floor", "gnss_pairs_per_s", "torch_threads", "cpu_flags"} <= set(out)
+    assert out["gnss_pairs_per_s"] > 0 and out["torch_threads"] >= 1
+    assert 0 < out["single_ms_median"] <= out["single_ms_p95"]
+    assert out["floor_pairs_per_s"] > 0
+    assert out["ratio_to_floor"] == pytest.approx(out["batched_pairs_per_s"]
+                                                  / out["floor_pairs_per_s"])
 
 
 def test_shipped_checkpoints_load_and_record_their_config():

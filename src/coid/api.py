@@ -19,6 +19,7 @@ answer.schema.json). The answer::
 from __future__ import annotations
 
 import json
+from itertools import chain
 
 import numpy as np
 
@@ -35,8 +36,22 @@ _MATCHERS: dict = {}
 def _numbers_only(v, integer: bool) -> bool:
     """Whether ``v`` is a (nested) list of JSON numbers (whole ones with ``integer``): no
     booleans, strings or nulls, which numpy would silently convert."""
+    level = v
+    while isinstance(level, (list, tuple)):  # one level of nesting at a time, in C loops
+        kinds = set(map(type, level))
+        if kinds <= {list, tuple} and kinds:
+            level = list(chain.from_iterable(level))
+        elif kinds <= {int, float}:
+            return not integer or float not in kinds or all(
+                x.is_integer() for x in level if type(x) is float)
+        else:
+            return all(_one_number_only(x, integer) for x in level)  # mixed: element by element
+    return _one_number_only(level, integer)
+
+
+def _one_number_only(v, integer: bool) -> bool:
     if isinstance(v, (list, tuple)):
-        return all(_numbers_only(x, integer) for x in v)
+        return all(_one_number_only(x, integer) for x in v)
     if isinstance(v, np.ndarray):
         return v.dtype.kind in ("iu" if integer else "iuf")
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):

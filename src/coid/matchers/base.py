@@ -20,7 +20,6 @@ import numpy as np
 from coid.data.types import DataError, Matches, Pair
 from coid.matchers.assign import ASSIGNMENTS, gated_matches
 
-
 # The most objects a side may have: every method's cost is bounded up to here (at 2,000 a side
 # each learning-free and coid matcher needs seconds and well under 1 GB, README "Speed"); a
 # larger scene is refused in one line, not left to the kernel. COID_MAX_OBJECTS sets another.

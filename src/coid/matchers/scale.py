@@ -13,7 +13,7 @@ from scipy.spatial import cKDTree
 
 DENSE_PAIRS = 4096  # n·m up to which support is dense (64 × 64 objects; CAD has at most 18)
 EXACT_SPANS = 1 << 20  # pairs of candidates enumerated exactly up to this many
-BLOCK = 1 << 21  # elements of one hypotheses × n × m (or × k) block, 16 MB of float64
+BLOCK = 1 << 20  # elements of one hypotheses × n × m (or × k) block, 8 MB of float64
 CONFIDENCE = 0.999  # RANSAC: stop once a better hypothesis would have been drawn this surely
 NEIGHBOURS = 8  # nearest partners read per object for support; also the span neighbourhood
 
