@@ -12,7 +12,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 DENSE_PAIRS = 4096  # n·m up to which support is dense (64 × 64 objects; CAD has at most 18)
-EXACT_SPANS = 1 << 20  # pairs of candidates enumerated exactly up to this many
+EXACT_SPANS = 1 << 19  # pairs of candidates enumerated exactly up to this many (CAD: 18,721)
 BLOCK = 1 << 20  # elements of one hypotheses × n × m (or × k) block, 8 MB of float64
 CONFIDENCE = 0.999  # RANSAC: stop once a better hypothesis would have been drawn this surely
 NEIGHBOURS = 8  # nearest partners read per object for support; also the span neighbourhood
@@ -104,8 +104,8 @@ def local_spans(a, b, allowed, n_draws: int, seed: int = 0):
     return key[:, 0], key[:, 1], key[:, 2], key[:, 3]
 
 
-PRESELECT = 256  # hypotheses kept for the full support, from the ranking on a subset
-SUBSET = 64  # of a's objects
+PRESELECT = 64  # hypotheses kept for the full support, from the ranking on a subset
+SUBSET = 32  # of a's objects
 
 
 def preselect(a, b, allowed, rs, ts, inlier: float, weight=None, seed: int = 0):
