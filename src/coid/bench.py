@@ -108,16 +108,12 @@ RUNTIMES = {"default": default_runtime}  # name -> (method, checkpoint) -> a mat
 
 
 def set_threads(threads: int | None) -> None:
-    """``threads`` for torch (where installed) and numpy's BLAS (through threadpoolctl where
-    installed)."""
+    """``threads`` for torch (where a network loaded it: the learning-free and coid matchers
+    never import it) and numpy's BLAS (through threadpoolctl where installed)."""
     if not threads:
         return
-    try:
-        import torch
-
-        torch.set_num_threads(threads)
-    except ImportError:
-        pass
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(threads)
     try:
         from threadpoolctl import threadpool_limits
 
@@ -167,6 +163,19 @@ def latencies(matcher, pairs: list[Pair], method: str, single: bool,
     return 1000 * np.array(out)
 
 
+def parse_latencies(pairs: list[Pair]) -> np.ndarray:
+    """Milliseconds to parse each pair's two observations from JSON alone: the floor of
+    ``coid match``'s path, whatever the matcher (900 HOG numbers an object)."""
+    texts = [(json.dumps(observation_dict(p.a)), json.dumps(observation_dict(p.b)))
+             for p in pairs]
+    out = []
+    for a, b in texts:
+        t0 = time.perf_counter()
+        json.loads(a), json.loads(b)
+        out.append(time.perf_counter() - t0)
+    return 1000 * np.array(out)
+
+
 def batched_seconds(matcher, pairs: list[Pair], repeat: int = 3) -> float:
     return _best(lambda: [matcher.decide(p, matcher.threshold)
                           for p in matcher.prepare_many(pairs)], repeat)
@@ -187,8 +196,8 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
     threads and the CPU's flags."""
     from coid.data.cpu import cpu_flags
 
-    set_threads(threads)
     matcher = RUNTIMES[runtime](method, checkpoint)
+    set_threads(threads)
     pairs = load_pairs(data, max(n_batch, SINGLE_PAIRS))
     batch = pairs[:n_batch]
     floor_fn = FLOORS.get(getattr(matcher, "arch", None)) if hasattr(matcher, "model") else None
@@ -201,10 +210,12 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
     if all(p.a.pos_world is not None and p.b.pos_world is not None for p in batch):
         # gnss takes milliseconds a batch: more repeats keep its median steady on shared cores
         gnss = len(batch) / batched_seconds(default_runtime("gnss"), batch, 21)
+    json_ms = float(np.median(parse_latencies(pairs[:SINGLE_PAIRS]))) if single else None
     floor_ps = len(batch) / min(floor) if floor else None
     rate = len(batch) / batched
     return {"method": method, "runtime": runtime, "batch": len(batch), "single": single,
             "single_ms_median": float(np.median(ms)), "single_ms_p95": float(np.percentile(ms, 95)),
+            "json_parse_ms_median": json_ms,
             "batched_pairs_per_s": rate, "floor_pairs_per_s": floor_ps,
             "ratio_to_floor": rate / floor_ps if floor_ps else None,
             "gnss_pairs_per_s": gnss, "ratio_to_gnss": rate / gnss if gnss else None,
@@ -302,6 +313,7 @@ def plot(methods, path: str, objects=(10, 50, 100, 500), data=None) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    set_threads(1)
     rows = scale(methods, objects)
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
     for method in dict.fromkeys(["gnss", *methods]):
@@ -436,7 +448,8 @@ def run_one(args, method: str) -> None:
         return
     floor = ("" if r["floor_pairs_per_s"] is None else
              f" (floor {r['floor_pairs_per_s']:.0f} pairs/s: {r['ratio_to_floor']:.2f} of it)")
-    path = "coid match's path" if r["single"] else "one pair"
+    path = ("coid match's path (of it, JSON parsing alone "
+            f"{r['json_parse_ms_median']:.2f} ms)" if r["single"] else "one pair")
     print(f"{r['method']}: {path} {r['single_ms_median']:.2f} ms median, "
           f"{r['single_ms_p95']:.2f} ms p95; batches of {r['batch']}: "
           f"{r['batched_pairs_per_s']:.0f} pairs/s{floor}")
