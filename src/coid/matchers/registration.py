@@ -18,6 +18,7 @@ import numpy as np
 
 from coid.matchers.assign import assign
 from coid.matchers.scale import (
+    DENSE_ELEMENTS,
     DENSE_PAIRS,
     EXACT_SPANS,
     blocks,
@@ -207,14 +208,15 @@ def rigid_two_point_poses(a, b, allowed, inlier: float, length_tol: float = 1.0,
     is ``rigid_two_point``'s answer.
     """
     rs, ts = two_point_hypotheses(a, b, allowed, length_tol, **hypothesis_options)
-    if len(a) * len(b) > DENSE_PAIRS:
+    large = len(a) * len(b) > DENSE_PAIRS or len(rs) * len(a) * len(b) > DENSE_ELEMENTS
+    if large:
         rs, ts = preselect(a, b, allowed, rs, ts, inlier, weight)
     if prior is not None:
         rs = np.concatenate([rs, np.asarray(prior[0], np.float64)[None]])
         ts = np.concatenate([ts, np.asarray(prior[1], np.float64)[None]])
     if len(rs) == 0:
         return [(np.eye(2), np.zeros(2), 0)]
-    score = score_poses(a, b, allowed, rs, ts, inlier, weight)
+    score = (nearest_support if large else score_poses)(a, b, allowed, rs, ts, inlier, weight)
     if prior is not None and prior_weight:
         score = score + prior_bonus(a, rs, ts, prior, prior_weight, prior_sigma)
     if k == 1:

@@ -12,6 +12,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 DENSE_PAIRS = 4096  # n·m up to which support is dense (64 × 64 objects; CAD has at most 18)
+# two-point poses: hypotheses × n × m up to which all are scored densely (CAD: 1.3 M at most)
+DENSE_ELEMENTS = 1 << 23
 EXACT_SPANS = 1 << 19  # pairs of candidates enumerated exactly up to this many (CAD: 18,721)
 BLOCK = 1 << 20  # elements of one hypotheses × n × m (or × k) block, 8 MB of float64
 CONFIDENCE = 0.999  # RANSAC: stop once a better hypothesis would have been drawn this surely

@@ -1,0 +1,54 @@
+"""Every pair's matches and relative pose for a few matchers, to compare two checkouts.
+
+    PYTHONPATH=src python scripts/answers.py ../shared/data/cad/cad-val.npz after.npz
+    PYTHONPATH=/path/to/old/src python scripts/answers.py ../shared/data/cad/cad-val.npz before.npz
+    python scripts/answers.py --compare before.npz after.npz   # prints how many arrays differ
+
+Issue 17's regression check: the O(n·m) pose code must leave every CAD answer unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+METHODS = ("gnss-consensus", "geometric-nognss", "coid", "coid-nognss")
+
+
+def answers(data: str, methods=METHODS) -> dict[str, np.ndarray]:
+    from coid.data.npz import load
+    from coid.matchers.registry import get_matcher
+
+    pairs = list(load(data).pairs())
+    out = {}
+    for name in methods:
+        m = get_matcher(name)
+        for k, prepared in enumerate(m.prepare_many(pairs)):
+            found = m.decide(prepared, m.threshold_for(pairs[k]))
+            pose = prepared[1].get("relative_pose", {})
+            out[f"{name}/{k}/pairs"] = found.pairs
+            out[f"{name}/{k}/pose"] = np.array([pose.get("yaw_deg", 0.0), *pose.get("t", (0, 0))])
+    return out
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("paths", nargs=2, help="DATA OUT.npz, or with --compare two answer files")
+    p.add_argument("--compare", action="store_true")
+    args = p.parse_args()
+    if args.compare:
+        a, b = (np.load(x) for x in args.paths)
+        differ = sorted(set(a.files) ^ set(b.files)) + [
+            k for k in a.files if k in b.files and not np.array_equal(a[k], b[k])]
+        shown = f": {differ[:5]}" if differ else ""
+        print(f"{len(a.files)} arrays, {len(differ)} differ{shown}")
+        return 1 if differ else 0
+    out = answers(args.paths[0])
+    np.savez(args.paths[1], **out)
+    print(f"wrote {args.paths[1]} ({len(out)} arrays)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
