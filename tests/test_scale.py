@@ -104,3 +104,23 @@ def test_ransac_draw_count():
     assert 0 < needed_draws(0.5, 1) < needed_draws(0.5, 2) < needed_draws(0.1, 2)
     # with 0.999 confidence and half the candidates true, 10 one-point draws suffice
     assert 9 < needed_draws(0.5, 1) < 10
+
+
+def test_bench_single_and_objects_report_their_keys(capsys):
+    import json
+
+    from coid.cli import main
+
+    assert main(["bench", "--method", "gnss-consensus", "--single", "--batch", "4",
+                 "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["single"] and r["batch"] == 4 and r["torch_threads"] is None
+    assert 0 < r["json_parse_ms_median"] and 0 < r["single_ms_median"] <= r["single_ms_p95"]
+    assert r["gnss_pairs_per_s"] > 0 and r["floor_pairs_per_s"] is None
+    assert main(["bench", "--objects", "6,30", "--method", "coid", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [(x["method"], x["objects"]) for x in rows] == [
+        ("gnss", 6), ("coid", 6), ("gnss", 30), ("coid", 30)]
+    for x in rows:
+        assert x["seconds"] > 0 and x["peak_rss_mb"] >= x["match_rss_mb"] >= 0
+        assert x["ratio_to_gnss"] > 0 and 0 < x["true_matches"] <= x["matches"]
