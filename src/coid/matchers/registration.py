@@ -21,6 +21,7 @@ from coid.matchers.scale import (
     DENSE_ELEMENTS,
     DENSE_PAIRS,
     EXACT_SPANS,
+    MAX_TRANSLATIONS,
     blocks,
     local_spans,
     nearest_support,
@@ -112,23 +113,25 @@ def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
 def _translation_consensus_sampled(a, b, allowed, candidate_radius, inlier, prior_sigma, rotate,
                                    seed: int = 0):
     """``translation_consensus`` of a large scene: candidates from a k-d tree, scored by their
-    nearest allowed partners in a seeded random order, a block at a time, until RANSAC's rule
-    says a better one would have been drawn by now (the best support over the candidates'
-    count taken as the chance that a candidate is a true pair)."""
+    nearest allowed partners in a seeded random order, 64 at a time, until RANSAC's rule says a
+    better one would have been drawn by now (the best support over the candidates' count taken
+    as the chance that a candidate is a true pair), and never more than ``MAX_TRANSLATIONS``
+    (where no pose gathers support, the rule alone would try them all)."""
     eye = np.eye(2)
     ci, cj = sparse_candidates(a, b, allowed, candidate_radius)
     if len(ci) == 0:
         return eye, np.zeros(2), 0
     ts = (b[cj] - a[ci])[np.random.default_rng(seed).permutation(len(ci))]
     best_t, best_score, best_support = ts[0], -np.inf, 0.0
-    for h in blocks(len(ts), 64 * (len(a) + len(b))):
+    for lo in range(0, len(ts), 64):
+        h = slice(lo, lo + 64)
         rs = np.broadcast_to(eye, (len(ts[h]), 2, 2))
         support = nearest_support(a, b, allowed, rs, ts[h], inlier)
         score = support - (0.5 * (ts[h] ** 2).sum(1) / prior_sigma ** 2 if prior_sigma else 0)
         k = int(np.argmax(score))
         if score[k] > best_score:
             best_t, best_score, best_support = ts[h][k], float(score[k]), float(support[k])
-        if h.stop >= needed_draws(best_support / len(ts), 1):
+        if lo + 64 >= min(needed_draws(best_support / len(ts), 1), MAX_TRANSLATIONS):
             break
     return refit(a, b, allowed, eye, best_t, inlier, rotate)
 

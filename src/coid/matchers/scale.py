@@ -16,6 +16,7 @@ DENSE_PAIRS = 4096  # n·m up to which support is dense (64 × 64 objects; CAD h
 DENSE_ELEMENTS = 1 << 23
 EXACT_SPANS = 1 << 19  # pairs of candidates enumerated exactly up to this many (CAD: 18,721)
 BLOCK = 1 << 20  # elements of one hypotheses × n × m (or × k) block, 8 MB of float64
+MAX_TRANSLATIONS = 4096  # GNSS translation hypotheses scored at most, whatever the rule says
 CONFIDENCE = 0.999  # RANSAC: stop once a better hypothesis would have been drawn this surely
 NEIGHBOURS = 8  # nearest partners read per object for support; also the span neighbourhood
 
