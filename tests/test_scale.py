@@ -114,7 +114,9 @@ def test_bench_single_and_objects_report_their_keys(capsys):
     assert main(["bench", "--method", "gnss-consensus", "--single", "--batch", "4",
                  "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["single"] and r["batch"] == 4 and r["torch_threads"] is None
+    assert r["single"] and r["batch"] == 4
+    # torch's threads are reported only where something in this process loaded torch
+    assert (r["torch_threads"] is None) == ("torch" not in sys.modules)
     assert 0 < r["json_parse_ms_median"] and 0 < r["single_ms_median"] <= r["single_ms_p95"]
     assert r["gnss_pairs_per_s"] > 0 and r["floor_pairs_per_s"] is None
     assert main(["bench", "--objects", "6,30", "--method", "coid", "--json"]) == 0
