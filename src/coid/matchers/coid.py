@@ -28,7 +28,7 @@ from coid.matchers import boxcues
 from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
-from coid.matchers.geometric import class_mask
+from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
 from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
@@ -66,6 +66,14 @@ DEFAULTS = {
     "pose": "estimate",
     **boxcues.DEFAULTS,
 }
+
+
+# The most objects a view of the CAD pairs the shipped MLPs were fit on: beyond, their count
+# and margin features leave the range they saw (at 20 objects they already miss half the true
+# pairs of a crowd), so coid falls back to the learning-free matcher with the same pose stage.
+TRAINED_OBJECTS = 18
+FALLBACK_GATE = {"gnss": GnssConsensusMatcher.default_threshold,
+                 "nognss": GeometricNoGnssMatcher.default_threshold}
 
 
 def _logit(p: np.ndarray) -> np.ndarray:
@@ -195,9 +203,20 @@ class CoidMatcher(Matcher):
                                   names or self.scorer.features)
 
     def probabilities(self, pair, a, b, r, t, n_in, s_app, hog, scorer=None, cues=None):
+        """[n, m] match probabilities: the MLP's within its training range; beyond it (a side
+        with more than ``TRAINED_OBJECTS``), the learning-free matcher's on the same pose:
+        logit(p) = logit(p_min) + (gate - residual) / 1 m, class mismatches 0, so that p_min
+        is crossed at that matcher's gate (fit on runs 069-083) and, -logit(p) being affine in
+        the residual there, the Hungarian picks that matcher's assignment. The box cues, where
+        given, gate either."""
         scorer = scorer or self.scorer
-        p = scorer.probability(self.features(pair, a, b, r, t, n_in, s_app, hog,
-                                             scorer.features))
+        if max(len(a), len(b)) > TRAINED_OBJECTS:
+            gate = FALLBACK_GATE[self.variant]
+            z = _logit(np.array(scorer.p_min)) + gate - np.minimum(residuals(a, b, r, t), 1e3)
+            p = np.where(class_mask(pair), 1.0 / (1.0 + np.exp(-z)), 0.0)
+        else:
+            p = scorer.probability(self.features(pair, a, b, r, t, n_in, s_app, hog,
+                                                 scorer.features))
         return p if cues is None else np.where(cues.gate(r), p, 0.0)
 
     def appearance(self, pairs: list[Pair]) -> list[tuple[np.ndarray | None, np.ndarray]]:
