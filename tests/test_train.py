@@ -122,7 +122,8 @@ def test_train_and_bench_commands(tiny_npz, tmp_path, capsys, monkeypatch):
     assert out["floor_pairs_per_s"] > 0
     assert out["ratio_to_floor"] == pytest.approx(out["batched_pairs_per_s"]
                                                   / out["floor_pairs_per_s"])
-    assert {"onnx_single_pair_ms", "onnx_batched_pairs_per_s", "bf16_batched_pairs_per_s"} <= set(out)
+    assert {"onnx_single_pair_ms", "onnx_batched_pairs_per_s",
+            "bf16_batched_pairs_per_s"} <= set(out)
     if importlib.util.find_spec("onnxruntime"):  # the deploy extra: ONNX timed beside torch
         assert out["onnx_single_pair_ms"] > 0 and out["onnx_batched_pairs_per_s"] > 0
 
