@@ -71,16 +71,24 @@ def matmul_floor(model, pairs: list[Pair]) -> float:
     D = torch.randn(B * n * m, cfg.r)
     wphi = torch.randn(cfg.r, cfg.r)
     u = torch.randn(N, cfg.r)
-    wpsi2 = torch.randn(cfg.r, 4 * cfg.r)
+    # Ψ₂'s q, k, v and root weights per head; the authors' network adds a final Linear to Ψ₁, Ψ₂
+    wpsi2 = torch.randn(cfg.r, 4 * cfg.r * getattr(cfg, "psi2_heads", 1))
+    final = getattr(cfg, "final_linear", False)
+    h_all, w_out1 = torch.randn(N, cfg.hidden), torch.randn(cfg.hidden, cfg.hidden)
+    w_out2 = torch.randn(cfg.r, cfg.r)
 
     def run():
         x @ w1
         h1 @ w2
+        if final:
+            h_all @ w_out1
         H @ Hp.transpose(1, 2)
         for _ in range(cfg.steps):
             D @ wphi
             for _ in range(cfg.psi2_layers):
                 u @ wpsi2
+            if final:
+                u @ w_out2
 
     with torch.no_grad():
         return _best(run, 5)
