@@ -33,6 +33,7 @@ from coid.matchers.registration import (
     translation_consensus,
     unexplained_in_view,
 )
+from coid.matchers.pose_cues import hypothesis_cues, rank_scores
 from coid.matchers.registry import shipped_weights
 from coid.matchers.scorer import PairScorer, as_float32, candidate_features, embed
 
@@ -43,10 +44,16 @@ DEFAULTS = {
     "prior_sigma": 6.0,  # GNSS: weak prior on the correction's size (m)
     "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1))
     "refine": 0,  # weighted-Procrustes refinement rounds
-    # no GNSS: the best `hypotheses` distinct poses by support are re-ranked by support + prior
-    # bonus - visibility_weight * (objects each pose puts inside the other camera's view, within
-    # visibility_range, with no partner there); 1 = support alone
+    # no GNSS: the best `hypotheses` distinct poses by support are re-ranked (1 = support alone):
+    # "learned": by the checkpoint's weights on the cues of pose_cues (the other vehicle as a
+    # detection, occlusion-aware visibility, height), support order where it has none;
+    # "visibility": support + prior bonus - visibility_weight * (objects each pose puts inside
+    # the other camera's view, within visibility_range, with no partner there)
     "hypotheses": 1,
+    "rerank": "learned",
+    # learned re-ranking: a pair whose best pose has a ranking probability under this is
+    # ambiguous; it keeps only the matches probable under both of its two best poses
+    "ambiguity": 0.5,
     "visibility_weight": 0.5,
     "visibility_range": 30.0,  # m
     "fov_deg": 120.0,  # the cameras' horizontal field of view (the CAD data's)
@@ -77,7 +84,7 @@ class CoidMatcher(Matcher):
     uses_labels = True
     DEFAULTS = DEFAULTS
     TYPES = {"prior_pose": dict}
-    CHOICES = {"pose": ("estimate", "truth")}
+    CHOICES = {"pose": ("estimate", "truth"), "rerank": ("learned", "visibility")}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
         self.checkpoint = checkpoint
@@ -133,12 +140,32 @@ class CoidMatcher(Matcher):
             return pair.a.world_xy.astype(np.float64), pair.b.world_xy.astype(np.float64)
         return pair.a.bev.astype(np.float64), pair.b.bev.astype(np.float64)
 
-    def initial_pose(self, a, b, allowed, s_app, prior=None):
-        k = int(self.options["hypotheses"])
-        return self.pose_hypotheses(a, b, allowed, s_app, prior, k)[0]
+    def initial_pose(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None):
+        return self.ranked_poses(a, b, allowed, s_app, prior, pair, scorer)[0][0]
 
-    def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1) -> list:
-        """Up to k distinct poses [(R, t, n_inliers), ...], the best first."""
+    def ranked_poses(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None):
+        """(poses [(R, t, n_inliers), ...] best first, their ranking probabilities [H] or None):
+        the learned re-ranking where the scorer has one, else ``pose_hypotheses``' order."""
+        k = int(self.options["hypotheses"])
+        rank = (scorer or self.scorer).rank
+        learned = (self.variant != "gnss" and k > 1 and self.options["rerank"] == "learned"
+                   and rank is not None and pair is not None)
+        poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, rerank=not learned)
+        if not learned or len(poses) == 1:
+            return poses, None
+        score = rank_scores(hypothesis_cues(pair, a, b, allowed, poses, self.options), rank)
+        if prior is not None and self.options["pose_prior_weight"]:
+            rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
+            score = score + prior_bonus(a, rs, ts, prior, self.options["pose_prior_weight"],
+                                        self.options["pose_prior_sigma"])
+        order = np.argsort(-score, kind="stable")
+        e = np.exp(score[order] - score[order[0]])
+        return [poses[h] for h in order], e / e.sum()
+
+    def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1,
+                        rerank: bool = True) -> list:
+        """Up to k distinct poses [(R, t, n_inliers), ...], the best first (by support, then,
+        where ``rerank``, by the visibility re-ranking)."""
         c = self.options
         if self.variant == "gnss":
             return [translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
@@ -147,7 +174,7 @@ class CoidMatcher(Matcher):
         poses = rigid_two_point_poses(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight,
                                       prior=prior, prior_weight=c["pose_prior_weight"],
                                       prior_sigma=c["pose_prior_sigma"], k=k)
-        if len(poses) == 1:
+        if len(poses) == 1 or not rerank:
             return poses
         rs = np.stack([q[0] for q in poses])
         ts = np.stack([q[1] for q in poses])
@@ -224,17 +251,25 @@ class CoidMatcher(Matcher):
         scorer = scorer or self.scorer
         a, b = self.planes(pair)
         allowed = class_mask(pair)
-        r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair))
+        poses, p_rank = self.ranked_poses(a, b, allowed, s_app, self.prior(pair), pair, scorer)
+        r, t, n_in = poses[0]
+        ambiguous = bool(p_rank is not None and p_rank[0] < self.options["ambiguity"])
         if self.options["pose"] == "truth":
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
+            ambiguous = False
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer)
+        if ambiguous:  # fewer, surer matches: those probable under both near-tied poses
+            p = np.minimum(p, self.probabilities(pair, a, b, *poses[1], s_app, hog, scorer))
         for _ in range(int(self.options["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
             if len(i) < 2:
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
             p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog, scorer)
-        pose = pose_estimate(a, b, p, r, t, self.variant)
+        pose = pose_estimate(a, b, p, r, t, self.variant, scorer)
+        if p_rank is not None:
+            pose["ambiguous"] = ambiguous
+            pose["rank_probability"] = float(p_rank[0])
         self.remember(pair, r, t, pose["n_matches"])
         return p, {"relative_pose": pose}
 
@@ -265,6 +300,7 @@ class CoidNoGnssMatcher(CoidMatcher):
     variant = "nognss"
     needs_world = False
     takes_prior_pose = True
+    DEFAULTS = {**DEFAULTS, "hypotheses": 8}
 
 
 class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
@@ -272,7 +308,7 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     previous frame's own estimate (causal: never a later frame, never the ground truth)."""
 
     name = "coid-nognss-track"
-    DEFAULTS = {**DEFAULTS, "track": True}
+    DEFAULTS = {**DEFAULTS, "hypotheses": 8, "track": True}
 
 
 def has_features(obs: Observation) -> bool:
@@ -286,9 +322,11 @@ def pose_matrix(pose: dict):
             np.asarray(pose["t"], np.float64).reshape(2))
 
 
-def pose_estimate(a, b, p, r, t, variant: str) -> dict:
+def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None) -> dict:
     """The relative pose (a's frame onto b's; world-frame correction with GNSS) and its
-    uncertainty from the weighted residuals of the probable matches."""
+    uncertainty from the weighted residuals of the probable matches: ``t_std`` [x, z] (world
+    [x, y] with GNSS) and ``yaw_std_deg``, scaled by the scorer's factors, fit on training runs
+    so that about 68 % of errors fall within them."""
     i, j = assign(-_logit(p), 0.0)
     w = p[i, j]
     out = {"frame": "world x-y correction" if variant == "gnss" else "bird's-eye a -> b",
@@ -298,6 +336,8 @@ def pose_estimate(a, b, p, r, t, variant: str) -> dict:
         res = b[j] - (a[i] @ r.T + t)
         var = float((w * (res ** 2).sum(1)).sum() / (2 * w.sum()))  # per axis
         spread = float((w * ((a[i] - a[i].mean(0)) ** 2).sum(1)).sum())
-        out["t_std"] = float(np.sqrt(var / w.sum()))
-        out["yaw_std_deg"] = float(np.degrees(np.sqrt(var / max(spread, 1e-9))))
+        scale_t = scorer.t_std_scale if scorer is not None else np.ones(2)
+        scale_yaw = scorer.yaw_std_scale if scorer is not None else 1.0
+        out["t_std"] = [float(f * np.sqrt(var / w.sum())) for f in scale_t]
+        out["yaw_std_deg"] = float(scale_yaw * np.degrees(np.sqrt(var / max(spread, 1e-9))))
     return out

@@ -128,6 +128,14 @@ class PairScorer:
         self.mu, self.sd = w[pre + "feat_mu"], w[pre + "feat_sd"]
         self.layers = [(w[f"{pre}w{i}"], w[f"{pre}b{i}"]) for i in range(int(w[pre + "n_layers"]))]
         self.p_min = float(w[pre + "p_min"]) if pre + "p_min" in w else 0.5
+        # no GNSS: the learned re-ranking of pose hypotheses (``pose_cues``), where fit
+        self.rank = ({str(c): float(v) for c, v in zip(w[pre + "rank_cues"], w[pre + "rank_w"])}
+                     if pre + "rank_w" in w else None)
+        # the factors that make the pose's residual-based spread cover ~68 % of held-out errors
+        self.t_std_scale = (w[pre + "t_std_scale"].astype(np.float64)
+                            if pre + "t_std_scale" in w else np.ones(2))
+        self.yaw_std_scale = float(w[pre + "yaw_std_scale"]) if pre + "yaw_std_scale" in w \
+            else 1.0
         self.meta = str(w["meta"]) if "meta" in w else ""
 
     def logit(self, feats: np.ndarray) -> np.ndarray:

@@ -24,7 +24,9 @@ from coid.data.types import DataError
 from coid.eval.protocol import calibrate
 from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
+from coid.matchers.pose_cues import RANK_CUES
 from coid.matchers.scorer import APPEARANCE, FEATURES, cosine, embed
+from coid.train.pose_rank import cue_table, fit_ranker, fit_std_scales
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
 
@@ -72,7 +74,7 @@ def collect(matcher: CoidMatcher, pairs, use_scorer: bool, show=True):
             pose = extra["relative_pose"]
             (r, t), n_in = pose_matrix(pose), pose["n_matches"]
         else:
-            r, t, n_in = matcher.initial_pose(a, b, class_mask(pair), s_app)
+            r, t, n_in = matcher.initial_pose(a, b, class_mask(pair), s_app, pair=pair)
         feats = matcher.features(pair, a, b, r, t, n_in, s_app, hog, names)
         xs.append(feats.reshape(-1, len(names)))
         ys.append(pair.gt_matrix().reshape(-1))
@@ -171,6 +173,11 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
     report = {"runs": runs, "n_pairs": len(pairs), "seed": seed}
     if drop:
         report["dropped_features"] = list(drop)
+    # no GNSS: the pose hypotheses' re-ranking first, so that the MLP learns on its poses
+    x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights)), pairs, show)
+    weights["nognss_rank_cues"] = np.array(RANK_CUES)
+    weights["nognss_rank_w"] = fit_ranker(x, right, group)
+    report["nognss_rank_w"] = dict(zip(RANK_CUES, weights["nognss_rank_w"].round(4).tolist()))
     for v, cls in VARIANTS.items():
         for rnd, use_scorer in enumerate((False, True)):
             xs, ys = [], []
@@ -190,6 +197,10 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
         weights[f"{v}_p_min"] = np.float64(fitted["threshold"])
         report[f"{v}_p_min"] = fitted["threshold"]
         report[f"{v}_train_f1"] = fitted["f1"]
+        t_scale, yaw_scale = fit_std_scales(cls(checkpoint=dict(weights)), pairs, show)
+        weights[f"{v}_t_std_scale"] = np.asarray(t_scale, np.float64)
+        weights[f"{v}_yaw_std_scale"] = np.float64(yaw_scale)
+        report[f"{v}_std_scale"] = [*np.round(t_scale, 3).tolist(), round(yaw_scale, 3)]
     report["seconds"] = round(time.time() - t0, 1)
     weights["meta"] = np.array(json.dumps(report))
     write(out, weights)

@@ -1,0 +1,135 @@
+"""Out-of-fold figures of coid's pose stage on CAD's training runs 069-083 (never 084-087).
+
+Three fixed folds of whole runs, balanced by pairs (076 holds 3 pairs; there is no 074):
+  A = 071,075,076,080,083 (708 pairs)   B = 077,078,081,082 (695)   C = 069,070,072,073,079 (702)
+For each fold: ``coid fit-coid``'s recipe (the learned scorer, the pose re-ranking, p_min, the
+spread scales) fit on the other two folds, then on the fold itself, each method with that fit:
+F1 (stored p_min; geometric-nognss's θ fit on the other folds), pose success at (2 m, 2°), the
+share of pairs whose |error| lies within t_std per axis and within yaw_std_deg, and how often
+the answer said ``ambiguous``. Mean over folds is the selection figure. Resumable: each fit and
+each evaluation is one file under OUT. Usage (about an hour on two shared cores):
+
+    python scripts/nognss_oof.py ../shared/data/cad/cad-val.npz [--out out/nognss-oof]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from coid.data.npz import load
+from coid.eval.protocol import evaluate
+from coid.matchers.registry import get_matcher
+from coid.train.pose_rank import angle_diff, yaw_of
+
+FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
+# (label, method, options)
+RUNS = [
+    ("geometric-nognss", "geometric-nognss", {}),
+    ("coid-nognss support only (hypotheses=1)", "coid-nognss", {"hypotheses": 1}),
+    ("coid-nognss visibility (hypotheses=8, rerank=visibility)", "coid-nognss",
+     {"rerank": "visibility"}),
+    ("coid-nognss learned, no ambiguity rule", "coid-nognss", {"ambiguity": 0.0}),
+    ("coid-nognss (defaults)", "coid-nognss", {}),
+    ("coid-nognss pose=truth (bound)", "coid-nognss", {"pose": "truth"}),
+    ("coid-nognss-track (defaults)", "coid-nognss-track", {}),
+    ("coid-nognss-track hypotheses=1", "coid-nognss-track", {"hypotheses": 1}),
+    ("coid (defaults)", "coid", {}),
+    ("coid pose=truth (bound)", "coid", {"pose": "truth"}),
+]
+
+
+def pose_figures(pairs, prepared) -> dict:
+    ok, within_t, within_yaw, ambiguous, n = 0, np.zeros(2), 0, 0, 0
+    for pair, (_, extra) in zip(pairs, prepared):
+        pose = extra.get("relative_pose")
+        gt = pair.ground_truth()
+        if pose is None or len(gt) < 2:
+            continue
+        world = pose["frame"].startswith("world")
+        a = pair.a.world_xy if world else pair.a.bev
+        b = pair.b.world_xy if world else pair.b.bev
+        y = np.radians(pose["yaw_deg"])
+        r = np.array([[np.cos(y), -np.sin(y)], [np.sin(y), np.cos(y)]])
+        if world:  # the correction's truth: translation only, the estimate's rotation kept
+            r0 = r
+            t0 = (b[gt[:, 1]] - a[gt[:, 0]] @ r.T).mean(0)
+        else:
+            from coid.matchers.registration import kabsch_2d
+            r0, t0 = kabsch_2d(a[gt[:, 0]].astype(np.float64), b[gt[:, 1]].astype(np.float64))
+        e_t = np.abs(np.asarray(pose["t"]) - t0)
+        e_y = abs(angle_diff(pose["yaw_deg"], yaw_of(r0)))
+        n += 1
+        ok += bool(np.linalg.norm(e_t) < 2.0 and e_y < 2.0)
+        ambiguous += bool(pose.get("ambiguous", False))
+        if "t_std" in pose:
+            within_t += e_t <= np.asarray(pose["t_std"])
+            within_yaw += e_y <= pose["yaw_std_deg"]
+    return {"pose_success_2m2deg": ok / max(n, 1), "t_std_cover_x": within_t[0] / max(n, 1),
+            "t_std_cover_z": within_t[1] / max(n, 1), "yaw_std_cover": within_yaw / max(n, 1),
+            "ambiguous": ambiguous / max(n, 1), "n_pose_pairs": n}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("data")
+    ap.add_argument("--out", default="out/nognss-oof")
+    ap.add_argument("--only", help="labels containing this text only")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = load(args.data)
+    log = open(out / "log.txt", "a")
+
+    def say(*a):
+        print(*a, flush=True)
+        print(*a, file=log, flush=True)
+
+    for f, runs in FOLDS.items():
+        train = ",".join(v for g, v in FOLDS.items() if g != f)
+        weights = out / f"fit-not-{f}.npz"
+        if not weights.is_file():
+            from coid.train.coid_fit import fit
+            t0 = time.time()
+            report = fit(data.select(train), str(weights), show=False)
+            say(f"fold {f}: fit on {train} in {time.time() - t0:.0f} s: {json.dumps(report)}")
+        test, calib = data.select(runs), data.select(train)
+        for k, (label, method, options) in enumerate(RUNS):
+            if args.only and args.only not in label:
+                continue
+            res = out / f"eval-{f}-{k}.json"
+            if res.is_file():
+                continue
+            t0 = time.time()
+            kw = {} if method.startswith("geometric") else {"checkpoint": str(weights)}
+            m = get_matcher(method, **kw).with_options(**options)
+            ev = evaluate(m, test, calib if method.startswith("geometric") else None,
+                          n_boot=0, breakdown=False, show=False, keep=True)
+            row = {"fold": f, "label": label, "f1": ev.summary["f1"],
+                   "threshold": ev.summary["threshold"], **pose_figures(ev.pairs, ev.kept),
+                   "seconds": round(time.time() - t0, 1)}
+            res.write_text(json.dumps(row))
+            say(json.dumps(row))
+    rows = [json.loads(p.read_text()) for p in sorted(out.glob("eval-*.json"))]
+    say(f"\n{'method':58} " + "  ".join(f"{f:>5}" for f in FOLDS) + "   mean  pose2m2° cover x/z/yaw  ambig")
+    for k, (label, _, _) in enumerate(RUNS):
+        got = {r["fold"]: r for r in rows if r["label"] == label}
+        if len(got) < len(FOLDS):
+            continue
+        f1 = [got[f]["f1"] for f in FOLDS]
+        mean = {c: np.mean([got[f][c] for f in FOLDS]) for c in
+                ("pose_success_2m2deg", "t_std_cover_x", "t_std_cover_z", "yaw_std_cover",
+                 "ambiguous")}
+        say(f"{label:58} " + "  ".join(f"{v:.3f}" for v in f1) + f"  {np.mean(f1):.3f}"
+            f"  {mean['pose_success_2m2deg']:.3f}   {mean['t_std_cover_x']:.2f}/"
+            f"{mean['t_std_cover_z']:.2f}/{mean['yaw_std_cover']:.2f}  {mean['ambiguous']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,99 @@
+"""Cues that tell a true relative pose from a chance alignment, without GNSS.
+
+A few covisible objects often fit several rigid alignments about equally well; these cues look
+at what else each hypothesis (R, t) (a's bird's-eye frame onto b's) implies:
+
+- ``vehicle``: the other vehicle is often one of the detections. A hypothesis puts b's camera at
+  R^T (-t) in a's frame; where that lies inside a's view, a detection of a vehicle class near it
+  supports the pose (and the same for a's camera at t in b's frame). Its distance absorbs the
+  camera's mounting offset.
+- ``occluded_lone``: objects a pose puts inside the other camera's view with no partner there,
+  but not counting those in the shadow of a nearer object (or of the observing vehicle).
+- ``first``, ``vis_first``: the hypothesis the support (and any prior) ranked first, and the one
+  the visibility re-ranking (support - visibility_weight * lone objects in view) would choose.
+- ``height``: both cameras sit at about the same height above the road, so matched objects
+  have about the same camera-frame y (down).
+
+``hypothesis_cues`` returns them as arrays over the hypotheses; ``rank_scores`` combines them
+with weights fit out of fold (``coid fit-coid``) into one score per hypothesis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coid.matchers.assign import assign
+from coid.matchers.registration import in_view, residuals, score_poses
+
+VEHICLES = (2, 5, 7)  # car, bus, truck: what the other connected vehicle is detected as
+VEHICLE_NEAR = 4.0  # m, camera to its vehicle's detected centre (mounting offset + depth)
+VEHICLE_RANGE = 100.0  # m: the two vehicles are 28-60 m apart in most of CAD's pairs
+CAR_WIDTH = 2.0  # m, the shadow an occluder casts
+CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone",
+        "veh_in_view", "veh_hit", "veh_dist", "height", "height_bad")
+# the ones the learned re-ranking reads: chosen by mean out-of-fold pose success over three
+# folds of whole runs 069-083 (the model card, checkpoints/coid.md); height did not help
+RANK_CUES = tuple(c for c in CUES if not c.startswith("height"))
+
+
+def _vehicle(points, labels, camera, fov_deg):
+    """(camera inside the view, a vehicle detection within VEHICLE_NEAR, distance to it)."""
+    seen = bool(in_view(camera[None], fov_deg, VEHICLE_RANGE)[0])
+    cars = points[np.isin(labels, VEHICLES)] if labels is not None else points
+    d = float(np.linalg.norm(cars - camera, axis=1).min()) if len(cars) else np.inf
+    return seen, seen and d < VEHICLE_NEAR, min(d, 20.0) if seen else 0.0
+
+
+def shadowed(p, occluders, width: float = CAR_WIDTH) -> np.ndarray:
+    """[n] bool: bird's-eye points p [n, 2] (camera at the origin) behind one of ``occluders``
+    [k, 2]: nearer by more than a metre, within the angle its width subtends."""
+    if len(p) == 0 or len(occluders) == 0:
+        return np.zeros(len(p), bool)
+    rp, ro = np.linalg.norm(p, axis=1), np.linalg.norm(occluders, axis=1)
+    ang = np.arctan2(p[:, 0], p[:, 1])[:, None] - np.arctan2(occluders[:, 0], occluders[:, 1])
+    ang = np.abs((ang + np.pi) % (2 * np.pi) - np.pi)
+    half = np.arctan2(width / 2, np.maximum(ro, 0.5))[None]
+    return ((ro[None] < rp[:, None] - 1.0) & (ang < half)).any(1)
+
+
+def hypothesis_cues(pair, a, b, allowed, poses, options) -> dict[str, np.ndarray]:
+    """{cue: [H]} for the poses [(R, t, n_inliers), ...] of a pair (a, b: [n, 2], [m, 2])."""
+    inlier, fov, rng = options["inlier"], options["fov_deg"], options["visibility_range"]
+    la, lb = pair.a.label, pair.b.label
+    ya, yb = pair.a.pos[:, 1], pair.b.pos[:, 1]
+    rs = np.stack([q[0] for q in poses])
+    ts = np.stack([q[1] for q in poses])
+    out = {c: np.zeros(len(poses)) for c in CUES}
+    out["first"][0] = 1.0  # the best by support (and prior) before re-ranking
+    out["support"] = score_poses(a, b, allowed, rs, ts, inlier)
+    for h, (r, t, n_in) in enumerate(poses):
+        out["n_inliers"][h] = n_in
+        res = np.where(allowed, residuals(a, b, r, t), np.inf)
+        lone_a = res.min(1) > inlier if res.shape[1] else np.ones(len(a), bool)
+        lone_b = res.min(0) > inlier if res.shape[0] else np.ones(len(b), bool)
+        a_in_b, b_in_a = a @ r.T + t, (b - t) @ r
+        va, vb = in_view(a_in_b, fov, rng) & lone_a, in_view(b_in_a, fov, rng) & lone_b
+        out["lone_in_view"][h] = va.sum() + vb.sum()
+        # the shadows of what each camera saw, and of the other vehicle itself
+        occ_b = np.concatenate([b, t[None]])
+        occ_a = np.concatenate([a, (-t @ r)[None]])
+        out["occluded_lone"][h] = ((va & ~shadowed(a_in_b, occ_b)).sum()
+                                   + (vb & ~shadowed(b_in_a, occ_a)).sum())
+        sa, ha, da = _vehicle(a, la, -t @ r, fov)  # b's camera, in a's frame
+        sb, hb, db = _vehicle(b, lb, t, fov)  # a's camera, in b's frame
+        out["veh_in_view"][h] = sa + sb
+        out["veh_hit"][h] = ha + hb
+        out["veh_dist"][h] = da + db
+        i, j = assign(res, inlier)
+        if len(i):
+            dy = np.abs(ya[i] - yb[j])
+            out["height"][h] = float(dy.mean())
+            out["height_bad"][h] = float((dy > 1.0).sum())
+    vis = out["support"] - options["visibility_weight"] * out["lone_in_view"]
+    out["vis_first"][int(np.argmax(vis))] = 1.0
+    return out
+
+
+def rank_scores(cues: dict[str, np.ndarray], weights: dict[str, float]) -> np.ndarray:
+    """[H] sum of weight * cue (the support's weight is among them)."""
+    return sum(float(w) * np.asarray(cues[c], np.float64) for c, w in weights.items())

@@ -1,0 +1,114 @@
+"""Fit coid-nognss's pose re-ranking and the calibration of every variant's pose uncertainty.
+
+- ``fit_ranker``: a conditional logit over each pair's pose hypotheses: score = w . cues
+  (``coid.matchers.pose_cues.RANK_CUES``), softmax within the pair, trained to put the mass on the
+  hypotheses within 2 m and 2 degrees of the pose fit on the true correspondences (pairs with
+  none are left out: no ranking can help them).
+- ``fit_std_scales``: the factors by which the pose's residual-based spread must grow so that
+  |error| <= std for about 68 % of the training pairs, per axis (and for yaw).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coid.data.progress import progress
+from coid.matchers.geometric import class_mask
+from coid.matchers.pose_cues import RANK_CUES, hypothesis_cues
+from coid.matchers.registration import kabsch_2d
+
+GOOD_M, GOOD_DEG = 2.0, 2.0  # a hypothesis this close to the true pose counts as right
+
+
+def yaw_of(r) -> float:
+    return float(np.degrees(np.arctan2(r[1, 0], r[0, 0])))
+
+
+def angle_diff(a: float, b: float) -> float:
+    return float((a - b + 180.0) % 360.0 - 180.0)
+
+
+def cue_table(matcher, pairs, show=True):
+    """(cues [N, C], right [N] bool, group [N]) over the hypotheses of every pair with a true
+    pose (two true correspondences)."""
+    xs, ys, gs = [], [], []
+    k = int(matcher.options["hypotheses"])
+    for g, pair in enumerate(progress(pairs, len(pairs), "pose cues", show)):
+        gt = pair.ground_truth()
+        if len(gt) < 2:
+            continue
+        a, b = matcher.planes(pair)
+        r0, t0 = kabsch_2d(a[gt[:, 0]], b[gt[:, 1]])
+        allowed = class_mask(pair)
+        poses = matcher.pose_hypotheses(a, b, allowed, None, None, k, rerank=False)
+        cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options)
+        xs.append(np.stack([cues[c] for c in RANK_CUES], 1))
+        ys.append([abs(angle_diff(yaw_of(r), yaw_of(r0))) < GOOD_DEG
+                   and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
+        gs.append(np.full(len(poses), g))
+    return np.concatenate(xs), np.concatenate(ys).astype(bool), np.concatenate(gs)
+
+
+def fit_ranker(x, right, group, l2: float = 1e-3) -> np.ndarray:
+    """[C] weights on the raw cues (a softmax within each group)."""
+    from scipy.optimize import minimize
+
+    _, inv = np.unique(group, return_inverse=True)
+    has = np.zeros(inv.max() + 1, bool)
+    np.logical_or.at(has, inv, right)
+    keep = has[inv]
+    x, right = x[keep], right[keep]
+    inv = np.unique(inv[keep], return_inverse=True)[1]
+    n_groups = inv.max() + 1
+    mu, sd = x.mean(0), x.std(0) + 1e-9
+    xs = (x - mu) / sd
+
+    def loss(w):
+        s = xs @ w
+        top = np.full(n_groups, -np.inf)
+        np.maximum.at(top, inv, s)
+        e = np.exp(s - top[inv])
+        z, hit = np.zeros(n_groups), np.zeros(n_groups)
+        np.add.at(z, inv, e)
+        np.add.at(hit, inv, e * right)
+        value = -(np.log(hit) - np.log(z)).mean() + l2 * w @ w
+        grad = xs.T @ (e / z[inv] - e * right / hit[inv]) / n_groups + 2 * l2 * w
+        return value, grad
+
+    w = minimize(loss, np.zeros(x.shape[1]), jac=True, method="L-BFGS-B").x
+    return w / sd
+
+
+def pose_errors(matcher, pairs, show=True):
+    """[P, 2] |translation error| per axis, [P] |yaw error| (deg), and the matching [P, 2] t_std
+    and [P] yaw_std_deg before scaling, over pairs with a true pose and a spread."""
+    et, ey, st, sy = [], [], [], []
+    need = 1 if matcher.variant == "gnss" else 2
+    for pair in progress(pairs, len(pairs), f"pose spread {matcher.variant}", show):
+        if len(pair.ground_truth()) < need or not len(pair.a) or not len(pair.b):
+            continue
+        pose = matcher.prepare(pair)[1]["relative_pose"]
+        if "t_std" not in pose:
+            continue
+        y = np.radians(pose["yaw_deg"])
+        r = np.array([[np.cos(y), -np.sin(y)], [np.sin(y), np.cos(y)]])
+        a, b = matcher.planes(pair)
+        r0, t0, _ = matcher.true_pose(pair, a, b, r, np.asarray(pose["t"]), 0)
+        et.append(np.abs(np.asarray(pose["t"]) - t0))
+        ey.append(abs(angle_diff(pose["yaw_deg"], yaw_of(r0))))
+        st.append(pose["t_std"])
+        sy.append(pose["yaw_std_deg"])
+    return np.array(et), np.array(ey), np.array(st), np.array(sy)
+
+
+def fit_std_scales(matcher, pairs, show=True, coverage: float = 0.68):
+    """(t_std scale [2], yaw_std scale): the coverage quantile of |error| / std (the matcher's
+    own scales are taken as 1: give it unscaled weights)."""
+    et, ey, st, sy = pose_errors(matcher, pairs, show)
+    if not len(et):
+        return np.ones(2), 1.0
+    t_scale = np.quantile(et / np.maximum(st, 1e-9), coverage, axis=0)
+    yaw_scale = float(np.quantile(ey / np.maximum(sy, 1e-9), coverage))
+    if matcher.variant == "gnss":  # its yaw is not estimated (GNSS's own, 0.2 deg)
+        yaw_scale = 1.0
+    return t_scale, yaw_scale
