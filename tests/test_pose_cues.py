@@ -1,0 +1,82 @@
+"""coid-nognss's pose cues, their learned re-ranking, the ambiguity rule and the spread scales."""
+
+import numpy as np
+import pytest
+
+from coid.data.types import Observation, Pair
+from coid.matchers.coid import DEFAULTS, CoidNoGnssMatcher
+from coid.matchers.pose_cues import CUES, RANK_CUES, hypothesis_cues, rank_scores, shadowed
+from coid.train.pose_rank import fit_ranker
+from conftest import make_pair
+
+
+def _obs(bev, labels):
+    pos = np.stack([bev[:, 0], np.full(len(bev), 1.5), bev[:, 1]], 1).astype(np.float32)
+    return Observation(features=np.zeros((len(bev), 0), np.float32), pos=pos,
+                       label=np.asarray(labels, np.int16))
+
+
+def test_the_other_vehicle_as_a_detection_supports_the_true_pose_only():
+    # b drives 40 m ahead of a, facing it: b's camera sits at (0, 40) in a's frame, where a
+    # detected a car; the flipped pose puts b's camera at (0, 0), where a saw nothing
+    a = np.array([[0.0, 41.5], [-5.0, 20.0], [5.0, 20.0]])
+    flip = -np.eye(2)
+    b = (a[1:] - [0.0, 40.0]) @ flip.T  # the two covisible objects in b's frame
+    pair = Pair(_obs(a, [2, 0, 0]), _obs(b, [0, 0]))
+    allowed = pair.a.label[:, None] == pair.b.label[None]
+    true = (flip, np.array([0.0, 40.0]) @ flip.T * -1)
+    wrong = (np.eye(2), np.array([0.0, 0.0]))
+    np.testing.assert_allclose(a[1:] @ true[0].T + true[1], b, atol=1e-9)
+    cues = hypothesis_cues(pair, a, b, allowed, [(*true, 2), (*wrong, 0)], DEFAULTS)
+    assert set(cues) == set(CUES)
+    # each camera lies in the other's view; only a's detections hold a car, 1.5 m from b's
+    assert cues["veh_in_view"][0] == 2 and cues["veh_hit"][0] == 1
+    assert cues["veh_dist"][0] == pytest.approx(1.5 + 20.0)  # no car near a's camera: 20 m
+    assert cues["veh_hit"][1] == 0
+
+
+def test_an_object_behind_a_nearer_one_is_in_its_shadow():
+    p = np.array([[0.0, 30.0], [10.0, 30.0]])
+    got = shadowed(p, np.array([[0.2, 10.0]]))
+    assert got.tolist() == [True, False]
+    assert not shadowed(p, np.array([[0.0, 40.0]])).any()  # farther: no shadow
+
+
+def test_the_ranker_learns_the_cue_that_separates_right_from_wrong():
+    rng = np.random.default_rng(0)
+    groups, x, right = [], [], []
+    for g in range(200):
+        h = 4
+        cue = rng.normal(0, 1, (h, 2))
+        k = rng.integers(h)
+        cue[k, 0] += 3.0  # the first cue marks the right hypothesis; the second is noise
+        x.append(cue)
+        right.append(np.arange(h) == k)
+        groups.append(np.full(h, g))
+    w = fit_ranker(np.concatenate(x), np.concatenate(right), np.concatenate(groups))
+    assert w[0] > 0.5 and abs(w[1]) < 0.3 * w[0]
+
+
+def _with_rank(weights):
+    from coid.matchers.registry import shipped_weights
+
+    with np.load(shipped_weights("coid", appearance=False)) as z:
+        w = {k: z[k] for k in z.files}
+    w["nognss_rank_cues"] = np.array(RANK_CUES)
+    w["nognss_rank_w"] = np.array([weights.get(c, 0.0) for c in RANK_CUES])
+    return w
+
+
+def test_a_pair_whose_hypotheses_tie_is_ambiguous_and_keeps_fewer_matches():
+    pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
+    tie = CoidNoGnssMatcher(checkpoint=_with_rank({}))  # all weights 0: every hypothesis ties
+    sure = CoidNoGnssMatcher(checkpoint=_with_rank({"first": 50.0}))
+    p_tie, extra_tie = tie.prepare(pair)
+    p_sure, extra_sure = sure.prepare(pair)
+    if extra_sure["relative_pose"].get("rank_probability") is None:
+        pytest.skip("this pair gave a single hypothesis")
+    assert extra_tie["relative_pose"]["ambiguous"] is True
+    assert extra_sure["relative_pose"]["ambiguous"] is False
+    assert extra_sure["relative_pose"]["rank_probability"] > 0.99
+    assert (p_tie <= p_sure + 1e-12).all()  # the same first pose, then only the surer part
+    assert rank_scores({"first": np.array([1.0, 0.0])}, {"first": 2.0}).tolist() == [2.0, 0.0]
