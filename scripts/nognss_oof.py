@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -29,18 +30,18 @@ from coid.train.pose_rank import angle_diff, yaw_of
 
 FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
 # (label, method, options)
-RUNS = [
-    ("geometric-nognss", "geometric-nognss", {}),
-    ("coid-nognss support only (hypotheses=1)", "coid-nognss", {"hypotheses": 1}),
-    ("coid-nognss visibility (hypotheses=8, rerank=visibility)", "coid-nognss",
-     {"rerank": "visibility"}),
-    ("coid-nognss learned, no ambiguity rule", "coid-nognss", {"ambiguity": 0.0}),
+RUNS = [  # in the order they are run (the cheapest, most telling first)
     ("coid-nognss (defaults)", "coid-nognss", {}),
+    ("coid-nognss support only (hypotheses=1)", "coid-nognss", {"hypotheses": 1}),
+    ("coid-nognss learned, no ambiguity rule", "coid-nognss", {"ambiguity": 0.0}),
     ("coid-nognss pose=truth (bound)", "coid-nognss", {"pose": "truth"}),
-    ("coid-nognss-track (defaults)", "coid-nognss-track", {}),
-    ("coid-nognss-track hypotheses=1", "coid-nognss-track", {"hypotheses": 1}),
     ("coid (defaults)", "coid", {}),
     ("coid pose=truth (bound)", "coid", {"pose": "truth"}),
+    ("coid-nognss-track (defaults)", "coid-nognss-track", {}),
+    ("coid-nognss-track hypotheses=1", "coid-nognss-track", {"hypotheses": 1}),
+    ("geometric-nognss", "geometric-nognss", {}),
+    ("coid-nognss visibility (hypotheses=8, rerank=visibility)", "coid-nognss",
+     {"rerank": "visibility"}),
 ]
 
 
@@ -99,10 +100,10 @@ def main():
             report = fit(data.select(train), str(weights), show=False)
             say(f"fold {f}: fit on {train} in {time.time() - t0:.0f} s: {json.dumps(report)}")
         test, calib = data.select(runs), data.select(train)
-        for k, (label, method, options) in enumerate(RUNS):
+        for label, method, options in RUNS:
             if args.only and args.only not in label:
                 continue
-            res = out / f"eval-{f}-{k}.json"
+            res = out / f"eval-{f}-{re.sub('[^a-z0-9]+', '-', label.lower()).strip('-')}.json"
             if res.is_file():
                 continue
             t0 = time.time()
@@ -116,8 +117,9 @@ def main():
             res.write_text(json.dumps(row))
             say(json.dumps(row))
     rows = [json.loads(p.read_text()) for p in sorted(out.glob("eval-*.json"))]
-    say(f"\n{'method':58} " + "  ".join(f"{f:>5}" for f in FOLDS) + "   mean  pose2m2° cover x/z/yaw  ambig")
-    for k, (label, _, _) in enumerate(RUNS):
+    say(f"\n{'method':58} " + "  ".join(f"{f:>5}" for f in FOLDS)
+        + "   mean  pose2m2° cover x/z/yaw  ambig")
+    for label, _, _ in RUNS:
         got = {r["fold"]: r for r in rows if r["label"] == label}
         if len(got) < len(FOLDS):
             continue

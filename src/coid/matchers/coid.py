@@ -24,6 +24,7 @@ from coid.data.types import DataError, Matches, Observation, Pair
 from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
 from coid.matchers.geometric import class_mask
+from coid.matchers.pose_cues import hypothesis_cues, rank_scores
 from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
@@ -33,7 +34,6 @@ from coid.matchers.registration import (
     translation_consensus,
     unexplained_in_view,
 )
-from coid.matchers.pose_cues import hypothesis_cues, rank_scores
 from coid.matchers.registry import shipped_weights
 from coid.matchers.scorer import PairScorer, as_float32, candidate_features, embed
 

@@ -21,7 +21,7 @@ import numpy as np
 from coid.data.npz import PairSet
 from coid.data.progress import progress
 from coid.data.types import DataError
-from coid.eval.protocol import calibrate
+from coid.eval.protocol import fit_threshold, prepare_all
 from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
 from coid.matchers.pose_cues import RANK_CUES
@@ -193,11 +193,13 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
             weights.update({f"{v}_{k}": val
                             for k, val in train_mlp(x, y, seed=seed).items()})
             report[f"{v}_round{rnd}_samples"] = int(len(y))
-        fitted = calibrate(cls(checkpoint=dict(weights)), data, show)
+        matcher = cls(checkpoint=dict(weights))
+        seen, prepared, _ = prepare_all(matcher, data, f"calibrate {matcher.name}", show)
+        fitted = fit_threshold(matcher, seen, prepared)
         weights[f"{v}_p_min"] = np.float64(fitted["threshold"])
         report[f"{v}_p_min"] = fitted["threshold"]
         report[f"{v}_train_f1"] = fitted["f1"]
-        t_scale, yaw_scale = fit_std_scales(cls(checkpoint=dict(weights)), pairs, show)
+        t_scale, yaw_scale = fit_std_scales(matcher, seen, prepared)
         weights[f"{v}_t_std_scale"] = np.asarray(t_scale, np.float64)
         weights[f"{v}_yaw_std_scale"] = np.float64(yaw_scale)
         report[f"{v}_std_scale"] = [*np.round(t_scale, 3).tolist(), round(yaw_scale, 3)]

@@ -79,16 +79,15 @@ def fit_ranker(x, right, group, l2: float = 1e-3) -> np.ndarray:
     return w / sd
 
 
-def pose_errors(matcher, pairs, show=True):
+def pose_errors(matcher, pairs, prepared):
     """[P, 2] |translation error| per axis, [P] |yaw error| (deg), and the matching [P, 2] t_std
-    and [P] yaw_std_deg before scaling, over pairs with a true pose and a spread."""
+    and [P] yaw_std_deg, over the pairs (with the matcher's prepared outputs) that have a true
+    pose and a spread."""
     et, ey, st, sy = [], [], [], []
     need = 1 if matcher.variant == "gnss" else 2
-    for pair in progress(pairs, len(pairs), f"pose spread {matcher.variant}", show):
-        if len(pair.ground_truth()) < need or not len(pair.a) or not len(pair.b):
-            continue
-        pose = matcher.prepare(pair)[1]["relative_pose"]
-        if "t_std" not in pose:
+    for pair, (_, extra) in zip(pairs, prepared):
+        pose = extra.get("relative_pose", {})
+        if len(pair.ground_truth()) < need or "t_std" not in pose:
             continue
         y = np.radians(pose["yaw_deg"])
         r = np.array([[np.cos(y), -np.sin(y)], [np.sin(y), np.cos(y)]])
@@ -101,10 +100,10 @@ def pose_errors(matcher, pairs, show=True):
     return np.array(et), np.array(ey), np.array(st), np.array(sy)
 
 
-def fit_std_scales(matcher, pairs, show=True, coverage: float = 0.68):
+def fit_std_scales(matcher, pairs, prepared, coverage: float = 0.68):
     """(t_std scale [2], yaw_std scale): the coverage quantile of |error| / std (the matcher's
     own scales are taken as 1: give it unscaled weights)."""
-    et, ey, st, sy = pose_errors(matcher, pairs, show)
+    et, ey, st, sy = pose_errors(matcher, pairs, prepared)
     if not len(et):
         return np.ones(2), 1.0
     t_scale = np.quantile(et / np.maximum(st, 1e-9), coverage, axis=0)
