@@ -9,7 +9,7 @@ share of pairs whose |error| lies within t_std per axis and within yaw_std_deg, 
 the answer said ``ambiguous``. Mean over folds is the selection figure. Resumable: each fit and
 each evaluation is one file under OUT. Usage (about an hour on two shared cores):
 
-    python scripts/nognss_oof.py ../shared/data/cad/cad-val.npz [--out out/nognss-oof]
+    python scripts/nognss_oof.py ../shared/data/cad/cad-val.npz [--out out/nognss-oof] [--fold A]
 """
 
 from __future__ import annotations
@@ -81,6 +81,8 @@ def main():
     ap.add_argument("data")
     ap.add_argument("--out", default="out/nognss-oof")
     ap.add_argument("--only", help="labels containing this text only")
+    ap.add_argument("--fold", choices=sorted(FOLDS), action="append",
+                    help="these folds only (one process per fold runs them side by side)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -92,6 +94,8 @@ def main():
         print(*a, file=log, flush=True)
 
     for f, runs in FOLDS.items():
+        if args.fold and f not in args.fold:
+            continue
         train = ",".join(v for g, v in FOLDS.items() if g != f)
         weights = out / f"fit-not-{f}.npz"
         if not weights.is_file():

@@ -153,7 +153,8 @@ class CoidMatcher(Matcher):
         poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, rerank=not learned)
         if not learned or len(poses) == 1:
             return poses, None
-        score = rank_scores(hypothesis_cues(pair, a, b, allowed, poses, self.options), rank)
+        score = rank_scores(hypothesis_cues(pair, a, b, allowed, poses, self.options, tuple(rank)),
+                            rank)
         if prior is not None and self.options["pose_prior_weight"]:
             rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
             score = score + prior_bonus(a, rs, ts, prior, self.options["pose_prior_weight"],

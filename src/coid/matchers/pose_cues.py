@@ -56,8 +56,9 @@ def shadowed(p, occluders, width: float = CAR_WIDTH) -> np.ndarray:
     return ((ro[None] < rp[:, None] - 1.0) & (ang < half)).any(1)
 
 
-def hypothesis_cues(pair, a, b, allowed, poses, options) -> dict[str, np.ndarray]:
-    """{cue: [H]} for the poses [(R, t, n_inliers), ...] of a pair (a, b: [n, 2], [m, 2])."""
+def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str, np.ndarray]:
+    """{cue: [H]} for the poses [(R, t, n_inliers), ...] of a pair (a, b: [n, 2], [m, 2]); the
+    height cues (an assignment per pose) only where ``names`` holds them."""
     inlier, fov, rng = options["inlier"], options["fov_deg"], options["visibility_range"]
     la, lb = pair.a.label, pair.b.label
     ya, yb = pair.a.pos[:, 1], pair.b.pos[:, 1]
@@ -84,7 +85,7 @@ def hypothesis_cues(pair, a, b, allowed, poses, options) -> dict[str, np.ndarray
         out["veh_in_view"][h] = sa + sb
         out["veh_hit"][h] = ha + hb
         out["veh_dist"][h] = da + db
-        i, j = assign(res, inlier)
+        i, j = assign(res, inlier) if "height" in names else ([], [])
         if len(i):
             dy = np.abs(ya[i] - yb[j])
             out["height"][h] = float(dy.mean())

@@ -41,7 +41,7 @@ def cue_table(matcher, pairs, show=True):
         r0, t0 = kabsch_2d(a[gt[:, 0]], b[gt[:, 1]])
         allowed = class_mask(pair)
         poses = matcher.pose_hypotheses(a, b, allowed, None, None, k, rerank=False)
-        cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options)
+        cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, RANK_CUES)
         xs.append(np.stack([cues[c] for c in RANK_CUES], 1))
         ys.append([abs(angle_diff(yaw_of(r), yaw_of(r0))) < GOOD_DEG
                    and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
