@@ -102,12 +102,14 @@ def pose_errors(matcher, pairs, prepared):
 
 def fit_std_scales(matcher, pairs, prepared, coverage: float = 0.68):
     """(t_std scale [2], yaw_std scale): the coverage quantile of |error| / std (the matcher's
-    own scales are taken as 1: give it unscaled weights)."""
+    own scales are taken as 1: give it unscaled weights), never below 1: where the pose is
+    refit on exactly the true pairs its error against the pose fit on them is 0, and in most
+    of CAD's pairs it is, so the quantile alone would shrink the spread to nothing."""
     et, ey, st, sy = pose_errors(matcher, pairs, prepared)
     if not len(et):
         return np.ones(2), 1.0
-    t_scale = np.quantile(et / np.maximum(st, 1e-9), coverage, axis=0)
-    yaw_scale = float(np.quantile(ey / np.maximum(sy, 1e-9), coverage))
+    t_scale = np.maximum(np.quantile(et / np.maximum(st, 1e-9), coverage, axis=0), 1.0)
+    yaw_scale = max(float(np.quantile(ey / np.maximum(sy, 1e-9), coverage)), 1.0)
     if matcher.variant == "gnss":  # its yaw is not estimated (GNSS's own, 0.2 deg)
         yaw_scale = 1.0
     return t_scale, yaw_scale
