@@ -116,7 +116,7 @@ def main():
             ev = evaluate(m, test, calib if method.startswith("geometric") else None,
                           n_boot=0, breakdown=False, show=False, keep=True)
             row = {"fold": f, "label": label, "f1": ev.summary["f1"],
-                   "threshold": ev.summary["threshold"], **pose_figures(ev.pairs, ev.kept),
+                   "threshold": ev.summary["threshold"], **pose_figures(ev.pairs, ev.prepared),
                    "seconds": round(time.time() - t0, 1)}
             res.write_text(json.dumps(row))
             say(json.dumps(row))
