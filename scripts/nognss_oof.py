@@ -34,6 +34,7 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
     ("coid-nognss (defaults)", "coid-nognss", {}),
     ("coid-nognss support only (hypotheses=1)", "coid-nognss", {"hypotheses": 1}),
     ("coid-nognss learned, no ambiguity rule", "coid-nognss", {"ambiguity": 0.0}),
+    ("coid-nognss prune_ambiguous", "coid-nognss", {"prune_ambiguous": True}),
     ("coid-nognss pose=truth (bound)", "coid-nognss", {"pose": "truth"}),
     ("coid (defaults)", "coid", {}),
     ("coid pose=truth (bound)", "coid", {"pose": "truth"}),

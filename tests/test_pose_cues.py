@@ -69,7 +69,8 @@ def _with_rank(weights):
 
 def test_a_pair_whose_hypotheses_tie_is_ambiguous_and_keeps_fewer_matches():
     pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
-    tie = CoidNoGnssMatcher(checkpoint=_with_rank({}))  # all weights 0: every hypothesis ties
+    # all weights 0: every hypothesis ties
+    tie = CoidNoGnssMatcher(checkpoint=_with_rank({}), prune_ambiguous=True)
     sure = CoidNoGnssMatcher(checkpoint=_with_rank({"first": 50.0}))
     p_tie, extra_tie = tie.prepare(pair)
     p_sure, extra_sure = sure.prepare(pair)

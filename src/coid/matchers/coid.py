@@ -52,8 +52,10 @@ DEFAULTS = {
     "hypotheses": 1,
     "rerank": "learned",
     # learned re-ranking: a pair whose best pose has a ranking probability under this is
-    # ambiguous; it keeps only the matches probable under both of its two best poses
+    # ambiguous; with prune_ambiguous it keeps only the matches probable under both of its two
+    # best poses (off: it cost 0.001 F1 out of fold, the model card)
     "ambiguity": 0.5,
+    "prune_ambiguous": False,
     "visibility_weight": 0.5,
     "visibility_range": 30.0,  # m
     "fov_deg": 120.0,  # the cameras' horizontal field of view (the CAD data's)
@@ -259,7 +261,7 @@ class CoidMatcher(Matcher):
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
             ambiguous = False
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer)
-        if ambiguous:  # fewer, surer matches: those probable under both near-tied poses
+        if ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those probable under both near-tied poses
             p = np.minimum(p, self.probabilities(pair, a, b, *poses[1], s_app, hog, scorer))
         for _ in range(int(self.options["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
