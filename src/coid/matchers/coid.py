@@ -311,7 +311,8 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     previous frame's own estimate (causal: never a later frame, never the ground truth)."""
 
     name = "coid-nognss-track"
-    DEFAULTS = {**DEFAULTS, "hypotheses": 8, "track": True}
+    # the previous frame's prior alone: the learned re-ranking lost out of fold here (model card)
+    DEFAULTS = {**DEFAULTS, "track": True}
 
 
 def has_features(obs: Observation) -> bool:
