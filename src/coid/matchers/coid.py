@@ -303,7 +303,6 @@ class CoidNoGnssMatcher(CoidMatcher):
     variant = "nognss"
     needs_world = False
     takes_prior_pose = True
-    DEFAULTS = {**DEFAULTS, "hypotheses": 8}
 
 
 class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
