@@ -70,12 +70,13 @@ def _with_rank(weights):
 def test_a_pair_whose_hypotheses_tie_is_ambiguous_and_keeps_fewer_matches():
     pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
     # all weights 0: every hypothesis ties
-    tie = CoidNoGnssMatcher(checkpoint=_with_rank({}), prune_ambiguous=True)
-    sure = CoidNoGnssMatcher(checkpoint=_with_rank({"first": 50.0}))
+    tie = CoidNoGnssMatcher(checkpoint=_with_rank({}), hypotheses=8, prune_ambiguous=True)
+    sure = CoidNoGnssMatcher(checkpoint=_with_rank({"first": 50.0}), hypotheses=8)
     p_tie, extra_tie = tie.prepare(pair)
     p_sure, extra_sure = sure.prepare(pair)
-    if extra_sure["relative_pose"].get("rank_probability") is None:
-        pytest.skip("this pair gave a single hypothesis")
+    assert "rank_probability" in extra_sure["relative_pose"]  # several hypotheses
+    assert "ambiguous" not in CoidNoGnssMatcher(checkpoint=_with_rank({})).prepare(pair)[1][
+        "relative_pose"]  # the default, hypotheses 1: no re-ranking, nothing to flag
     assert extra_tie["relative_pose"]["ambiguous"] is True
     assert extra_sure["relative_pose"]["ambiguous"] is False
     assert extra_sure["relative_pose"]["rank_probability"] > 0.99
