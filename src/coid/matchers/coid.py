@@ -261,7 +261,8 @@ class CoidMatcher(Matcher):
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
             ambiguous = False
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer)
-        if ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those probable under both near-tied poses
+        if ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those
+            # probable under both near-tied poses
             p = np.minimum(p, self.probabilities(pair, a, b, *poses[1], s_app, hog, scorer))
         for _ in range(int(self.options["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
