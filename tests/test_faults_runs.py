@@ -99,7 +99,7 @@ def test_an_interrupted_fit_leaves_no_weights_file(tiny_npz, tmp_path, monkeypat
     def killed(*a, **k):
         raise KeyboardInterrupt  # as a kill in the last stage would stop it
 
-    monkeypatch.setattr(coid_fit, "calibrate", killed)
+    monkeypatch.setattr(coid_fit, "fit_threshold", killed)
     out = tmp_path / "w.npz"
     assert main(["fit-coid", str(tiny_npz), "--out", str(out)]) == 130
     assert not out.exists()  # nothing half-fitted for --checkpoint to take as whole
