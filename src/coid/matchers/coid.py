@@ -46,7 +46,7 @@ DEFAULTS = {
     "refine": 0,  # weighted-Procrustes refinement rounds
     # no GNSS: the best `hypotheses` distinct poses by support are re-ranked (1 = support alone):
     # "learned": by the checkpoint's weights on the cues of pose_cues (the other vehicle as a
-    # detection, occlusion-aware visibility, height), support order where it has none;
+    # detection, occlusion-aware visibility), support order where it has none;
     # "visibility": support + prior bonus - visibility_weight * (objects each pose puts inside
     # the other camera's view, within visibility_range, with no partner there)
     "hypotheses": 1,
@@ -329,8 +329,8 @@ def pose_matrix(pose: dict):
 def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None) -> dict:
     """The relative pose (a's frame onto b's; world-frame correction with GNSS) and its
     uncertainty from the weighted residuals of the probable matches: ``t_std`` [x, z] (world
-    [x, y] with GNSS) and ``yaw_std_deg``, scaled by the scorer's factors, fit on training runs
-    so that about 68 % of errors fall within them."""
+    [x, y] with GNSS) and ``yaw_std_deg``, scaled by the scorer's factors (fit on training runs
+    to hold 68 % of errors, never below 1)."""
     i, j = assign(-_logit(p), 0.0)
     w = p[i, j]
     out = {"frame": "world x-y correction" if variant == "gnss" else "bird's-eye a -> b",
