@@ -29,6 +29,7 @@ from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
+from coid.matchers.pose_cues import hypothesis_cues, rank_scores
 from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
@@ -48,10 +49,18 @@ DEFAULTS = {
     "prior_sigma": 6.0,  # GNSS: weak prior on the correction's size (m)
     "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1))
     "refine": 0,  # weighted-Procrustes refinement rounds
-    # no GNSS: the best `hypotheses` distinct poses by support are re-ranked by support + prior
-    # bonus - visibility_weight * (objects each pose puts inside the other camera's view, within
-    # visibility_range, with no partner there); 1 = support alone
+    # no GNSS: the best `hypotheses` distinct poses by support are re-ranked (1 = support alone):
+    # "learned": by the checkpoint's weights on the cues of pose_cues (the other vehicle as a
+    # detection, occlusion-aware visibility), support order where it has none;
+    # "visibility": support + prior bonus - visibility_weight * (objects each pose puts inside
+    # the other camera's view, within visibility_range, with no partner there)
     "hypotheses": 1,
+    "rerank": "learned",
+    # learned re-ranking: a pair whose best pose has a ranking probability under this is
+    # ambiguous; with prune_ambiguous it keeps only the matches probable under both of its two
+    # best poses (off: it cost 0.001 F1 out of fold, the model card)
+    "ambiguity": 0.5,
+    "prune_ambiguous": False,
     "visibility_weight": 0.5,
     "visibility_range": 30.0,  # m
     "fov_deg": 120.0,  # the cameras' horizontal field of view (the CAD data's)
@@ -91,7 +100,8 @@ class CoidMatcher(Matcher):
     uses_labels = True
     DEFAULTS = DEFAULTS
     TYPES = {"prior_pose": dict}
-    CHOICES = {"pose": ("estimate", "truth"), **boxcues.CHOICES}
+    CHOICES = {"pose": ("estimate", "truth"), "rerank": ("learned", "visibility"),
+               **boxcues.CHOICES}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
         self.checkpoint = checkpoint
@@ -147,13 +157,34 @@ class CoidMatcher(Matcher):
             return pair.a.world_xy.astype(np.float64), pair.b.world_xy.astype(np.float64)
         return pair.a.bev.astype(np.float64), pair.b.bev.astype(np.float64)
 
-    def initial_pose(self, a, b, allowed, s_app, prior=None, gate=None):
-        k = int(self.options["hypotheses"])
-        return self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate)[0]
+    def initial_pose(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None, gate=None):
+        return self.ranked_poses(a, b, allowed, s_app, prior, pair, scorer, gate)[0][0]
 
-    def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1, gate=None) -> list:
-        """Up to k distinct poses [(R, t, n_inliers), ...], the best first; ``gate``: the box
-        cues' per-hypothesis candidates (``rigid_two_point_poses``)."""
+    def ranked_poses(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None, gate=None):
+        """(poses [(R, t, n_inliers), ...] best first, their ranking probabilities [H] or None):
+        the learned re-ranking where the scorer has one, else ``pose_hypotheses``' order."""
+        k = int(self.options["hypotheses"])
+        rank = (scorer or self.scorer).rank
+        learned = (self.variant != "gnss" and k > 1 and self.options["rerank"] == "learned"
+                   and rank is not None and pair is not None)
+        poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate, rerank=not learned)
+        if not learned or len(poses) == 1:
+            return poses, None
+        score = rank_scores(hypothesis_cues(pair, a, b, allowed, poses, self.options, tuple(rank)),
+                            rank)
+        if prior is not None and self.options["pose_prior_weight"]:
+            rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
+            score = score + prior_bonus(a, rs, ts, prior, self.options["pose_prior_weight"],
+                                        self.options["pose_prior_sigma"])
+        order = np.argsort(-score, kind="stable")
+        e = np.exp(score[order] - score[order[0]])
+        return [poses[h] for h in order], e / e.sum()
+
+    def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1, gate=None,
+                        rerank: bool = True) -> list:
+        """Up to k distinct poses [(R, t, n_inliers), ...], the best first (by support, then,
+        where ``rerank``, by the visibility re-ranking); ``gate``: the box cues' per-hypothesis
+        candidates (``rigid_two_point_poses``)."""
         c = self.options
         if self.variant == "gnss":
             return [translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
@@ -162,7 +193,7 @@ class CoidMatcher(Matcher):
         poses = rigid_two_point_poses(a, b, allowed, c["inlier"], length_tol=1.5, weight=weight,
                                       prior=prior, prior_weight=c["pose_prior_weight"],
                                       prior_sigma=c["pose_prior_sigma"], k=k, gate=gate)
-        if len(poses) == 1:
+        if len(poses) == 1 or not rerank:
             return poses
         rs = np.stack([q[0] for q in poses])
         ts = np.stack([q[1] for q in poses])
@@ -258,17 +289,27 @@ class CoidMatcher(Matcher):
         if cues is not None:  # GNSS: the correction's rotation is near zero, gate before it
             allowed = allowed & (cues.gate() if self.variant == "gnss" else cues.size_ok)
             gate = None if self.variant == "gnss" else cues.hypothesis_gate
-        r, t, n_in = self.initial_pose(a, b, allowed, s_app, self.prior(pair), gate)
+        poses, p_rank = self.ranked_poses(a, b, allowed, s_app, self.prior(pair), pair, scorer,
+                                          gate)
+        r, t, n_in = poses[0]
+        ambiguous = bool(p_rank is not None and p_rank[0] < self.options["ambiguity"])
         if self.options["pose"] == "truth":
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
+            ambiguous = False
         p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer, cues)
+        if ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those
+            # probable under both near-tied poses
+            p = np.minimum(p, self.probabilities(pair, a, b, *poses[1], s_app, hog, scorer, cues))
         for _ in range(int(self.options["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
             if len(i) < 2:
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
             p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog, scorer, cues)
-        pose = pose_estimate(a, b, p, r, t, self.variant)
+        pose = pose_estimate(a, b, p, r, t, self.variant, scorer)
+        if p_rank is not None:
+            pose["ambiguous"] = ambiguous
+            pose["rank_probability"] = float(p_rank[0])
         self.remember(pair, r, t, pose["n_matches"])
         return p, {"relative_pose": pose}
 
@@ -310,6 +351,7 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     previous frame's own estimate (causal: never a later frame, never the ground truth)."""
 
     name = "coid-nognss-track"
+    # the previous frame's prior alone: the learned re-ranking lost out of fold here (model card)
     DEFAULTS = {**DEFAULTS, "track": True}
 
 
@@ -324,9 +366,11 @@ def pose_matrix(pose: dict):
             np.asarray(pose["t"], np.float64).reshape(2))
 
 
-def pose_estimate(a, b, p, r, t, variant: str) -> dict:
+def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None) -> dict:
     """The relative pose (a's frame onto b's; world-frame correction with GNSS) and its
-    uncertainty from the weighted residuals of the probable matches."""
+    uncertainty from the weighted residuals of the probable matches: ``t_std`` [x, z] (world
+    [x, y] with GNSS) and ``yaw_std_deg``, scaled by the scorer's factors (fit on training runs
+    to hold 68 % of errors, never below 1)."""
     i, j = assign(-_logit(p), 0.0)
     w = p[i, j]
     out = {"frame": "world x-y correction" if variant == "gnss" else "bird's-eye a -> b",
@@ -336,6 +380,8 @@ def pose_estimate(a, b, p, r, t, variant: str) -> dict:
         res = b[j] - (a[i] @ r.T + t)
         var = float((w * (res ** 2).sum(1)).sum() / (2 * w.sum()))  # per axis
         spread = float((w * ((a[i] - a[i].mean(0)) ** 2).sum(1)).sum())
-        out["t_std"] = float(np.sqrt(var / w.sum()))
-        out["yaw_std_deg"] = float(np.degrees(np.sqrt(var / max(spread, 1e-9))))
+        scale_t = scorer.t_std_scale if scorer is not None else np.ones(2)
+        scale_yaw = scorer.yaw_std_scale if scorer is not None else 1.0
+        out["t_std"] = [float(f * np.sqrt(var / w.sum())) for f in scale_t]
+        out["yaw_std_deg"] = float(scale_yaw * np.degrees(np.sqrt(var / max(spread, 1e-9))))
     return out

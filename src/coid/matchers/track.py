@@ -85,14 +85,16 @@ class CoidTrackMatcher(CoidMatcher):
         x, _, s = kf.predict(int(pair.frame))
         return x[:2], float(np.sqrt(np.trace(s) / 2))
 
-    def initial_pose(self, a, b, allowed, s_app, prior=None):
+    def ranked_poses(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None, gate=None):
+        """coid's poses where the filter predicts nothing; else the one correction found about
+        the prediction (the GNSS variant ranks no hypotheses, so there is nothing to re-rank)."""
         if prior is None:
-            return super().initial_pose(a, b, allowed, s_app)
+            return super().ranked_poses(a, b, allowed, s_app, None, pair, scorer, gate)
         mu, sigma = prior
         c = self.options
         r, t, n_in = translation_consensus(a + mu, b, allowed, c["candidate_radius"], c["inlier"],
                                            sigma)
-        return r, r @ mu + t, n_in
+        return [(r, r @ mu + t, n_in)], None
 
     def remember(self, pair: Pair, r, t, n_matches: int) -> None:
         if not self.options["track"] or not str(pair.frame).isdigit() or n_matches < 2:
