@@ -29,6 +29,7 @@ from coid.matchers.scorer import APPEARANCE, FEATURES, cosine, embed
 from coid.train.pose_rank import cue_table, fit_ranker, fit_std_scales
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
+RANK_HYPOTHESES = 8  # the learned re-ranking option's hypotheses (checkpoints/coid.md)
 
 
 def train_embedding(pairs, dim=32, epochs=4, seed=0, tau=0.1):
@@ -173,8 +174,10 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
     report = {"runs": runs, "n_pairs": len(pairs), "seed": seed}
     if drop:
         report["dropped_features"] = list(drop)
-    # no GNSS: the pose hypotheses' re-ranking first, so that the MLP learns on its poses
-    x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights)), pairs, show)
+    # no GNSS: the pose hypotheses' re-ranking, for `--option hypotheses=8` (the default ranks
+    # no hypotheses, so the ranker is fit at the option's value)
+    x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights),
+                                                  hypotheses=RANK_HYPOTHESES), pairs, show)
     weights["nognss_rank_cues"] = np.array(RANK_CUES)
     weights["nognss_rank_w"] = fit_ranker(x, right, group)
     report["nognss_rank_w"] = dict(zip(RANK_CUES, weights["nognss_rank_w"].round(4).tolist()))
