@@ -15,30 +15,11 @@ import argparse
 import numpy as np
 
 from coid.data import npz
-from coid.eval import metrics
-from coid.eval.joint import _truth, group_scenes
+from coid.eval.joint import fit_joint_threshold, group_scenes
 from coid.eval.protocol import evaluate
-from coid.matchers.joint import cluster, implied_matches
 from coid.matchers.registry import get_matcher
 
 CALIB = "0000-0004"
-
-
-def best_f1(matcher, scenes, floor: float) -> tuple[float, float]:
-    best = (-1.0, 0.0)
-    for t in matcher.grid():
-        counts = np.zeros(3, np.int64)
-        for s in scenes:
-            w = {k: matcher.pair_weights(p, float(t)) for k, p in s["prep"].items()}
-            labels = cluster([len(o) for o in s["obs"]], w, floor=-floor)
-            for i, j in s["prep"]:
-                pred = implied_matches(labels, i, j).pairs
-                gt = _truth(s["obs"][i], s["obs"][j])
-                counts += (int(metrics.correct_flags(pred, gt).sum()), len(pred), len(gt))
-        f1 = metrics.prf(*counts)[2]
-        if f1 > best[0]:
-            best = (f1, float(t))
-    return best
 
 
 def main() -> None:
@@ -57,7 +38,7 @@ def main() -> None:
             ev = evaluate(m, npz.load(data).select(CALIB), threshold=m.threshold, show=False,
                           keep=True, n_boot=0, breakdown=False)
             scenes = group_scenes(ev)
-            row = [best_f1(m, scenes, f)[0] for f in floors]
+            row = [fit_joint_threshold(m, scenes, -f)[1] for f in floors]
             table.append(row)
             print(f"{data} {method}: " + "  ".join(f"-{f:g}: {v:.4f}" for f, v in
                                                     zip(floors, row, strict=True)), flush=True)

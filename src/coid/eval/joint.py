@@ -25,7 +25,7 @@ from coid.data.npz import PairSet, runs_text
 from coid.data.types import DataError
 from coid.eval import metrics
 from coid.eval.protocol import check_disjoint, evaluate, fit_threshold
-from coid.matchers.joint import cluster, implied_matches
+from coid.matchers.joint import FLOOR, cluster, implied_matches
 
 HEADLINES = ("pairwise", "joint")
 
@@ -107,19 +107,19 @@ def group_scenes(ev) -> list[dict]:
     return list(scenes.values())
 
 
-def joint_labels(matcher, scene: dict, threshold: float) -> list[np.ndarray]:
+def joint_labels(matcher, scene: dict, threshold: float, floor: float = FLOOR) -> list[np.ndarray]:
     weights = {key: matcher.pair_weights(p, threshold) for key, p in scene["prep"].items()}
-    return cluster([len(o) for o in scene["obs"]], weights)
+    return cluster([len(o) for o in scene["obs"]], weights, floor)
 
 
-def fit_joint_threshold(matcher, scenes: list[dict]) -> tuple[float, float]:
+def fit_joint_threshold(matcher, scenes: list[dict], floor: float = FLOOR) -> tuple[float, float]:
     """The threshold of ``matcher.grid()`` of the best pooled joint F1 on ``scenes`` (of
-    ``group_scenes``; the first on ties), and that F1."""
+    ``group_scenes``; the first on ties), and that F1; ``floor``: the clustering's."""
     best = (-1.0, matcher.threshold)
     for t in matcher.grid():
         counts = np.zeros(3, np.int64)
         for s in scenes:
-            labels = joint_labels(matcher, s, float(t))
+            labels = joint_labels(matcher, s, float(t), floor)
             for i, j in s["prep"]:
                 pred = implied_matches(labels, i, j).pairs
                 gt = _truth(s["obs"][i], s["obs"][j])

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from coid.data.v2x_frames import yaw_noise_pose
+
 SIGMA_XY = 1.2
 SIGMA_YAW_DEG = 0.2
 
@@ -12,14 +14,8 @@ SIGMA_YAW_DEG = 0.2
 def noisy_pose(clean: np.ndarray, rng: np.random.Generator, sigma_xy: float = SIGMA_XY,
                sigma_yaw_deg: float = SIGMA_YAW_DEG) -> np.ndarray:
     """The measured camera-to-world pose: the clean one turned about the vertical through the
-    camera by a yaw error and shifted on the map plane."""
-    dx, dy = rng.normal(0, sigma_xy, 2)
-    a = np.radians(rng.normal(0, sigma_yaw_deg))
-    rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-    out = np.array(clean, np.float64, copy=True)
-    out[:3, :3] = rz @ clean[:3, :3]
-    out[:3, 3] = clean[:3, 3] + (dx, dy, 0.0)
-    return out
+    camera by a yaw error and shifted on the map plane (the importers' model too)."""
+    return yaw_noise_pose(clean, rng, sigma_xy, sigma_yaw_deg)
 
 
 def resample(obs, rng: np.random.Generator, sigma_xy: float = SIGMA_XY,
