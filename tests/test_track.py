@@ -91,3 +91,19 @@ def test_drifting_gnss_normals_are_correlated_in_frame_order_and_stationary():
     assert abs(np.corrcoef(z[0:2 * n:2, 0], z[1:2 * n:2, 0])[0, 1]) < 0.1  # vehicles apart
     fresh = markov_gnss_normals(arrays, runs, frames, tau_frames=1e-6, seed=0)[0:2 * n:2, 0]
     assert abs(np.corrcoef(fresh[:-1], fresh[1:])[0, 1]) < 0.05
+
+
+@pytest.mark.parametrize("method", ["coid-track", "coid-nognss-track"])
+def test_two_agent_pairs_of_one_run_keep_separate_tracks(method):
+    """In a scene of several agents every agent pair of a run has its own track: the estimate
+    of agents (0, 1) is no prior for agents (0, 2) at the next frame."""
+    m = get_matcher(method)
+
+    def agents(p, i, j):
+        p.a.meta["agent_id"], p.b.meta["agent_id"] = i, j
+        return p
+
+    first = agents(frame_pair(1), 0, 1)
+    m.prepare_many([first])
+    assert m.prior(agents(frame_pair(2), 0, 1)) is not None
+    assert m.prior(agents(frame_pair(2), 0, 2)) is None

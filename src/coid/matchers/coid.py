@@ -110,7 +110,7 @@ class CoidMatcher(Matcher):
         self.default_threshold = self.scorer.p_min
         super().__init__(threshold, **options)
         self.threshold_given = threshold is not None
-        self._track: dict[str, tuple] = {}  # run -> (frame, (R, t)) of its last estimate
+        self._track: dict[tuple, tuple] = {}  # track_key -> (frame, (R, t)) of its last estimate
 
     def with_options(self, **options) -> CoidMatcher:
         new = super().with_options(**options)
@@ -217,13 +217,13 @@ class CoidMatcher(Matcher):
             return pose_matrix(self.options["prior_pose"])
         if not self.options["track"] or not str(pair.frame).isdigit():
             return None
-        last = self._track.get(pair.run)
+        last = self._track.get(track_key(pair))
         gap = int(pair.frame) - last[0] if last else None
         return last[1] if gap is not None and 0 < gap <= self.options["track_max_gap"] else None
 
     def remember(self, pair: Pair, r, t, n_matches: int) -> None:
         if self.options["track"] and str(pair.frame).isdigit() and n_matches >= 2:
-            self._track[pair.run] = (int(pair.frame), (r, t))
+            self._track[track_key(pair)] = (int(pair.frame), (r, t))
 
     def features(self, pair, a, b, r, t, n_in, s_app, hog, names=None) -> np.ndarray:
         """[n, m, F] candidate features after the pose (R, t): those of ``names`` (default: the
@@ -353,6 +353,12 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     name = "coid-nognss-track"
     # the previous frame's prior alone: the learned re-ranking lost out of fold here (model card)
     DEFAULTS = {**DEFAULTS, "track": True}
+
+
+def track_key(pair: Pair) -> tuple:
+    """What a track follows: the run, and in a scene of several agents the agent pair too
+    (``meta['agent_id']``), so that two agent pairs of one run never share a track."""
+    return pair.run, pair.a.meta.get("agent_id"), pair.b.meta.get("agent_id")
 
 
 def has_features(obs: Observation) -> bool:

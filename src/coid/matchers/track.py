@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from coid.data.types import Pair
-from coid.matchers.coid import DEFAULTS, CoidMatcher
+from coid.matchers.coid import DEFAULTS, CoidMatcher, track_key
 from coid.matchers.registration import translation_consensus
 
 
@@ -62,7 +62,7 @@ class CoidTrackMatcher(CoidMatcher):
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
         super().__init__(threshold, checkpoint, **options)
-        self._filters: dict[str, CorrectionFilter] = {}
+        self._filters: dict[tuple, CorrectionFilter] = {}
 
     def with_options(self, **options) -> CoidTrackMatcher:
         new = super().with_options(**options)
@@ -73,7 +73,7 @@ class CoidTrackMatcher(CoidMatcher):
         """This run's filter where it may predict this frame (tracking, a short forward gap)."""
         if not self.options["track"] or not str(pair.frame).isdigit():
             return None
-        kf = self._filters.get(pair.run)
+        kf = self._filters.get(track_key(pair))
         gap = int(pair.frame) - kf.frame if kf else None
         return kf if gap is not None and 0 < gap <= self.options["track_max_gap"] else None
 
@@ -102,7 +102,7 @@ class CoidTrackMatcher(CoidMatcher):
         frame, z = int(pair.frame), np.asarray(t, np.float64)
         kf = self._filter(pair)
         if kf is None:
-            self._filters[pair.run] = CorrectionFilter(frame, z, self.options["process_sigma"],
-                                                       self.options["measurement_sigma"])
+            self._filters[track_key(pair)] = CorrectionFilter(
+                frame, z, self.options["process_sigma"], self.options["measurement_sigma"])
         else:
             kf.update(frame, z)
