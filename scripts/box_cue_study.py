@@ -36,17 +36,15 @@ def study(method, report, calib, options, n_boot=2000, seed=0) -> dict:
     on, runs, rc_on = arm(method, report, calib, "auto", options)
     off, runs_off, rc_off = arm(method, report, calib, "off", options)
     assert (runs == runs_off).all()
-    idx = np.random.default_rng(seed).integers(0, len(runs), (n_boot, len(runs)))
-    f_on = metrics.prf_arrays(rc_on[idx].sum(1))[:, 2]
-    f_off = metrics.prf_arrays(rc_off[idx].sum(1))[:, 2]
-
-    def ci(x):
-        return [float(v) for v in np.percentile(x, [2.5, 97.5])]
-
+    # one set of run draws for both arms and their difference (paired)
+    lo, hi = metrics.bootstrap_prf(np.stack([rc_on, rc_off]), n_boot, seed)
+    delta = metrics.bootstrap_f1_difference(np.stack([rc_off, rc_on]), n_boot, seed)
     return {"method": method, "runs": len(runs), "pairs": on["n_pairs"],
-            "f1_cues": on["f1"], "f1_cues_ci": ci(f_on), "threshold_cues": on["threshold"],
-            "f1_off": off["f1"], "f1_off_ci": ci(f_off), "threshold_off": off["threshold"],
-            "delta": on["f1"] - off["f1"], "delta_ci": ci(f_on - f_off),
+            "f1_cues": on["f1"], "f1_cues_ci": [float(lo[0, 2]), float(hi[0, 2])],
+            "threshold_cues": on["threshold"],
+            "f1_off": off["f1"], "f1_off_ci": [float(lo[1, 2]), float(hi[1, 2])],
+            "threshold_off": off["threshold"],
+            "delta": on["f1"] - off["f1"], "delta_ci": list(delta),
             "precision_cues": on["precision"], "precision_off": off["precision"],
             "recall_cues": on["recall"], "recall_off": off["recall"]}
 

@@ -62,3 +62,13 @@ def test_bootstrap_over_runs_brackets_the_pooled_value():
     assert metrics.interval_note(1) == "n/a (1 run)"
     assert "35 distinct resamples" in metrics.interval_note(4)
     assert metrics.interval_note(5) is None
+
+
+def test_paired_f1_difference_interval():
+    """The same answer twice differs by exactly 0 under every draw; an answer better in every
+    run has an interval above 0."""
+    runs = np.array([[8, 10, 10], [5, 9, 10], [7, 8, 10], [6, 10, 10]])
+    assert metrics.bootstrap_f1_difference(np.stack([runs, runs]), 200) == (0.0, 0.0)
+    better = runs + np.array([1, 1, 0])  # one more retrieved match, correct, in every run
+    lo, hi = metrics.bootstrap_f1_difference(np.stack([runs, better]), 200)
+    assert 0 < lo <= hi

@@ -22,7 +22,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from coid.data.npz import PairSet, runs_text
-from coid.data.types import DataError
+from coid.data.types import DataError, common_ids
 from coid.eval import metrics
 from coid.eval.protocol import check_disjoint, evaluate, fit_threshold
 from coid.matchers.joint import FLOOR, cluster, implied_matches
@@ -122,7 +122,7 @@ def fit_joint_threshold(matcher, scenes: list[dict], floor: float = FLOOR) -> tu
             labels = joint_labels(matcher, s, float(t), floor)
             for i, j in s["prep"]:
                 pred = implied_matches(labels, i, j).pairs
-                gt = _truth(s["obs"][i], s["obs"][j])
+                gt = common_ids(s["obs"][i].object_id, s["obs"][j].object_id)
                 counts += (int(metrics.correct_flags(pred, gt).sum()), len(pred), len(gt))
         f1 = metrics.prf(*counts)[2]
         if f1 > best[0]:
@@ -142,10 +142,7 @@ def f1_gain(before: np.ndarray, after: np.ndarray, runs: list, n_boot: int = 100
     out = {"f1": metrics.pooled(after)[2] - metrics.pooled(before)[2]}
     _, rc = metrics.per_run(np.stack([before, after]), np.asarray(runs))
     if n_boot and rc.shape[-2] >= 2:
-        idx = np.random.default_rng(seed).integers(0, rc.shape[-2], (n_boot, rc.shape[-2]))
-        f = metrics.prf_arrays(rc[:, idx, :].sum(-2))[..., 2]  # [2, B]
-        lo, hi = np.percentile(f[1] - f[0], [2.5, 97.5])
-        out["ci95"] = (float(lo), float(hi))
+        out["ci95"] = metrics.bootstrap_f1_difference(rc, n_boot, seed)
     return out
 
 
@@ -156,7 +153,7 @@ def measure(scenes: list, n_boot: int = 1000, seed: int = 0) -> tuple[dict, np.n
     pure = complete = n_obj = 0
     for run, obs, found in scenes:
         for (i, j), pred in sorted(found.items()):
-            gt = _truth(obs[i], obs[j])
+            gt = common_ids(obs[i].object_id, obs[j].object_id)
             ok = metrics.correct_flags(pred, gt)
             counts.append((int(ok.sum()), len(pred), len(gt)))
             runs.append(run)
@@ -177,12 +174,6 @@ def measure(scenes: list, n_boot: int = 1000, seed: int = 0) -> tuple[dict, np.n
         if note:
             out["ci95_note"] = note
     return out, counts, runs
-
-
-def _truth(a, b) -> np.ndarray:
-    from coid.data.types import common_ids
-
-    return common_ids(a.object_id, b.object_id)
 
 
 def _groups(sizes: list[int], found: dict, agents: tuple | None = None):

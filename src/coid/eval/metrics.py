@@ -86,10 +86,23 @@ def bootstrap_prf(run_counts: np.ndarray, n_boot: int = 1000, seed: int = 0):
     if n_runs == 0:
         z = np.zeros(run_counts.shape[:-2] + (3,))
         return z, z
-    idx = np.random.default_rng(seed).integers(0, n_runs, (n_boot, n_runs))
-    draws = prf_arrays(run_counts[..., idx, :].sum(-2))  # [..., B, 3]
+    draws = prf_arrays(run_counts[..., run_draws(n_runs, n_boot, seed), :].sum(-2))  # [..., B, 3]
     lo, hi = np.percentile(draws, [2.5, 97.5], axis=-2)
     return lo, hi
+
+
+def run_draws(n_runs: int, n_boot: int, seed: int) -> np.ndarray:
+    """[B, R] run indices of ``n_boot`` resamples of ``n_runs`` runs with replacement."""
+    return np.random.default_rng(seed).integers(0, n_runs, (n_boot, n_runs))
+
+
+def bootstrap_f1_difference(run_counts: np.ndarray, n_boot: int = 1000, seed: int = 0):
+    """(low, high) 95 % interval of F1 of answer 1 minus F1 of answer 0, [2, R, 3] per-run
+    counts of the same pairs, both answers resampled by the same draws of runs (paired; the
+    draws of ``bootstrap_prf`` for the same seed)."""
+    f = prf_arrays(run_counts[:, run_draws(run_counts.shape[-2], n_boot, seed), :].sum(-2))
+    lo, hi = np.percentile(f[1, :, 2] - f[0, :, 2], [2.5, 97.5])
+    return float(lo), float(hi)
 
 
 def interval_note(n_runs: int) -> str | None:
