@@ -26,7 +26,7 @@ import numpy as np
 from coid.data.npz import load
 from coid.eval.protocol import evaluate
 from coid.matchers.registry import get_matcher
-from coid.train.pose_rank import angle_diff, yaw_of
+from coid.train.pose_rank import angle_diff, yaw_deg
 
 FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
 # (label, method, options)
@@ -65,7 +65,7 @@ def pose_figures(pairs, prepared) -> dict:
             from coid.matchers.registration import kabsch_2d
             r0, t0 = kabsch_2d(a[gt[:, 0]].astype(np.float64), b[gt[:, 1]].astype(np.float64))
         e_t = np.abs(np.asarray(pose["t"]) - t0)
-        e_y = abs(angle_diff(pose["yaw_deg"], yaw_of(r0)))
+        e_y = abs(angle_diff(pose["yaw_deg"], yaw_deg(r0)))
         n += 1
         ok += bool(np.linalg.norm(e_t) < 2.0 and e_y < 2.0)
         ambiguous += bool(pose.get("ambiguous", False))

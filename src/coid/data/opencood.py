@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coid.data.types import DataError
+from coid.data.types import DataError, yaw_of
 from coid.data.v2x_frames import (
     AgentView,
     carla_matrix,
@@ -51,7 +51,6 @@ from coid.data.v2x_frames import (
     mirrored,
     pair_arrays,
     yaw_noise_pose,
-    yaw_of,
 )
 from coid.data.v2x_yaml import load_yaml
 

@@ -33,6 +33,12 @@ _TO_BEV_UP = {"camera": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
               "lidar": np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])}
 
 
+def yaw_of(r: np.ndarray) -> float:
+    """The heading (rad, counter-clockwise) of a rotation's first axis: [2, 2] or the x-y block
+    of [3, 3]."""
+    return float(np.arctan2(r[1, 0], r[0, 0]))
+
+
 def bev_basis(frame: str) -> np.ndarray:
     """[3, 3] rotation from a sensor frame's coordinates to (u right, v forward, up)."""
     if frame not in _TO_BEV_UP:

@@ -62,11 +62,6 @@ def mirrored(T: np.ndarray) -> np.ndarray:
     return FLIP @ T @ FLIP
 
 
-def yaw_of(R: np.ndarray) -> float:
-    """The heading (rad, counter-clockwise about z) of a rotation's x axis."""
-    return float(np.arctan2(R[1, 0], R[0, 0]))
-
-
 def apply(T: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p @ T[:3, :3].T + T[:3, 3]
 

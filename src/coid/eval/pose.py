@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coid.data.encounter import camera_pose
-from coid.data.types import CLASS_NAMES, Pair
+from coid.data.types import CLASS_NAMES, Pair, yaw_of
 from coid.matchers.coid import pose_matrix
 from coid.matchers.registration import kabsch_2d
 
@@ -82,7 +82,7 @@ def reference_point(pair: Pair, world: bool, fallback: np.ndarray) -> np.ndarray
 
 
 def rotation_deg(r: np.ndarray) -> float:
-    return abs(float(np.degrees(np.arctan2(r[1, 0], r[0, 0]))))
+    return abs(float(np.degrees(yaw_of(r))))
 
 
 def pose_error(pair: Pair, pose: dict | None) -> PoseError | None:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.data.types import Pair, bev_basis
+from coid.data.types import Pair, bev_basis, yaw_of
 
 DEFAULTS = {
     "box_cues": "auto",  # "auto": use the boxes where both sides have them; "off": never
@@ -82,7 +82,7 @@ class BoxCues:
 
     def gate(self, r=None) -> np.ndarray:
         """[n, m] bool: the candidates both cues allow under rotation R [2, 2] (None: zero)."""
-        theta = 0.0 if r is None else float(np.arctan2(r[1, 0], r[0, 0]))
+        theta = 0.0 if r is None else yaw_of(r)
         return self.size_ok & self.yaw_ok(theta)
 
     def hypothesis_gate(self, rs: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.data.types import DataError, Matches, Observation, Pair
+from coid.data.types import DataError, Matches, Observation, Pair, yaw_of
 from coid.matchers import boxcues
 from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
@@ -380,7 +380,7 @@ def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None)
     i, j = assign(-_logit(p), 0.0)
     w = p[i, j]
     out = {"frame": "world x-y correction" if variant == "gnss" else "bird's-eye a -> b",
-           "yaw_deg": float(np.degrees(np.arctan2(r[1, 0], r[0, 0]))),
+           "yaw_deg": float(np.degrees(yaw_of(r))),
            "t": [float(t[0]), float(t[1])], "n_matches": int(len(i))}
     if len(i) >= 2:
         res = b[j] - (a[i] @ r.T + t)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.data.types import Pair
+from coid.data.types import Pair, yaw_of
 from coid.matchers import boxcues
 from coid.matchers.base import CostMatcher
 from coid.matchers.boxcues import BoxCues
@@ -42,7 +42,7 @@ def pose_extra(r: np.ndarray, t: np.ndarray, n_inliers: int, frame: str) -> dict
     """The estimated pose in the keys coid's matchers use (``n_matches``: the one-to-one inliers
     it was refit on)."""
     return {"relative_pose": {"frame": frame,
-                              "yaw_deg": float(np.degrees(np.arctan2(r[1, 0], r[0, 0]))),
+                              "yaw_deg": float(np.degrees(yaw_of(r))),
                               "t": [float(t[0]), float(t[1])], "n_matches": int(n_inliers)}}
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from coid.data.progress import progress
+from coid.data.types import yaw_of
 from coid.matchers.geometric import class_mask
 from coid.matchers.pose_cues import RANK_CUES, hypothesis_cues
 from coid.matchers.registration import kabsch_2d
@@ -20,8 +21,8 @@ from coid.matchers.registration import kabsch_2d
 GOOD_M, GOOD_DEG = 2.0, 2.0  # a hypothesis this close to the true pose counts as right
 
 
-def yaw_of(r) -> float:
-    return float(np.degrees(np.arctan2(r[1, 0], r[0, 0])))
+def yaw_deg(r) -> float:
+    return float(np.degrees(yaw_of(r)))
 
 
 def angle_diff(a: float, b: float) -> float:
@@ -43,7 +44,7 @@ def cue_table(matcher, pairs, show=True):
         poses = matcher.pose_hypotheses(a, b, allowed, None, None, k, rerank=False)
         cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, RANK_CUES)
         xs.append(np.stack([cues[c] for c in RANK_CUES], 1))
-        ys.append([abs(angle_diff(yaw_of(r), yaw_of(r0))) < GOOD_DEG
+        ys.append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
                    and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
         gs.append(np.full(len(poses), g))
     return np.concatenate(xs), np.concatenate(ys).astype(bool), np.concatenate(gs)
@@ -94,7 +95,7 @@ def pose_errors(matcher, pairs, prepared):
         a, b = matcher.planes(pair)
         r0, t0, _ = matcher.true_pose(pair, a, b, r, np.asarray(pose["t"]), 0)
         et.append(np.abs(np.asarray(pose["t"]) - t0))
-        ey.append(abs(angle_diff(pose["yaw_deg"], yaw_of(r0))))
+        ey.append(abs(angle_diff(pose["yaw_deg"], yaw_deg(r0))))
         st.append(pose["t_std"])
         sy.append(pose["yaw_std_deg"])
     return np.array(et), np.array(ey), np.array(st), np.array(sy)
