@@ -294,18 +294,24 @@ def test_writer_refuses_what_it_cannot_write(tmp_path):
         write_opencood([Pair(o, o, 0, "000", "0001")], tmp_path)
 
 
+def _simulate_opencood(tmp_path, *args):
+    """``coid simulate ARGS --format opencood`` at a small image size, seed 4; its folder."""
+    pytest.importorskip("open3d")
+    pytest.importorskip("libsumo")
+    out = tmp_path / "sim"
+    assert main(["simulate", *args, "--seed", "4", "--width", "320", "--height", "180",
+                 "--out", str(out), "--format", "opencood", "--no-progress"]) == 0
+    return out
+
+
 def test_simulate_opencood_import_evaluate_same_figures(tmp_path):
     """coid simulate --format opencood, then import-opencood: the methods that need no
     appearance score the imported set as they score the simulator's own shards."""
-    pytest.importorskip("open3d")
-    pytest.importorskip("libsumo")
     from coid.eval.protocol import evaluate
     from coid.matchers.registry import get_matcher
 
-    out = tmp_path / "sim"
-    assert main(["simulate", "--scenarios", "tee,cross", "--pairs", "6", "--pairs-per-run", "2",
-                 "--seed", "4", "--width", "320", "--height", "180", "--out", str(out),
-                 "--format", "opencood", "--no-progress"]) == 0
+    out = _simulate_opencood(tmp_path, "--scenarios", "tee,cross", "--pairs", "6",
+                             "--pairs-per-run", "2")
     assert sorted(p.name for p in (out / "opencood").iterdir()) == ["0000", "0001", "0002"]
     back = _import(tmp_path, "opencood", out / "opencood")
     own = npz.load(out)
@@ -325,12 +331,7 @@ def test_simulate_opencood_import_evaluate_same_figures(tmp_path):
 def test_simulate_opencood_writes_every_agent_of_a_scene(tmp_path):
     """With --agents 3 each timestamp has three CAV files, and the import yields every agent
     pair of the scene, as the simulator's own shards do."""
-    pytest.importorskip("open3d")
-    pytest.importorskip("libsumo")
-    out = tmp_path / "sim"
-    assert main(["simulate", "--scenarios", "cross", "--pairs", "2", "--agents", "3",
-                 "--seed", "4", "--width", "320", "--height", "180", "--out", str(out),
-                 "--format", "opencood", "--no-progress"]) == 0
+    out = _simulate_opencood(tmp_path, "--scenarios", "cross", "--pairs", "2", "--agents", "3")
     frames: dict[tuple, int] = {}
     for f in (out / "opencood").glob("*/*/*.yaml"):
         frames[(f.parts[-3], f.stem)] = frames.get((f.parts[-3], f.stem), 0) + 1
