@@ -82,6 +82,28 @@ def test_opv2v_pairs_ground_truth_frames_and_gnss(tmp_path):
     np.testing.assert_allclose(b.pos_world_clean[_row(b, 101)], [10.0, -30.0, 0.9], atol=1e-5)
 
 
+def test_opencood_scene_of_three_cavs_stores_each_agent_once(tmp_path, capsys):
+    """A timestamp of three CAVs is one scene: each CAV's graph once, with its folder id as
+    agent_id, so tracks keep the agent pairs apart and the joint evaluation runs."""
+    from coid.matchers.coid import track_key
+
+    ps = _import(tmp_path, "opencood", FIX / "opv2v")
+    assert ps.multi_agent and ps.array("scene_id").tolist() == [0, 0, 0, 1, 1]
+    assert ps.array("agent_id").tolist() == [1732, 1745, 1760, 1732, 1745]
+    run = "2021_08_22_21_41_24"
+    keys = [track_key(p) for p in ps.pairs()]
+    assert keys == [(run, 1732, 1745), (run, 1732, 1760), (run, 1745, 1760), (run, 1732, 1745)]
+    capsys.readouterr()
+    out = tmp_path / "opv2v.npz"
+    assert main(["evaluate", str(out), "--method", "gnss", "--joint", "--no-progress"]) == 0
+    assert "2 scenes, 4 agent pairs" in capsys.readouterr().out
+
+
+def test_two_agent_imports_keep_the_pair_layout(tmp_path):
+    for kind, src in (("opencood", FIX / "v2v4real"), ("v2x-seq", FIX / "v2x-seq-spd")):
+        assert not _import(tmp_path, kind, src).multi_agent, kind
+
+
 def test_gnss_noise_where_no_predicted_pose(tmp_path):
     clean = list(_import(tmp_path, "opencood", FIX / "opv2v").pairs())
     noisy = list(_import(tmp_path, "opencood", FIX / "opv2v", "--gnss-noise", "1.2,0.2",
@@ -100,14 +122,15 @@ def test_info_says_where_gnss_equals_the_true_pose(tmp_path, capsys):
     capsys.readouterr()
     assert main(["info", str(tmp_path / "opv2v.npz")]) == 0
     out = capsys.readouterr().out
-    # 1745's two frames (00000 in two pairs), 1732's 00001, 1760's (no predicted_ego_pos)
-    assert "GNSS pose = true pose" in out and "6 of 8 graphs" in out
+    # each graph once: 1745's two frames, 1732's 00001, 1760's (no predicted_ego_pos)
+    assert "GNSS pose = true pose" in out and "4 of 5 graphs" in out
     assert "predicted_ego_pos equals true_ego_pos" in out
     assert main(["import-opencood", str(FIX / "opv2v"), str(tmp_path / "n.npz"),
                  "--gnss-noise", "1,1"]) == 0
     capsys.readouterr()
     assert main(["info", str(tmp_path / "n.npz"), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["graphs_gnss_equals_clean_pose"] == 4
+    # 1760's frame gets the noise; the three with predicted_ego_pos keep theirs
+    assert json.loads(capsys.readouterr().out)["graphs_gnss_equals_clean_pose"] == 3
 
 
 def test_min_points_keeps_boxes_with_enough_lidar_points(tmp_path):
@@ -338,6 +361,8 @@ def test_simulate_opencood_writes_every_agent_of_a_scene(tmp_path):
     assert len(frames) == 2 and set(frames.values()) == {3}
     back = _import(tmp_path, "opencood", out / "opencood")
     own = npz.load(out)
-    assert len(back) == len(own) == 6
+    assert len(back) == len(own) == 6 and back.multi_agent and own.multi_agent
+    assert [(p.a.meta["agent_id"], p.b.meta["agent_id"]) for p in back.pairs()] == \
+        [(1, 2), (1, 3), (2, 3)] * 2
     assert sorted(p.ground_truth().shape[0] for p in back.pairs()) == \
         sorted(p.ground_truth().shape[0] for p in own.pairs())

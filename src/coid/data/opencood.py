@@ -33,7 +33,9 @@ World positions go through ``predicted_ego_pos`` where a frame has it:
 ``T_lidar_noisy = T(predicted_ego) T(true_ego)^-1 T(lidar)`` (the LiDAR keeps its mount on the
 car); otherwise through the true LiDAR pose plus ``gnss_noise`` (metres per axis, degrees of yaw,
 drawn per agent and frame from ``seed``). Each unordered pair of agents at a timestamp is one
-pair, the smaller id as ``a``; a run is a scenario.
+pair, the smaller id as ``a``; a run is a scenario. A timestamp is a scene: where one has more
+than two agents, each agent's graph is stored once, with ``scene_id`` and ``agent_id`` (the
+folder's id), so tracks and joint matching tell the agents apart.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ from coid.data.v2x_frames import (
     carla_matrix,
     coco_of,
     mirrored,
-    pair_arrays,
+    scene_arrays,
     yaw_noise_pose,
 )
 from coid.data.v2x_yaml import load_yaml
@@ -202,8 +204,10 @@ def read_pcd(path: Path, mirror: bool) -> np.ndarray:
 
 def import_opencood(root, gnss_noise=(0.0, 0.0), min_points: int | None = None, seed: int = 0,
                     progress=None) -> dict:
-    """coid's pair arrays of every unordered agent pair at every timestamp under ``root``."""
-    pairs, unlinked = [], []
+    """coid's arrays of every timestamp under ``root`` with two agents or more: every unordered
+    agent pair; where a timestamp has more than two, each agent's graph once with ``scene_id``
+    and ``agent_id`` (its folder's id), as ``v2x_frames.scene_arrays`` lays them out."""
+    scenes, unlinked = [], []
     found = scenarios(Path(root))
     names = [s.name for s in found]
     for si, scen in enumerate(progress(found) if progress else found):
@@ -226,13 +230,12 @@ def import_opencood(root, gnss_noise=(0.0, 0.0), min_points: int | None = None, 
                     v = AgentView(v.centre[keep], v.size[keep], v.yaw[keep], v.label[keep],
                                   v.ids[keep], v.pose, v.clean_pose, v.agent, v.measured_boxes)
                 views.append(v)
-            for i in range(len(views)):
-                for j in range(i + 1, len(views)):
-                    pairs.append((run, ts, views[i], views[j]))
-    if not pairs:
+            if len(views) >= 2:
+                scenes.append((run, ts, views, [int(v.agent) for v in views]))
+    if not scenes:
         raise DataError(f"{root}: no timestamp has two agents: no pair to write")
-    for _, _, a, b in pairs:
-        for v in (a, b):
+    for _, _, views, _ in scenes:
+        for v in views:
             if len(np.unique(v.ids)) != len(v.ids):
                 raise DataError(f"{root}: agent {v.agent} repeats an object id in one frame")
-    return pair_arrays(pairs, f"opencood:{Path(root).name}")
+    return scene_arrays(scenes, f"opencood:{Path(root).name}")

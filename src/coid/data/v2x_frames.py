@@ -120,6 +120,32 @@ class AgentView:
 def pair_arrays(pairs: list[tuple[str, str, AgentView, AgentView]], source: str) -> dict:
     """coid's pair arrays (``npz.py``'s layout) of (run, frame, a, b) tuples."""
     views = [v for _, _, a, b in pairs for v in (a, b)]
+    names = [f"{run}/{v.agent}_{frame}" for run, frame, a, b in pairs for v in (a, b)]
+    return _arrays(views, names, [run for run, *_ in pairs], source)
+
+
+def scene_arrays(scenes: list[tuple[str, str, list[AgentView], list[int]]], source: str) -> dict:
+    """coid's arrays of (run, frame, views, agent ids) scenes, the views in agent-id order.
+
+    Where every scene has two agents, the two-graph pairs of ``pair_arrays``; where one has more,
+    npz's scene layout (as ``coid simulate --agents N`` writes it): each view stored once, with
+    ``scene_id`` and ``agent_id``, and every unordered agent pair of a scene, the lower id as a,
+    so that a track (run and agent pair) follows one pair of agents. Scenes of one agent are
+    dropped."""
+    scenes = [s for s in scenes if len(s[2]) >= 2]
+    if all(len(views) == 2 for _, _, views, _ in scenes):
+        return pair_arrays([(run, frame, *views) for run, frame, views, _ in scenes], source)
+    views = [v for _, _, vs, _ in scenes for v in vs]
+    names = [f"{run}/{v.agent}_{frame}" for run, frame, vs, _ in scenes for v in vs]
+    runs = [run for run, _, vs, _ in scenes for _ in range(len(vs) * (len(vs) - 1) // 2)]
+    out = _arrays(views, names, runs, source)
+    out["scene_id"] = np.repeat(np.arange(len(scenes), dtype=np.int64),
+                                [len(vs) for _, _, vs, _ in scenes])
+    out["agent_id"] = np.concatenate([ids for *_, ids in scenes]).astype(np.int64)
+    return out
+
+
+def _arrays(views: list[AgentView], names: list[str], pair_run: list[str], source: str) -> dict:
     sizes = [len(v) for v in views]
 
     def cat(f, width, dtype):
@@ -136,10 +162,9 @@ def pair_arrays(pairs: list[tuple[str, str, AgentView, AgentView]], source: str)
            "gnss_pose": np.stack([v.pose for v in views]).astype(np.float64),
            "clean_pose": np.stack([v.clean_pose for v in views]).astype(np.float64),
            # run/agent_frame: Pair.frame is what follows the last "/" and its first "_"
-           "graph_name": np.array([f"{run}/{v.agent}_{frame}" for run, frame, a, b in pairs
-                                   for v in (a, b)]),
-           "pair_id": np.arange(len(pairs), dtype=np.int64),
-           "pair_run": np.array([run for run, _, _, _ in pairs]),
+           "graph_name": np.array(names),
+           "pair_id": np.arange(len(pair_run), dtype=np.int64),
+           "pair_run": np.array(pair_run),
            "source": np.array(source)}
     if all(v.measured_boxes for v in views):
         out["box_size"] = cat(lambda v: v.size, 3, np.float32)
