@@ -104,6 +104,22 @@ def test_two_agent_imports_keep_the_pair_layout(tmp_path):
         assert not _import(tmp_path, kind, src).multi_agent, kind
 
 
+def test_a_run_whose_agent_pair_changes_is_stored_as_scenes():
+    """Two CAVs a timestamp, but CAV 3 takes CAV 2's place: the agents are told apart."""
+    from coid.data.v2x_frames import AgentView, scene_arrays
+
+    def view(agent):
+        return AgentView(np.zeros((1, 3)), np.ones((1, 3)), np.zeros(1), np.full(1, 2),
+                         np.array([7]), np.eye(4), np.eye(4), str(agent))
+
+    same = [("r", "0", [view(1), view(2)], [1, 2]), ("r", "1", [view(1), view(2)], [1, 2])]
+    assert "scene_id" not in scene_arrays(same, "t")
+    out = scene_arrays([same[0], ("r", "1", [view(1), view(3)], [1, 3])], "t")
+    assert out["agent_id"].tolist() == [1, 2, 1, 3]
+    ps = npz.PairSet(out, feature_dim=None)
+    assert [(p.a.meta["agent_id"], p.b.meta["agent_id"]) for p in ps.pairs()] == [(1, 2), (1, 3)]
+
+
 def test_gnss_noise_where_no_predicted_pose(tmp_path):
     clean = list(_import(tmp_path, "opencood", FIX / "opv2v").pairs())
     noisy = list(_import(tmp_path, "opencood", FIX / "opv2v", "--gnss-noise", "1.2,0.2",

@@ -127,13 +127,15 @@ def pair_arrays(pairs: list[tuple[str, str, AgentView, AgentView]], source: str)
 def scene_arrays(scenes: list[tuple[str, str, list[AgentView], list[int]]], source: str) -> dict:
     """coid's arrays of (run, frame, views, agent ids) scenes, the views in agent-id order.
 
-    Where every scene has two agents, the two-graph pairs of ``pair_arrays``; where one has more,
-    npz's scene layout (as ``coid simulate --agents N`` writes it): each view stored once, with
-    ``scene_id`` and ``agent_id``, and every unordered agent pair of a scene, the lower id as a,
-    so that a track (run and agent pair) follows one pair of agents. Scenes of one agent are
-    dropped."""
+    Where every run is one pair of agents throughout, the two-graph pairs of ``pair_arrays``;
+    otherwise (a scene of more agents, or a run whose pair changes) npz's scene layout, as
+    ``coid simulate --agents N`` writes it: each view stored once, with ``scene_id`` and
+    ``agent_id``, and every unordered agent pair of a scene, the lower id as a, so that a track
+    (run and agent pair) follows one pair of agents. Scenes of one agent are dropped."""
     scenes = [s for s in scenes if len(s[2]) >= 2]
-    if all(len(views) == 2 for _, _, views, _ in scenes):
+    pairs_of_run = {(run, tuple(ids)) for run, _, _, ids in scenes}
+    if len(pairs_of_run) == len({run for run, *_ in pairs_of_run}) and \
+            all(len(views) == 2 for _, _, views, _ in scenes):
         return pair_arrays([(run, frame, *views) for run, frame, views, _ in scenes], source)
     views = [v for _, _, vs, _ in scenes for v in vs]
     names = [f"{run}/{v.agent}_{frame}" for run, frame, vs, _ in scenes for v in vs]
