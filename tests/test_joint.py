@@ -101,6 +101,36 @@ def test_match_many_identities_and_poses():
         coid.match_many([a])
 
 
+def test_match_many_gives_each_pair_the_transform_between_the_sensors():
+    """Three lidar agents around one junction: every pair's ``sensor_a_to_b`` is the true
+    transform from a's sensor frame to b's, as ``coid.match`` gives it."""
+    rng = np.random.default_rng(5)
+    world = np.column_stack([rng.uniform(-15, 15, 10), rng.uniform(-15, 15, 10),
+                             rng.uniform(0, 1, 10)])
+    poses = []
+    for yaw, t in ((0.0, (-20.0, 0.0)), (90.0, (0.0, -20.0)), (200.0, (18.0, 6.0))):
+        g = np.eye(4)
+        c, s = np.cos(np.radians(yaw)), np.sin(np.radians(yaw))
+        g[:2, :2] = [[c, -s], [s, c]]
+        g[:3, 3] = [t[0], t[1], 1.6]
+        poses.append(g)
+    obs = []
+    for g, keep in zip(poses, (slice(0, 8), slice(1, 10), slice(2, 10))):
+        p = (world[keep] - g[:3, 3]) @ g[:3, :3]
+        d = np.array([1.0, 0, 0]) @ g[:3, :3]  # every box along world x, in this sensor
+        boxes = np.column_stack([p, np.tile([4.5, 1.8, 1.5, np.arctan2(d[1], d[0])],
+                                            (len(p), 1))])
+        obs.append(coid.observe_boxes(boxes, "lidar", g, labels=[2] * len(p)))
+    for method in ("gnss", "coid-nognss"):
+        out = coid.match_many(obs, method=method)
+        assert len(out["pairs"]) == 3
+        for entry in out["pairs"]:
+            k, q = entry["a"], entry["b"]
+            want = np.linalg.inv(poses[q]) @ poses[k]
+            got = np.asarray(entry["relative_pose"]["sensor_a_to_b"])
+            np.testing.assert_allclose(got, want, atol=0.05, err_msg=f"{method} {k}-{q}")
+
+
 def _scene_file(tmp_path, n_scenes=4):
     rng = np.random.default_rng(0)
     scenes = []

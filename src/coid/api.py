@@ -181,8 +181,9 @@ def match_many(observations: list, method: str | None = None, threshold: float |
     cycle-consistent (``coid.matchers.joint``): ``identities`` lists, per identity, each
     agent's object index or -1 where that agent did not see it; ``pairs`` gives, for every agent
     pair a < b, the matches the identities imply and the relative pose (bird's-eye a -> b, fit
-    on them where two or more; else the pairwise matcher's own, where it has one)."""
-    from coid.matchers.joint import bev_pose, solve
+    on them where two or more; else the pairwise matcher's own, where it has one), with
+    ``sensor_a_to_b`` as ``match`` gives it."""
+    from coid.matchers.joint import pair_pose, solve
 
     if not isinstance(observations, (list, tuple)) or len(observations) < 2:
         raise DataError("match_many takes a list of two or more observations")
@@ -200,8 +201,7 @@ def match_many(observations: list, method: str | None = None, threshold: float |
     res = solve(m, obs, float(threshold))
     pairs = []
     for (k, q), found in res.joint.items():
-        pose = bev_pose(obs[k], obs[q], found.pairs) or \
-            res.pairwise[k, q].extra.get("relative_pose")
+        pose = pair_pose(obs[k], obs[q], found, res.pairwise[k, q])
         entry = {"a": k, "b": q, "matches": [{"a": int(i), "b": int(j), "confidence": float(c)}
                                              for (i, j), c in zip(found.pairs, found.confidence,
                                                                   strict=True)]}

@@ -29,8 +29,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from coid.data.types import Matches, Observation, Pair
+from coid.data.types import Matches, Observation, Pair, yaw_of
 from coid.matchers.registration import kabsch_2d
+from coid.matchers.sensorpose import sensor_a_to_b
 
 CLIP = 30.0  # evidence for a pair beyond this says nothing more
 # evidence against a pair counts at most this much: an agent pair whose pose went wrong would
@@ -157,9 +158,21 @@ def bev_pose(a: Observation, b: Observation, pairs: np.ndarray) -> dict | None:
     pa, pb = a.bev[pairs[:, 0]], b.bev[pairs[:, 1]]
     r, t = kabsch_2d(pa, pb)
     rms = float(np.sqrt(((pa @ r.T + t - pb) ** 2).sum(1).mean()))
-    return {"frame": "bird's-eye a -> b", "yaw_deg": float(np.degrees(np.arctan2(r[1, 0],
-                                                                                 r[0, 0]))),
+    return {"frame": "bird's-eye a -> b", "yaw_deg": float(np.degrees(yaw_of(r))),
             "t": [float(t[0]), float(t[1])], "n_matches": int(len(pairs)), "rms_m": rms}
+
+
+def pair_pose(a: Observation, b: Observation, joint: Matches, pairwise: Matches) -> dict | None:
+    """Agent a's pose relative to b for ``match_many``: ``bev_pose`` on the joint matches where
+    two or more, else the pairwise matcher's own; with ``sensor_a_to_b``, the 4x4 transform from
+    a's sensor frame to b's, as ``coid.match`` gives it."""
+    pose, found = bev_pose(a, b, joint.pairs), joint.pairs
+    if pose is None:
+        pose, found = pairwise.extra.get("relative_pose"), pairwise.pairs
+    if pose is None:
+        return None
+    t_ab = sensor_a_to_b(Pair(a, b), pose, found)
+    return pose if t_ab is None else {**pose, "sensor_a_to_b": t_ab.tolist()}
 
 
 def solve(matcher, observations: list[Observation], threshold: float,
