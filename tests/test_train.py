@@ -85,6 +85,24 @@ def test_export_and_matchers(tiny_npz, tmp_path):
     assert not DmgmNoGnssMatcher(checkpoint=tmp_path / "n.pt").needs_world
 
 
+def test_checkpoint_config_records_out_without_this_machines_path(tiny_npz, tmp_path,
+                                                                   monkeypatch, capsys):
+    """``coid train``'s checkpoint records ``out`` relative to the working directory where it
+    lies below it, else by its last part only: never an absolute path."""
+    import yaml
+
+    from coid.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    for out, stored in ((tmp_path / "runs" / "t", "runs/t"),
+                        (tmp_path.parent / "elsewhere", "elsewhere")):
+        path = tmp_path / "t.yaml"
+        path.write_text(yaml.safe_dump(config(tiny_npz, out, epochs=1, dev_runs="")))
+        assert main(["train", str(path), "--export", str(tmp_path / "t.pt")]) == 0
+        for ck in (out / "last.pt", tmp_path / "t.pt"):
+            assert load_checkpoint(ck)["train"]["out"] == stored, ck
+
+
 def test_set_overrides(tmp_path):
     path = tmp_path / "c.yaml"
     path.write_text("epochs: 5\nmodel:\n  steps: 3\n")

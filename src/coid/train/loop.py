@@ -160,6 +160,13 @@ def dev_f1(model, arch: str, pairs: list, items: list, threshold: float,
     return out
 
 
+def stored_out(out) -> str:
+    """``out`` as a checkpoint's config records it: relative to the working directory where it
+    lies below it, else its last part, so that no machine's absolute path ships in a file."""
+    path, here = Path(out).resolve(), Path.cwd().resolve()
+    return str(path.relative_to(here)) if path.is_relative_to(here) else path.name
+
+
 def _rng_state() -> dict:
     st = np.random.get_state()
     return {"torch": torch.get_rng_state(), "numpy": [st[1].tolist(), int(st[2])],
@@ -243,7 +250,8 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
     every = 60.0 * float(cfg["checkpoint_minutes"])
 
     def state(epoch: int, seconds: float, row: dict, **partial) -> dict:
-        return {"format": FORMAT, "arch": arch, "model": cfg["model"], "train": cfg,
+        return {"format": FORMAT, "arch": arch, "model": cfg["model"],
+                "train": {**cfg, "out": stored_out(cfg["out"])},
                 "state_dict": model.state_dict(), "optimizer": opt.state_dict(),
                 "epoch": epoch, "rng": _rng_state(), "history": history, "seconds": seconds,
                 "metrics": row, "code_version": code_version(), **partial}
