@@ -130,3 +130,17 @@ def test_threshold_scan_agrees_with_the_protocol_s_fit():
     assert curve["best"] == fit["threshold"]
     np.testing.assert_allclose(curve["prf"][:, 2], fit["grid_f1"])
     assert (curve["lo"][:, 2] <= curve["prf"][:, 2] + 1e-9).all()
+
+
+def test_threshold_curve_and_the_fit_share_one_pick_first_on_ties():
+    from coid.eval import studies
+    from coid.eval.protocol import best_on_grid
+
+    # [T=3, P=2, 3] counts (correct, retrieved, truth): thresholds 0.2 and 0.5 tie at F1 0.8
+    counts = np.array([[[0, 4, 3], [2, 2, 2]], [[2, 3, 3], [2, 2, 2]], [[3, 4, 3], [1, 1, 2]]])
+    grid = np.array([0.1, 0.2, 0.5])
+    threshold, f1, prf = best_on_grid(counts, grid)
+    assert threshold == 0.2 and f1 == pytest.approx(0.8)
+    curve = studies.threshold_curve(counts, np.array(["1", "2"]), grid, 20, 0)
+    assert (curve["best"], curve["best_f1"]) == (threshold, f1)
+    np.testing.assert_array_equal(curve["prf"], prf)

@@ -138,11 +138,18 @@ def fit_threshold(matcher: Matcher, pairs: list[Pair], prepared: list) -> dict:
                         "threshold cannot be fit on them; calibrate on runs with covisible "
                         "objects, or give --threshold")
     counts = scan(matcher, prepared, gts, grid)
-    f1s = metrics.prf_arrays(counts.sum(1))[:, 2]
-    best = int(np.argmax(f1s))
-    return {"threshold": float(grid[best]), "f1": float(f1s[best]), "grid": grid.tolist(),
-            "grid_f1": [float(f) for f in f1s], "counts": counts,
+    threshold, f1, prf = best_on_grid(counts, grid)
+    return {"threshold": threshold, "f1": f1, "grid": grid.tolist(),
+            "grid_f1": [float(f) for f in prf[:, 2]], "counts": counts,
             "runs": np.array([p.run for p in pairs])}
+
+
+def best_on_grid(counts: np.ndarray, grid) -> tuple[float, float, np.ndarray]:
+    """The threshold of ``grid`` of the best pooled F1 over per-pair ``counts`` [T, P, 3] (the
+    first on ties), that F1, and the pooled [T, 3] precision, recall and F1."""
+    prf = metrics.prf_arrays(np.asarray(counts).sum(1))
+    best = int(np.argmax(prf[:, 2]))
+    return float(np.asarray(grid)[best]), float(prf[best, 2]), prf
 
 
 def calibrate(matcher: Matcher, calib: PairSet, show: bool = True, bar=None) -> dict:

@@ -10,19 +10,19 @@ import numpy as np
 
 from coid.data.types import Pair
 from coid.eval import metrics
+from coid.eval.protocol import best_on_grid
 from coid.matchers.base import Matcher
 
 
 def threshold_curve(counts: np.ndarray, runs: np.ndarray, grid: np.ndarray,
                     n_boot: int, seed: int) -> dict:
-    """Pooled P, R, F1 over ``grid`` with bootstrap bands; ``best`` is the argmax of F1 (the
-    first on ties, as ``protocol.fit_threshold`` picks)."""
-    pooled = metrics.prf_arrays(counts.sum(1))
+    """Pooled P, R, F1 over ``grid`` with bootstrap bands; ``best`` is the threshold that
+    ``protocol.fit_threshold`` picks from the same counts (``best_on_grid``)."""
+    best, best_f1, pooled = best_on_grid(counts, grid)
     _, rc = metrics.per_run(counts, runs)
     lo, hi = metrics.bootstrap_prf(rc, n_boot, seed)
-    best = int(np.argmax(pooled[:, 2]))
     return {"grid": np.asarray(grid, float), "prf": pooled, "lo": lo, "hi": hi,
-            "best": float(grid[best]), "best_f1": float(pooled[best, 2])}
+            "best": best, "best_f1": best_f1}
 
 
 def ap_interval(confidence: list[np.ndarray], correct: list[np.ndarray], n_truth: np.ndarray,
