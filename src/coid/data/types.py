@@ -46,6 +46,13 @@ def bev_basis(frame: str) -> np.ndarray:
     return _TO_BEV_UP[frame]
 
 
+def horizontal_fov(frame: str, camera_fov_deg: float) -> float:
+    """The horizontal field of view (degrees) of a ``frame``'s sensor: a camera's
+    ``camera_fov_deg``, a LiDAR's all round (360)."""
+    bev_basis(frame)
+    return 360.0 if frame == "lidar" else float(camera_fov_deg)
+
+
 def bev_heading(yaw: np.ndarray, frame: str) -> np.ndarray:
     """[n] bird's-eye heading (radians from u toward v) of boxes of yaw [n] in ``frame``."""
     bev_basis(frame)

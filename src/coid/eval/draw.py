@@ -1,26 +1,51 @@
-"""The one way a pair's two camera views are drawn, for ``coid view`` and the report's
+"""The one way a pair's two sensor views are drawn, for ``coid view`` and the report's
 qualitative figures: each view's rendered frame (or a blank canvas of the camera's size), its
-objects at their pixel positions, and correspondence lines from one view to the other.
+objects at their pixel positions (a LiDAR's as a 360° panorama), and correspondence lines from
+one view to the other; and the boxes' bird's-eye footprints for the bird's-eye plot.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from coid.data.types import CLASS_NAMES, Pair
+from coid.data.types import CLASS_NAMES, Pair, bev_basis
 
 CANVAS = (1920, 1080)  # the CAD cameras' size, for data that stores no frame
 RIGHT, WRONG, MISSED = "#1a9e1a", "#d62728", "#ff9f1c"
 
 
 def pixels(obs, w: int, h: int) -> np.ndarray:
-    """[n, 2] the stored pixel centres, or a 120° pinhole projection of the camera-frame
-    positions where none are stored."""
+    """[n, 2] the stored pixel centres, else a 120° pinhole projection of a camera's positions,
+    or a LiDAR's all round: a cylindrical panorama, straight ahead at the centre, behind at the
+    edges, w / 2π pixels per radian both ways."""
     if obs.pix is not None:
         return obs.pix
+    if obs.frame == "lidar":
+        u, v, up = (obs.pos @ bev_basis(obs.frame).T).T
+        per_rad = w / (2 * np.pi)
+        return np.stack([w / 2 + per_rad * np.arctan2(u, v),
+                         h / 2 - per_rad * np.arctan2(up, np.hypot(u, v))], 1)
     f = (w / 2) / np.tan(np.radians(60))
     z = np.maximum(obs.pos[:, 2], 0.1)
     return np.stack([w / 2 + f * obs.pos[:, 0] / z, h / 2 + f * obs.pos[:, 1] / z], 1)
+
+
+def footprints(obs, world: bool) -> np.ndarray | None:
+    """[n, 4, 2] the corners of each box's bird's-eye footprint (length along its heading): in
+    the sensor's bird's-eye plane (u, v), or with ``world`` in world x-y through the GNSS pose.
+    None where the observation has no boxes, or for ``world`` no GNSS pose."""
+    if not obs.has_boxes or (world and (obs.gnss_pose is None or obs.pos_world is None)):
+        return None
+    heading = obs.heading
+    half = np.asarray(obs.box_size, np.float64)[:, None, :2] / 2 * \
+        np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], np.float64)[None]
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    off = np.stack([c * half[..., 0] - s * half[..., 1], s * half[..., 0] + c * half[..., 1]], -1)
+    if not world:
+        return obs.bev[:, None].astype(np.float64) + off
+    # the bird's-eye axes (u, v) in the world plane, for a level sensor
+    to_world = (np.asarray(obs.gnss_pose, np.float64)[:3, :3] @ bev_basis(obs.frame).T)[:2, :2]
+    return obs.world_xy[:, None].astype(np.float64) + off @ to_world.T
 
 
 def match_lines(pred, gt, missed: bool = True) -> list[tuple[int, int, str, str]]:
@@ -86,7 +111,7 @@ def two_views(fig, axes, pair: Pair, images=(None, None), lines=(), matched=None
 
 
 def camera_centres(pair: Pair):
-    """Each vehicle's camera in the world x-y plane as (centre [2], forward unit vector [2]),
+    """Each vehicle's sensor in the world x-y plane as (centre [2], forward unit vector [2]),
     from its GNSS pose, else a rigid fit of its camera-frame positions onto its world positions;
     None where unknown."""
     from coid.data.perturb import procrustes
@@ -102,7 +127,8 @@ def camera_centres(pair: Pair):
             centre = t[:2]
         else:
             return None
-        forward = np.asarray(rot)[:2, 2]  # the camera's z axis (forward) in the world plane
+        # the sensor's forward axis (camera z, lidar x) in the world plane
+        forward = (np.asarray(rot) @ bev_basis(o.frame)[1])[:2]
         norm = np.linalg.norm(forward)
         out.append((np.asarray(centre, float), forward / norm if norm > 1e-9 else None))
     return out

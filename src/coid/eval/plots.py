@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from coid.data.extras import install_hint
-from coid.data.types import CLASS_NAMES
-from coid.eval.draw import CANVAS, MISSED, RIGHT, WRONG, match_lines, two_views
+from coid.data.types import CLASS_NAMES, horizontal_fov
+from coid.eval.draw import CANVAS, MISSED, RIGHT, WRONG, footprints, match_lines, two_views
 
 DPI = 110
 PAPER = "#555555"
@@ -199,7 +199,9 @@ def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
     for ax, obs, side, (w, h, rendered) in zip(views, (pair.a, pair.b), "ab", drawn):
         classes = ", ".join(f"{n} {CLASS_NAMES.get(int(c), '?')}" for c, n in
                             zip(*np.unique(obs.labels_or_zeros(), return_counts=True)))
-        ax.set_title(f"vehicle {side}: {len(obs)} objects ({classes}) at their pixel positions, "
+        where = "all round (a 360° panorama)" if obs.pix is None and obs.frame == "lidar" \
+            else "at their pixel positions"
+        ax.set_title(f"vehicle {side}: {len(obs)} objects ({classes}) {where}, "
                      f"{'rendered frame' if rendered else f'{w}x{h} canvas'}", fontsize=9)
     _bev(bev, pair, pred, truth, missed, centres)
     ok = sum((i, j) in truth for i, j in pred)
@@ -212,8 +214,8 @@ def qualitative(pair, outcome, method: str, path: Path, images=(None, None),
 def _bev(ax, pair, pred, truth, missed, centres):
     if pair.a.pos_world is None or pair.b.pos_world is None:
         a, b = pair.a.bev, pair.b.bev
-        ax.set_title("bird's-eye, camera frames (no world positions)", fontsize=9)
-        unit = "camera"
+        ax.set_title("bird's-eye, sensor frames (no world positions)", fontsize=9)
+        unit = "sensor"
     else:
         a, b = pair.a.world_xy, pair.b.world_xy
         ax.set_title("bird's-eye, world frame (through each GNSS pose)", fontsize=9)
@@ -225,18 +227,24 @@ def _bev(ax, pair, pred, truth, missed, centres):
         ax.plot([a[i, 0], b[j, 0]], [a[i, 1], b[j, 1]], "--", lw=2.0, zorder=3, color=MISSED)
     ax.plot(a[:, 0], a[:, 1], "o", ms=6, mfc="none", mec="C0", mew=1.4, label="vehicle a")
     ax.plot(b[:, 0], b[:, 1], "^", ms=6, mfc="none", mec="C1", mew=1.4, label="vehicle b")
-    if centres is not None and unit == "world":
-        from matplotlib.patches import Wedge
+    from matplotlib.patches import Polygon, Wedge
 
-        for (c, forward), colour, name in zip(centres, ("C0", "C1"), ("a", "b")):
+    for obs, colour in ((pair.a, "C0"), (pair.b, "C1")):
+        corners = footprints(obs, world=unit == "world")
+        for quad in () if corners is None else corners:  # each 3D box's footprint
+            ax.add_patch(Polygon(quad, closed=True, fill=False, ec=colour, lw=0.9, alpha=0.8))
+    if centres is not None and unit == "world":
+        for (c, forward), obs, colour, name in zip(centres, (pair.a, pair.b), ("C0", "C1"),
+                                                   ("a", "b")):
             ax.plot(c[0], c[1], "s", color=colour, ms=8)
-            if forward is not None:  # heading and the 120° field of view, 30 m deep
+            if forward is not None:  # heading and the field of view (a LiDAR's all round), 30 m
                 heading = np.degrees(np.arctan2(forward[1], forward[0]))
-                ax.add_patch(Wedge(c, 30.0, heading - FOV_DEG / 2, heading + FOV_DEG / 2,
+                half = horizontal_fov(obs.frame, FOV_DEG) / 2
+                ax.add_patch(Wedge(c, 30.0, heading - half, heading + half,
                                    color=colour, alpha=0.07, lw=0))
                 ax.annotate("", c + 6 * forward, c, arrowprops={"arrowstyle": "->",
                                                                 "color": colour, "lw": 1.4})
-            ax.annotate(f"camera {name}", (c[0], c[1]), xytext=(-8, -12), ha="right",
+            ax.annotate(f"{obs.frame} {name}", (c[0], c[1]), xytext=(-8, -12), ha="right",
                         textcoords="offset points", fontsize=7, color=colour)
     # labels beside the markers (6-point markers), a's up-left and b's down-right
     for k, (x, y) in enumerate(a):
@@ -246,8 +254,8 @@ def _bev(ax, pair, pred, truth, missed, centres):
         ax.annotate(str(k), (x, y), xytext=(6, -5), ha="left", va="top",
                     textcoords="offset points", fontsize=6.5, color="C1")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel(f"{unit} x (m)")
-    ax.set_ylabel(f"{unit} y (m)" if unit == "world" else "camera z, forward (m)")
+    ax.set_xlabel(f"{unit} x (m)" if unit == "world" else "sensor right (m)")
+    ax.set_ylabel(f"{unit} y (m)" if unit == "world" else "sensor forward (m)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
 
