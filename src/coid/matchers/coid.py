@@ -38,6 +38,7 @@ from coid.matchers.registration import (
     score_poses,
     translation_consensus,
     unexplained_in_view,
+    view_fovs,
 )
 from coid.matchers.registry import shipped_weights
 from coid.matchers.scorer import PairScorer, as_float32, candidate_features, embed
@@ -63,7 +64,7 @@ DEFAULTS = {
     "prune_ambiguous": False,
     "visibility_weight": 0.5,
     "visibility_range": 30.0,  # m
-    "fov_deg": 120.0,  # the cameras' horizontal field of view (the CAD data's)
+    "fov_deg": 120.0,  # the cameras' horizontal field of view (CAD's); a LiDAR sees all round
     # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track)
     "track": False,
     "track_max_gap": 5,  # frames; a longer gap starts the track afresh
@@ -167,7 +168,8 @@ class CoidMatcher(Matcher):
         rank = (scorer or self.scorer).rank
         learned = (self.variant != "gnss" and k > 1 and self.options["rerank"] == "learned"
                    and rank is not None and pair is not None)
-        poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate, rerank=not learned)
+        poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate, rerank=not learned,
+                                     fov=view_fovs(pair, self.options["fov_deg"]) if pair else None)
         if not learned or len(poses) == 1:
             return poses, None
         score = rank_scores(hypothesis_cues(pair, a, b, allowed, poses, self.options, tuple(rank)),
@@ -181,10 +183,11 @@ class CoidMatcher(Matcher):
         return [poses[h] for h in order], e / e.sum()
 
     def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1, gate=None,
-                        rerank: bool = True) -> list:
+                        rerank: bool = True, fov=None) -> list:
         """Up to k distinct poses [(R, t, n_inliers), ...], the best first (by support, then,
         where ``rerank``, by the visibility re-ranking); ``gate``: the box cues' per-hypothesis
-        candidates (``rigid_two_point_poses``)."""
+        candidates (``rigid_two_point_poses``); ``fov``: the sensors' fields of view
+        (``view_fovs``), else the option ``fov_deg`` for both."""
         c = self.options
         if self.variant == "gnss":
             return [translation_consensus(a, b, allowed, c["candidate_radius"], c["inlier"],
@@ -204,7 +207,7 @@ class CoidMatcher(Matcher):
             score = score + prior_bonus(a, rs, ts, prior, c["pose_prior_weight"],
                                         c["pose_prior_sigma"])
         score = score - c["visibility_weight"] * np.array(
-            [unexplained_in_view(a, b, allowed, r, t, c["inlier"], c["fov_deg"],
+            [unexplained_in_view(a, b, allowed, r, t, c["inlier"], fov or c["fov_deg"],
                                  c["visibility_range"]) for r, t, _ in poses])
         return [poses[h] for h in np.argsort(-score, kind="stable")]
 

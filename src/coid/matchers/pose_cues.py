@@ -11,8 +11,8 @@ at what else each hypothesis (R, t) (a's bird's-eye frame onto b's) implies:
   but not counting those in the shadow of a nearer object (or of the observing vehicle).
 - ``first``, ``vis_first``: the hypothesis the support (and any prior) ranked first, and the one
   the visibility re-ranking (support - visibility_weight * lone objects in view) would choose.
-- ``height``: both cameras sit at about the same height above the road, so matched objects
-  have about the same camera-frame y (down).
+- ``height``: both sensors sit at about the same height above the road, so matched objects
+  have about the same height in their sensor frames (``Observation.height``).
 
 ``hypothesis_cues`` returns them as arrays over the hypotheses; ``rank_scores`` combines them
 with weights fit out of fold (``coid fit-coid``) into one score per hypothesis.
@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from coid.matchers.assign import assign
-from coid.matchers.registration import in_view, residuals, score_poses
+from coid.matchers.registration import in_view, residuals, score_poses, view_fovs
 
 VEHICLES = (2, 5, 7)  # car, bus, truck: what the other connected vehicle is detected as
 VEHICLE_NEAR = 4.0  # m, camera to its vehicle's detected centre (mounting offset + depth)
@@ -59,9 +59,10 @@ def shadowed(p, occluders, width: float = CAR_WIDTH) -> np.ndarray:
 def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str, np.ndarray]:
     """{cue: [H]} for the poses [(R, t, n_inliers), ...] of a pair (a, b: [n, 2], [m, 2]); the
     height cues (an assignment per pose) only where ``names`` holds them."""
-    inlier, fov, rng = options["inlier"], options["fov_deg"], options["visibility_range"]
+    inlier, rng = options["inlier"], options["visibility_range"]
+    fov_a, fov_b = view_fovs(pair, options["fov_deg"])  # a LiDAR sees all round
     la, lb = pair.a.label, pair.b.label
-    ya, yb = pair.a.pos[:, 1], pair.b.pos[:, 1]
+    ya, yb = pair.a.height, pair.b.height
     rs = np.stack([q[0] for q in poses])
     ts = np.stack([q[1] for q in poses])
     out = {c: np.zeros(len(poses)) for c in CUES}
@@ -73,15 +74,15 @@ def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str
         lone_a = res.min(1) > inlier if res.shape[1] else np.ones(len(a), bool)
         lone_b = res.min(0) > inlier if res.shape[0] else np.ones(len(b), bool)
         a_in_b, b_in_a = a @ r.T + t, (b - t) @ r
-        va, vb = in_view(a_in_b, fov, rng) & lone_a, in_view(b_in_a, fov, rng) & lone_b
+        va, vb = in_view(a_in_b, fov_b, rng) & lone_a, in_view(b_in_a, fov_a, rng) & lone_b
         out["lone_in_view"][h] = va.sum() + vb.sum()
         # the shadows of what each camera saw, and of the other vehicle itself
         occ_b = np.concatenate([b, t[None]])
         occ_a = np.concatenate([a, (-t @ r)[None]])
         out["occluded_lone"][h] = ((va & ~shadowed(a_in_b, occ_b)).sum()
                                    + (vb & ~shadowed(b_in_a, occ_a)).sum())
-        sa, ha, da = _vehicle(a, la, -t @ r, fov)  # b's camera, in a's frame
-        sb, hb, db = _vehicle(b, lb, t, fov)  # a's camera, in b's frame
+        sa, ha, da = _vehicle(a, la, -t @ r, fov_a)  # b's camera, in a's frame
+        sb, hb, db = _vehicle(b, lb, t, fov_b)  # a's camera, in b's frame
         out["veh_in_view"][h] = sa + sb
         out["veh_hit"][h] = ha + hb
         out["veh_dist"][h] = da + db

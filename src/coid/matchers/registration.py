@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from coid.data.types import Pair, horizontal_fov
 from coid.matchers.assign import assign
 from coid.matchers.scale import (
     DENSE_ELEMENTS,
@@ -257,24 +258,35 @@ def prior_bonus(a, rs, ts, prior, weight: float, sigma: float) -> np.ndarray:
     return weight * np.exp(-0.5 * (d / sigma) ** 2)
 
 
-def unexplained_in_view(a, b, allowed, r, t, inlier: float, fov_deg: float,
+def unexplained_in_view(a, b, allowed, r, t, inlier: float, fov_deg,
                         max_range: float) -> int:
-    """Objects that the pose (R, t) puts inside the other camera's view (within fov_deg and
-    max_range metres) but with no allowed partner there within ``inlier`` metres, counted on both
-    sides. A true pose leaves few (occlusion and misses only); a chance alignment of a few
-    objects usually puts others where the other vehicle would have seen them."""
+    """Objects that the pose (R, t) puts inside the other sensor's view (within its field of
+    view and max_range metres) but with no allowed partner there within ``inlier`` metres,
+    counted on both sides. A true pose leaves few (occlusion and misses only); a chance alignment
+    of a few objects usually puts others where the other vehicle would have seen them.
+    ``fov_deg``: one field of view for both, or (a's sensor's, b's) as ``view_fovs`` gives."""
+    fov_a, fov_b = fov_deg if np.ndim(fov_deg) else (fov_deg, fov_deg)
     res = np.where(allowed, residuals(a, b, r, t), np.inf)
     lone_a = res.min(1) > inlier if res.shape[1] else np.ones(len(a), bool)
     lone_b = res.min(0) > inlier if res.shape[0] else np.ones(len(b), bool)
-    return int((in_view(a @ r.T + t, fov_deg, max_range) & lone_a).sum()
-               + (in_view((b - t) @ r, fov_deg, max_range) & lone_b).sum())
+    return int((in_view(a @ r.T + t, fov_b, max_range) & lone_a).sum()
+               + (in_view((b - t) @ r, fov_a, max_range) & lone_b).sum())
 
 
 def in_view(p, fov_deg: float, max_range: float) -> np.ndarray:
-    """[n] bool: bird's-eye points (x right, z forward) inside a camera's horizontal field of
-    view and range."""
+    """[n] bool: bird's-eye points (x right, z forward) inside a sensor's horizontal field of
+    view (360 or more: all round, a LiDAR's) and range."""
+    near = np.hypot(p[:, 0], p[:, 1]) < max_range
+    if fov_deg >= 360.0:
+        return near
     ang = np.degrees(np.arctan2(p[:, 0], p[:, 1]))
-    return (p[:, 1] > 0) & (np.abs(ang) < fov_deg / 2) & (np.hypot(p[:, 0], p[:, 1]) < max_range)
+    return (p[:, 1] > 0) & (np.abs(ang) < fov_deg / 2) & near
+
+
+def view_fovs(pair: Pair, camera_fov_deg: float) -> tuple[float, float]:
+    """(a's, b's) horizontal field of view: a camera's ``camera_fov_deg``, a LiDAR's 360."""
+    return (horizontal_fov(pair.a.frame, camera_fov_deg),
+            horizontal_fov(pair.b.frame, camera_fov_deg))
 
 
 def _near_any(moved, others, tol: float) -> bool:
