@@ -32,6 +32,7 @@ FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,0
 # (label, method, options)
 RUNS = [  # in the order they are run (the cheapest, most telling first)
     ("coid-nognss (defaults)", "coid-nognss", {}),
+    ("coid-nognss learned re-ranking (hypotheses=8)", "coid-nognss", {"hypotheses": 8}),
     ("coid-nognss support only (hypotheses=1)", "coid-nognss", {"hypotheses": 1}),
     ("coid-nognss learned, no ambiguity rule", "coid-nognss", {"ambiguity": 0.0}),
     ("coid-nognss prune_ambiguous", "coid-nognss", {"prune_ambiguous": True}),
@@ -40,6 +41,7 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
     ("coid pose=truth (bound)", "coid", {"pose": "truth"}),
     ("coid-nognss-track (defaults)", "coid-nognss-track", {}),
     ("coid-nognss-track hypotheses=1", "coid-nognss-track", {"hypotheses": 1}),
+    ("coid-nognss-track learned (hypotheses=8)", "coid-nognss-track", {"hypotheses": 8}),
     ("geometric-nognss", "geometric-nognss", {}),
     ("coid-nognss visibility (hypotheses=8, rerank=visibility)", "coid-nognss",
      {"rerank": "visibility"}),

@@ -82,3 +82,21 @@ def test_a_pair_whose_hypotheses_tie_is_ambiguous_and_keeps_fewer_matches():
     assert extra_sure["relative_pose"]["rank_probability"] > 0.99
     assert (p_tie <= p_sure + 1e-12).all()  # the same first pose, then only the surer part
     assert rank_scores({"first": np.array([1.0, 0.0])}, {"first": 2.0}).tolist() == [2.0, 0.0]
+
+
+def test_a_missing_vehicle_counts_against_a_pose_only_where_it_could_be_seen():
+    # a pose puts b's camera 20 m ahead of a, in a's view, with no car detected there
+    flip = -np.eye(2)
+    t = np.array([0.0, 20.0])  # a's camera in b's frame (b faces a)
+    a_empty = np.array([[-5.0, 10.0], [5.0, 10.0]])
+    a_car = np.concatenate([a_empty, [[0.5, 21.0]]])  # a car where b's camera is
+    a_behind = np.concatenate([a_empty, [[0.0, 12.0]]])  # a nearer pedestrian hides it
+    for a, labels, hit, miss in ((a_empty, [0, 0], 0, 1), (a_car, [0, 0, 2], 1, 0),
+                                 (a_behind, [0, 0, 0], 0, 0)):
+        b = a_empty @ flip.T + t
+        pair = Pair(_obs(a, labels), _obs(b, [0, 0]))
+        allowed = pair.a.label[:, None] == pair.b.label[None]
+        cues = hypothesis_cues(pair, a, b, allowed, [(flip, t, 2)], DEFAULTS)
+        # a's camera, 20 m in front of b, is missing from b's detections every time
+        assert cues["veh_hit"][0] == hit and cues["veh_miss"][0] == miss + 1
+    assert "veh_in_view" not in RANK_CUES  # an encounter prior, not evidence (the model card)

@@ -6,7 +6,11 @@ at what else each hypothesis (R, t) (a's bird's-eye frame onto b's) implies:
 - ``vehicle``: the other vehicle is often one of the detections. A hypothesis puts b's camera at
   R^T (-t) in a's frame; where that lies inside a's view, a detection of a vehicle class near it
   supports the pose (and the same for a's camera at t in b's frame). Its distance absorbs the
-  camera's mounting offset.
+  camera's mounting offset. ``veh_in_view`` alone (the other camera inside the view) is no
+  evidence: it says which encounter a pose implies (a follower sees its leader, not the other way
+  round), so a ranker that reads it learns the training runs' mix of encounters. ``veh_miss``
+  is the evidence against: the other camera in view, near, in no nearer object's shadow, and no
+  vehicle detected there.
 - ``occluded_lone``: objects a pose puts inside the other camera's view with no partner there,
   but not counting those in the shadow of a nearer object (or of the observing vehicle).
 - ``first``, ``vis_first``: the hypothesis the support (and any prior) ranked first, and the one
@@ -28,20 +32,26 @@ from coid.matchers.registration import in_view, residuals, score_poses
 VEHICLES = (2, 5, 7)  # car, bus, truck: what the other connected vehicle is detected as
 VEHICLE_NEAR = 4.0  # m, camera to its vehicle's detected centre (mounting offset + depth)
 VEHICLE_RANGE = 100.0  # m: the two vehicles are 28-60 m apart in most of CAD's pairs
+VEHICLE_MISS_RANGE = 40.0  # m: nearer than this, an unoccluded vehicle is expected detected
 CAR_WIDTH = 2.0  # m, the shadow an occluder casts
 CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone",
-        "veh_in_view", "veh_hit", "veh_dist", "height", "height_bad")
-# the ones the learned re-ranking reads: chosen by mean out-of-fold pose success over three
-# folds of whole runs 069-083 (the model card, checkpoints/coid.md); height did not help
-RANK_CUES = tuple(c for c in CUES if not c.startswith("height"))
+        "veh_in_view", "veh_hit", "veh_dist", "veh_miss", "height", "height_bad")
+# the ones the learned re-ranking reads: chosen out of fold over three folds of whole runs
+# 069-083 and on simulated follow-the-leader pairs (the model card, checkpoints/coid.md)
+RANK_CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone",
+             "veh_hit", "veh_miss")
 
 
 def _vehicle(points, labels, camera, fov_deg):
-    """(camera inside the view, a vehicle detection within VEHICLE_NEAR, distance to it)."""
+    """(camera inside the view, a vehicle detection within VEHICLE_NEAR, distance to it, the
+    camera near, unshadowed and with no such detection)."""
     seen = bool(in_view(camera[None], fov_deg, VEHICLE_RANGE)[0])
     cars = points[np.isin(labels, VEHICLES)] if labels is not None else points
     d = float(np.linalg.norm(cars - camera, axis=1).min()) if len(cars) else np.inf
-    return seen, seen and d < VEHICLE_NEAR, min(d, 20.0) if seen else 0.0
+    hit = seen and d < VEHICLE_NEAR
+    miss = (not hit and bool(in_view(camera[None], fov_deg, VEHICLE_MISS_RANGE)[0])
+            and not shadowed(camera[None], points)[0])
+    return seen, hit, min(d, 20.0) if seen else 0.0, miss
 
 
 def shadowed(p, occluders, width: float = CAR_WIDTH) -> np.ndarray:
@@ -80,11 +90,12 @@ def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str
         occ_a = np.concatenate([a, (-t @ r)[None]])
         out["occluded_lone"][h] = ((va & ~shadowed(a_in_b, occ_b)).sum()
                                    + (vb & ~shadowed(b_in_a, occ_a)).sum())
-        sa, ha, da = _vehicle(a, la, -t @ r, fov)  # b's camera, in a's frame
-        sb, hb, db = _vehicle(b, lb, t, fov)  # a's camera, in b's frame
+        sa, ha, da, ma = _vehicle(a, la, -t @ r, fov)  # b's camera, in a's frame
+        sb, hb, db, mb = _vehicle(b, lb, t, fov)  # a's camera, in b's frame
         out["veh_in_view"][h] = sa + sb
         out["veh_hit"][h] = ha + hb
         out["veh_dist"][h] = da + db
+        out["veh_miss"][h] = ma + mb
         i, j = assign(res, inlier) if "height" in names else ([], [])
         if len(i):
             dy = np.abs(ya[i] - yb[j])

@@ -29,9 +29,9 @@ def angle_diff(a: float, b: float) -> float:
     return float((a - b + 180.0) % 360.0 - 180.0)
 
 
-def cue_table(matcher, pairs, show=True):
-    """(cues [N, C], right [N] bool, group [N]) over the hypotheses of every pair with a true
-    pose (two true correspondences)."""
+def cue_table(matcher, pairs, show=True, names=RANK_CUES):
+    """(cues [N, C] (``names``), right [N] bool, group [N]) over the hypotheses of every pair
+    with a true pose (two true correspondences)."""
     xs, ys, gs = [], [], []
     k = int(matcher.options["hypotheses"])
     for g, pair in enumerate(progress(pairs, len(pairs), "pose cues", show)):
@@ -42,8 +42,8 @@ def cue_table(matcher, pairs, show=True):
         r0, t0 = kabsch_2d(a[gt[:, 0]], b[gt[:, 1]])
         allowed = class_mask(pair)
         poses = matcher.pose_hypotheses(a, b, allowed, None, None, k, rerank=False)
-        cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, RANK_CUES)
-        xs.append(np.stack([cues[c] for c in RANK_CUES], 1))
+        cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, names)
+        xs.append(np.stack([cues[c] for c in names], 1))
         ys.append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
                    and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
         gs.append(np.full(len(poses), g))
