@@ -49,7 +49,8 @@ DEFAULTS = {
     "prior_sigma": 6.0,  # GNSS: weak prior on the correction's size (m)
     "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1))
     "refine": 0,  # weighted-Procrustes refinement rounds
-    # no GNSS: the best `hypotheses` distinct poses by support are re-ranked (1 = support alone):
+    # no GNSS: the best `hypotheses` distinct poses by support are re-ranked (1 = support alone;
+    # coid-nognss takes 8, below):
     # "learned": by the checkpoint's weights on the cues of pose_cues (the other vehicle as a
     # detection, occlusion-aware visibility), support order where it has none;
     # "visibility": support + prior bonus - visibility_weight * (objects each pose puts inside
@@ -67,6 +68,9 @@ DEFAULTS = {
     # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track)
     "track": False,
     "track_max_gap": 5,  # frames; a longer gap starts the track afresh
+    # tracking: where the track gives a prior, its support plus the prior bonus alone choose
+    # (one hypothesis); the re-ranking's cues only where it does not (True: always re-rank)
+    "track_rerank": False,
     "pose_prior_weight": 2.0,  # bonus, in inlier counts, of a hypothesis agreeing with the prior
     "pose_prior_sigma": 3.0,  # metres of displacement over which the bonus fades
     "prior_pose": None,  # a given prior {"yaw_deg", "t"} (a live stack passes the last answer)
@@ -164,6 +168,8 @@ class CoidMatcher(Matcher):
         """(poses [(R, t, n_inliers), ...] best first, their ranking probabilities [H] or None):
         the learned re-ranking where the scorer has one, else ``pose_hypotheses``' order."""
         k = int(self.options["hypotheses"])
+        if prior is not None and self.options["track"] and not self.options["track_rerank"]:
+            k = 1  # the track's own last pose outranks the cues (out of fold, the model card)
         rank = (scorer or self.scorer).rank
         learned = (self.variant != "gnss" and k > 1 and self.options["rerank"] == "learned"
                    and rank is not None and pair is not None)
@@ -344,6 +350,9 @@ class CoidNoGnssMatcher(CoidMatcher):
     variant = "nognss"
     needs_world = False
     takes_prior_pose = True
+    # the learned re-ranking of 8 hypotheses won out of fold and on simulated follow-the-leader
+    # pairs (the model card)
+    DEFAULTS = {**DEFAULTS, "hypotheses": 8}
 
 
 class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
@@ -351,8 +360,8 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     previous frame's own estimate (causal: never a later frame, never the ground truth)."""
 
     name = "coid-nognss-track"
-    # the previous frame's prior alone: the learned re-ranking lost out of fold here (model card)
-    DEFAULTS = {**DEFAULTS, "track": True}
+    # the learned re-ranking where a track starts, the previous frame's prior after (model card)
+    DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8}
 
 
 def track_key(pair: Pair) -> tuple:

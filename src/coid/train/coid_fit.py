@@ -29,7 +29,10 @@ from coid.matchers.scorer import APPEARANCE, FEATURES, cosine, embed
 from coid.train.pose_rank import cue_table, fit_ranker, fit_std_scales
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
-RANK_HYPOTHESES = 8  # the learned re-ranking option's hypotheses (checkpoints/coid.md)
+RANK_HYPOTHESES = 8  # the learned re-ranking's hypotheses (checkpoints/coid.md)
+# the MLP, p_min and the spread scales are fit on the support's first pose, the recipe measured
+# out of fold (scripts/nognss_oof.py); coid-nognss then re-ranks with the ranker
+FIT_HYPOTHESES = 1
 
 
 def train_embedding(pairs, dim=32, epochs=4, seed=0, tau=0.1):
@@ -188,15 +191,15 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
                 scratch = {**weights, **fold_emb[k]}  # in memory: out stays unwritten
                 # round 2 sees the poses after one refinement round: more varied residuals than
                 # inference (refine 0) gives (why: the model card, checkpoints/coid.md)
-                x, y = collect(cls(checkpoint=scratch, refine=1), fold_pairs[k], use_scorer,
-                               show)
+                x, y = collect(cls(checkpoint=scratch, refine=1, hypotheses=FIT_HYPOTHESES),
+                               fold_pairs[k], use_scorer, show)
                 xs.append(x)
                 ys.append(y)
             x, y = np.concatenate(xs), np.concatenate(ys)
             weights.update({f"{v}_{k}": val
                             for k, val in train_mlp(x, y, seed=seed).items()})
             report[f"{v}_round{rnd}_samples"] = int(len(y))
-        matcher = cls(checkpoint=dict(weights))
+        matcher = cls(checkpoint=dict(weights), hypotheses=FIT_HYPOTHESES)
         seen, prepared, _ = prepare_all(matcher, data, f"calibrate {matcher.name}", show)
         fitted = fit_threshold(matcher, seen, prepared)
         weights[f"{v}_p_min"] = np.float64(fitted["threshold"])
