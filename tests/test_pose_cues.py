@@ -75,8 +75,9 @@ def test_a_pair_whose_hypotheses_tie_is_ambiguous_and_keeps_fewer_matches():
     p_tie, extra_tie = tie.prepare(pair)
     p_sure, extra_sure = sure.prepare(pair)
     assert "rank_probability" in extra_sure["relative_pose"]  # several hypotheses
-    assert "ambiguous" not in CoidNoGnssMatcher(checkpoint=_with_rank({})).prepare(pair)[1][
-        "relative_pose"]  # the default, hypotheses 1: no re-ranking, nothing to flag
+    one = CoidNoGnssMatcher(checkpoint=_with_rank({}), hypotheses=1)
+    assert "ambiguous" not in one.prepare(pair)[1]["relative_pose"]  # nothing re-ranked to flag
+    assert CoidNoGnssMatcher().options["hypotheses"] == 8  # the default re-ranks
     assert extra_tie["relative_pose"]["ambiguous"] is True
     assert extra_sure["relative_pose"]["ambiguous"] is False
     assert extra_sure["relative_pose"]["rank_probability"] > 0.99

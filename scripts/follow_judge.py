@@ -1,0 +1,49 @@
+"""coid-nognss's pose re-ranking judged on simulated pairs, with weights fit on other data.
+
+The set is meant to hold many pairs of one vehicle behind the other, which CAD's training runs
+lack (the model card, checkpoints/coid.md):
+
+    coid simulate --pairs 400 --pairs-per-run 50 --same-arm-share 0.6 --opposite-share 0.2 \\
+        --seed 15 --out out/sim-follow
+    python scripts/follow_judge.py out/sim-follow [--checkpoint FILE]
+
+Each row: F1 at the weights' stored p_min, and pose success at (2 m, 2 deg).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from coid.data.npz import load
+from coid.eval.protocol import evaluate
+from coid.matchers.registry import get_matcher
+
+ROWS = [  # (method, options)
+    ("coid-nognss", {"hypotheses": 1}),
+    ("coid-nognss", {}),
+    ("coid-nognss-track", {"hypotheses": 1}),
+    ("coid-nognss-track", {"track_rerank": True}),
+    ("coid-nognss-track", {}),
+]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("data")
+    ap.add_argument("--checkpoint", help="default: the shipped weights")
+    args = ap.parse_args()
+    data = load(args.data)
+    kw = {"checkpoint": args.checkpoint} if args.checkpoint else {}
+    for method, options in ROWS:
+        m = get_matcher(method, **kw).with_options(**options)
+        ev = evaluate(m, data, None, n_boot=0, breakdown=False, show=False)
+        success = ev.summary.get("pose", {}).get("success", {}).get("2m_2deg", float("nan"))
+        label = method + "".join(f" --option {k}={v}" for k, v in options.items())
+        print(f"{label:55} F1 {ev.summary['f1']:.4f}  pose success (2 m, 2°) {success:.3f}",
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
