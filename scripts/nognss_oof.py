@@ -4,7 +4,8 @@ Three fixed folds of whole runs, balanced by pairs (076 holds 3 pairs; there is 
   A = 071,075,076,080,083 (708 pairs)   B = 077,078,081,082 (695)   C = 069,070,072,073,079 (702)
 For each fold: ``coid fit-coid``'s recipe (the learned scorer, the pose re-ranking, p_min, the
 spread scales) fit on the other two folds, then on the fold itself, each method with that fit:
-F1 (stored p_min; geometric-nognss's θ fit on the other folds), pose success at (2 m, 2°), the
+F1 (stored p_min; geometric-nognss's θ fit on the other folds) over all pairs and over those of
+one vehicle behind the other (encounter "same arm"), pose success at (2 m, 2°), the
 share of pairs whose |error| lies within t_std per axis and within yaw_std_deg, and how often
 the answer said ``ambiguous``. Mean over folds is the selection figure. Resumable: each fit and
 each evaluation is one file under OUT. Usage (about an hour on two shared cores):
@@ -80,6 +81,14 @@ def pose_figures(pairs, prepared) -> dict:
             "ambiguous": ambiguous / max(n, 1), "n_pose_pairs": n}
 
 
+def _same_arm(rows) -> str:
+    """Same-arm F1 per fold (where a fold has such pairs), for the rows that recorded it."""
+    got = [r.get("same_arm_f1") for r in rows]
+    if all(v is None for v in got):
+        return ""
+    return "  " + " / ".join("-" if v is None else f"{v:.3f}" for v in got)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("data")
@@ -118,15 +127,17 @@ def main():
             kw = {} if method.startswith("geometric") else {"checkpoint": str(weights)}
             m = get_matcher(method, **kw).with_options(**options)
             ev = evaluate(m, test, calib if method.startswith("geometric") else None,
-                          n_boot=0, breakdown=False, show=False, keep=True)
+                          n_boot=0, show=False, keep=True)
+            same = ev.summary["by_encounter"].get("same arm", {})
             row = {"fold": f, "label": label, "f1": ev.summary["f1"],
+                   "same_arm_f1": same.get("f1"), "same_arm_truth": same.get("n_truth", 0),
                    "threshold": ev.summary["threshold"], **pose_figures(ev.pairs, ev.prepared),
                    "seconds": round(time.time() - t0, 1)}
             res.write_text(json.dumps(row))
             say(json.dumps(row))
     rows = [json.loads(p.read_text()) for p in sorted(out.glob("eval-*.json"))]
     say(f"\n{'method':58} " + "  ".join(f"{f:>5}" for f in FOLDS)
-        + "   mean  pose2m2° cover x/z/yaw  ambig")
+        + "   mean  pose2m2° cover x/z/yaw  ambig  same-arm F1")
     for label, _, _ in RUNS:
         got = {r["fold"]: r for r in rows if r["label"] == label}
         if len(got) < len(FOLDS):
@@ -137,7 +148,8 @@ def main():
                  "ambiguous")}
         say(f"{label:58} " + "  ".join(f"{v:.3f}" for v in f1) + f"  {np.mean(f1):.3f}"
             f"  {mean['pose_success_2m2deg']:.3f}   {mean['t_std_cover_x']:.2f}/"
-            f"{mean['t_std_cover_z']:.2f}/{mean['yaw_std_cover']:.2f}  {mean['ambiguous']:.3f}")
+            f"{mean['t_std_cover_z']:.2f}/{mean['yaw_std_cover']:.2f}  {mean['ambiguous']:.3f}"
+            + _same_arm([got[f] for f in FOLDS]))
     return 0
 
 
