@@ -101,3 +101,20 @@ def test_a_missing_vehicle_counts_against_a_pose_only_where_it_could_be_seen():
         # a's camera, 20 m in front of b, is missing from b's detections every time
         assert cues["veh_hit"][0] == hit and cues["veh_miss"][0] == miss + 1
     assert "veh_in_view" not in RANK_CUES  # an encounter prior, not evidence (the model card)
+
+
+def test_a_track_re_ranks_only_where_it_has_no_prior():
+    from coid.matchers.coid import CoidNoGnssTrackMatcher
+    from coid.matchers.geometric import class_mask
+
+    pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
+    ck = _with_rank({"support": 1.0})
+    for rerank, many_with_prior in ((False, False), (True, True)):
+        m = CoidNoGnssTrackMatcher(checkpoint=ck, track_rerank=rerank)
+        a, b = m.planes(pair)
+        allowed = class_mask(pair)
+        fresh, p_fresh = m.ranked_poses(a, b, allowed, None, None, pair)
+        assert len(fresh) > 1 and p_fresh is not None  # a track's start: re-ranked
+        prior = fresh[0][:2]
+        kept, p_kept = m.ranked_poses(a, b, allowed, None, prior, pair)
+        assert (len(kept) > 1) == many_with_prior and (p_kept is not None) == many_with_prior
