@@ -75,10 +75,46 @@ def test_a_pair_whose_hypotheses_tie_is_ambiguous_and_keeps_fewer_matches():
     p_tie, extra_tie = tie.prepare(pair)
     p_sure, extra_sure = sure.prepare(pair)
     assert "rank_probability" in extra_sure["relative_pose"]  # several hypotheses
-    assert "ambiguous" not in CoidNoGnssMatcher(checkpoint=_with_rank({})).prepare(pair)[1][
-        "relative_pose"]  # the default, hypotheses 1: no re-ranking, nothing to flag
+    one = CoidNoGnssMatcher(checkpoint=_with_rank({}), hypotheses=1)
+    assert "ambiguous" not in one.prepare(pair)[1]["relative_pose"]  # nothing re-ranked to flag
+    assert CoidNoGnssMatcher().options["hypotheses"] == 8  # the default re-ranks
     assert extra_tie["relative_pose"]["ambiguous"] is True
     assert extra_sure["relative_pose"]["ambiguous"] is False
     assert extra_sure["relative_pose"]["rank_probability"] > 0.99
     assert (p_tie <= p_sure + 1e-12).all()  # the same first pose, then only the surer part
     assert rank_scores({"first": np.array([1.0, 0.0])}, {"first": 2.0}).tolist() == [2.0, 0.0]
+
+
+def test_a_missing_vehicle_counts_against_a_pose_only_where_it_could_be_seen():
+    # a pose puts b's camera 20 m ahead of a, in a's view, with no car detected there
+    flip = -np.eye(2)
+    t = np.array([0.0, 20.0])  # a's camera in b's frame (b faces a)
+    a_empty = np.array([[-5.0, 10.0], [5.0, 10.0]])
+    a_car = np.concatenate([a_empty, [[0.5, 21.0]]])  # a car where b's camera is
+    a_behind = np.concatenate([a_empty, [[0.0, 12.0]]])  # a nearer pedestrian hides it
+    for a, labels, hit, miss in ((a_empty, [0, 0], 0, 1), (a_car, [0, 0, 2], 1, 0),
+                                 (a_behind, [0, 0, 0], 0, 0)):
+        b = a_empty @ flip.T + t
+        pair = Pair(_obs(a, labels), _obs(b, [0, 0]))
+        allowed = pair.a.label[:, None] == pair.b.label[None]
+        cues = hypothesis_cues(pair, a, b, allowed, [(flip, t, 2)], DEFAULTS)
+        # a's camera, 20 m in front of b, is missing from b's detections every time
+        assert cues["veh_hit"][0] == hit and cues["veh_miss"][0] == miss + 1
+    assert "veh_in_view" not in RANK_CUES  # an encounter prior, not evidence (the model card)
+
+
+def test_a_track_re_ranks_only_where_it_has_no_prior():
+    from coid.matchers.coid import CoidNoGnssTrackMatcher
+    from coid.matchers.geometric import class_mask
+
+    pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
+    ck = _with_rank({"support": 1.0})
+    for rerank, many_with_prior in ((False, False), (True, True)):
+        m = CoidNoGnssTrackMatcher(checkpoint=ck, track_rerank=rerank)
+        a, b = m.planes(pair)
+        allowed = class_mask(pair)
+        fresh, p_fresh = m.ranked_poses(a, b, allowed, None, None, pair)
+        assert len(fresh) > 1 and p_fresh is not None  # a track's start: re-ranked
+        prior = fresh[0][:2]
+        kept, p_kept = m.ranked_poses(a, b, allowed, None, prior, pair)
+        assert (len(kept) > 1) == many_with_prior and (p_kept is not None) == many_with_prior
