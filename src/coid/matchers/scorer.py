@@ -62,27 +62,33 @@ def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, 
     n, m = res.shape
     big = 1e3
     r = np.minimum(res, big)
-    sorted_row = np.sort(r, axis=1)
-    sorted_col = np.sort(r, axis=0)
-    # distance to the best *other* partner: small margins mean ambiguity (look-alikes nearby)
-    second_row = np.where(r <= sorted_row[:, :1], sorted_row[:, 1:2] if m > 1 else big,
-                          sorted_row[:, :1])
-    second_col = np.where(r <= sorted_col[:1, :], sorted_col[1:2, :] if n > 1 else big,
-                          sorted_col[:1, :])
-    sigma = np.sqrt(0.5 ** 2 + (0.03 * np.maximum(range_a[:, None], range_b[None, :])) ** 2)
-    ones = np.ones((n, m), np.float32)
-    make = {"residual": lambda: r, "residual_norm": lambda: r / sigma,
+    need = set(names)
+    if need & {"row_margin", "col_margin"}:
+        # distance to the best *other* partner: small margins mean ambiguity (look-alikes near)
+        sorted_row = np.sort(r, axis=1)
+        sorted_col = np.sort(r, axis=0)
+        second_row = np.where(r <= sorted_row[:, :1], sorted_row[:, 1:2] if m > 1 else big,
+                              sorted_row[:, :1])
+        second_col = np.where(r <= sorted_col[:1, :], sorted_col[1:2, :] if n > 1 else big,
+                              sorted_col[:1, :])
+    make = {"residual": lambda: r,
+            "residual_norm": lambda: r / np.sqrt(
+                0.5 ** 2 + (0.03 * np.maximum(range_a[:, None], range_b[None, :])) ** 2),
             "row_margin": lambda: np.minimum(second_row - r, 20.0),
             "col_margin": lambda: np.minimum(second_col - r, 20.0),
             "s_app": lambda: s_app, "hog_cos": lambda: hog_cos,
-            "same_class": lambda: (label_a[:, None] == label_b[None, :]) * ones,
-            "person_a": lambda: (label_a == 0)[:, None] * ones,
-            "large_a": lambda: ((label_a == LARGE[0]) | (label_a == LARGE[1]))[:, None] * ones,
-            "range_a": lambda: range_a[:, None] / 50 * ones,
-            "range_b": lambda: range_b[None, :] / 50 * ones,
-            "n_inliers": lambda: n_inliers / 10 * ones, "n_a": lambda: n / 10 * ones,
-            "n_b": lambda: m / 10 * ones}
-    return np.stack([make[f]() for f in names], axis=2).astype(np.float32)
+            "same_class": lambda: label_a[:, None] == label_b[None, :],
+            "person_a": lambda: (label_a == 0)[:, None],
+            "large_a": lambda: ((label_a == LARGE[0]) | (label_a == LARGE[1]))[:, None],
+            "range_a": lambda: range_a[:, None] / 50,
+            "range_b": lambda: range_b[None, :] / 50,
+            "n_inliers": lambda: n_inliers / 10, "n_a": lambda: n / 10, "n_b": lambda: m / 10}
+    # each feature written straight into the float32 array, broadcast over (i, j): the values
+    # of stacking float64 [n, m] planes and casting, without the planes
+    out = np.empty((n, m, len(names)), np.float32)
+    for k, f in enumerate(names):
+        out[:, :, k] = make[f]()
+    return out
 
 
 def read_weights(path: Path) -> dict:
