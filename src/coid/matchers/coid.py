@@ -273,43 +273,76 @@ class CoidMatcher(Matcher):
         scorers = [self.scorer_for(p) for p in pairs]
         reads = [k for k, s in enumerate(scorers) if s.uses_appearance]
         app = dict(zip(reads, self.appearance([pairs[k] for k in reads])))
-        return [self.prepare_one(p, *app.get(k, (None, None)), scorer=s)
-                for k, (p, s) in enumerate(zip(pairs, scorers))]
+        jobs = [(p, *app.get(k, (None, None)), s) for k, (p, s) in enumerate(zip(pairs, scorers))]
+        if self.options["track"]:  # each pair starts from the answer before it: one at a time
+            return [self.prepare_one(*job) for job in jobs]
+        posed = [self.pose_stage(*job) for job in jobs]
+        return [self.finish(q, p) for q, p in zip(posed, self.stacked_probabilities(posed))]
 
     def prepare_one(self, pair: Pair, s_app: np.ndarray | None, hog: np.ndarray | None,
                     scorer: PairScorer | None = None):
-        n, m = len(pair.a), len(pair.b)
-        if n == 0 or m == 0:
-            return np.zeros((n, m)), {}
-        scorer = scorer or self.scorer
-        a, b = self.planes(pair)
+        return self.finish(self.pose_stage(pair, s_app, hog, scorer))
+
+    def pose_stage(self, pair: Pair, s_app, hog, scorer: PairScorer | None = None) -> Posed:
+        """Everything before the match probabilities: the pose hypotheses, the chosen pose."""
+        q = Posed(pair, s_app, hog, scorer or self.scorer)
+        if q.empty:
+            return q
+        q.a, q.b = a, b = self.planes(pair)
         allowed = class_mask(pair)
-        cues = BoxCues.of(pair, self.options, world=self.variant == "gnss")
+        q.cues = cues = BoxCues.of(pair, self.options, world=self.variant == "gnss")
         gate = None
         if cues is not None:  # GNSS: the correction's rotation is near zero, gate before it
             allowed = allowed & (cues.gate() if self.variant == "gnss" else cues.size_ok)
             gate = None if self.variant == "gnss" else cues.hypothesis_gate
-        poses, p_rank = self.ranked_poses(a, b, allowed, s_app, self.prior(pair), pair, scorer,
-                                          gate)
-        r, t, n_in = poses[0]
-        ambiguous = bool(p_rank is not None and p_rank[0] < self.options["ambiguity"])
+        q.poses, q.p_rank = self.ranked_poses(a, b, allowed, s_app, self.prior(pair), pair,
+                                              q.scorer, gate)
+        q.r, q.t, q.n_in = q.poses[0]
+        q.ambiguous = bool(q.p_rank is not None and q.p_rank[0] < self.options["ambiguity"])
         if self.options["pose"] == "truth":
-            r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
-            ambiguous = False
-        p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer, cues)
-        if ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those
+            q.r, q.t, q.n_in = self.true_pose(pair, a, b, q.r, q.t, q.n_in)
+            q.ambiguous = False
+        return q
+
+    def stacked_probabilities(self, posed: list[Posed]) -> list:
+        """``probabilities`` of each posed pair within the MLPs' range, the MLP run once per
+        scorer and b-side size on the stacked candidates (the same products, row by row, as
+        pair by pair); None for the others, which ``finish`` takes one at a time."""
+        out, groups = [None] * len(posed), {}
+        for k, q in enumerate(posed):
+            if not q.empty and max(len(q.a), len(q.b)) <= TRAINED_OBJECTS:
+                groups.setdefault((id(q.scorer), len(q.b)), []).append(k)
+        for ks in groups.values():
+            scorer = posed[ks[0]].scorer
+            feats = [self.features(q.pair, q.a, q.b, q.r, q.t, q.n_in, q.s_app, q.hog,
+                                   scorer.features) for q in (posed[k] for k in ks)]
+            p = scorer.probability(np.concatenate(feats))
+            for k, part in zip(ks, np.split(p, np.cumsum([len(f) for f in feats])[:-1])):
+                cues = posed[k].cues
+                out[k] = part if cues is None else np.where(cues.gate(posed[k].r), part, 0.0)
+        return out
+
+    def finish(self, q: Posed, p: np.ndarray | None = None):
+        """The prepared pair from its pose stage (and its probabilities, where computed)."""
+        if q.empty:
+            return np.zeros((len(q.pair.a), len(q.pair.b))), {}
+        pair, a, b, r, t, scorer, cues = q.pair, q.a, q.b, q.r, q.t, q.scorer, q.cues
+        if p is None:
+            p = self.probabilities(pair, a, b, r, t, q.n_in, q.s_app, q.hog, scorer, cues)
+        if q.ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those
             # probable under both near-tied poses
-            p = np.minimum(p, self.probabilities(pair, a, b, *poses[1], s_app, hog, scorer, cues))
+            p = np.minimum(p, self.probabilities(pair, a, b, *q.poses[1], q.s_app, q.hog,
+                                                 scorer, cues))
         for _ in range(int(self.options["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
             if len(i) < 2:
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
-            p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog, scorer, cues)
+            p = self.probabilities(pair, a, b, r, t, len(i), q.s_app, q.hog, scorer, cues)
         pose = pose_estimate(a, b, p, r, t, self.variant, scorer)
-        if p_rank is not None:
-            pose["ambiguous"] = ambiguous
-            pose["rank_probability"] = float(p_rank[0])
+        if q.p_rank is not None:
+            pose["ambiguous"] = q.ambiguous
+            pose["rank_probability"] = float(q.p_rank[0])
         self.remember(pair, r, t, pose["n_matches"])
         return p, {"relative_pose": pose}
 
@@ -337,6 +370,19 @@ class CoidMatcher(Matcher):
     def pair_weights(self, prepared, threshold: float) -> np.ndarray:
         """The log-odds beyond p_min that ``decide``'s assignment sums."""
         return _logit(prepared[0]) - _logit(np.array(threshold))
+
+
+class Posed:
+    """A pair after ``CoidMatcher.pose_stage``: its pose (R, t, n_inliers) among the ranked
+    ``poses`` (``p_rank`` their ranking probabilities, or None), its planes, box cues and
+    appearance; ``empty`` where a side has no objects (nothing was computed)."""
+
+    __slots__ = ("pair", "s_app", "hog", "scorer", "empty", "a", "b", "cues", "poses", "p_rank",
+                 "r", "t", "n_in", "ambiguous")
+
+    def __init__(self, pair: Pair, s_app, hog, scorer: PairScorer):
+        self.pair, self.s_app, self.hog, self.scorer = pair, s_app, hog, scorer
+        self.empty = len(pair.a) == 0 or len(pair.b) == 0
 
 
 class CoidNoGnssMatcher(CoidMatcher):

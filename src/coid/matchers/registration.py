@@ -14,6 +14,8 @@ paths of ``scale.py`` take over.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from coid.matchers.assign import assign
@@ -45,7 +47,9 @@ def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
 
 def soft_support(res2: np.ndarray, allowed: np.ndarray, inlier: float) -> np.ndarray:
     """[H] soft one-to-one inlier counts of squared residuals [H, n, m] (allowed: [n, m] bool)."""
-    s = np.clip(1.0 - res2 / inlier ** 2, 0.0, None) * allowed
+    s = 1.0 - res2 / inlier ** 2  # in place from here: the values of clip, then * allowed
+    np.maximum(s, 0.0, out=s)
+    s *= allowed
     return np.minimum(s.max(2).sum(1), s.max(1).sum(1))
 
 
@@ -148,7 +152,7 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
     ci, cj = np.nonzero(allowed)
     exact = len(ci) * (len(ci) - 1) // 2 <= EXACT_SPANS
     if exact:
-        p, q = np.triu_indices(len(ci), 1)
+        p, q = _upper_pairs(len(ci)) if len(ci) <= 512 else np.triu_indices(len(ci), 1)
         ok = (ci[p] != ci[q]) & (cj[p] != cj[q])
         p, q = p[ok], q[ok]
         ip, jp, iq, jq = ci[p], cj[p], ci[q], cj[q]
@@ -169,6 +173,14 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
     mid_a = 0.5 * (a[ip] + a[iq])
     mid_b = 0.5 * (b[jp] + b[jq])
     return rs, mid_b - np.einsum("hij,hj->hi", rs, mid_a)
+
+
+@lru_cache(maxsize=32)
+def _upper_pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(k, 1)``, kept per k (read-only): every pair of k candidates."""
+    p, q = np.triu_indices(k, 1)
+    p.flags.writeable = q.flags.writeable = False
+    return p, q
 
 
 def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
