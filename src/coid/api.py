@@ -28,6 +28,7 @@ import numpy as np
 
 from coid.data.jsonio import answer, dumps
 from coid.data.types import CLASS_NAMES, FEATURE_DIM, FRAMES, DataError, Observation, Pair
+from coid.matchers.base import is_finite_number, is_number
 from coid.matchers.cli import method_help, parse_option
 from coid.matchers.registry import get_matcher
 from coid.matchers.sensorpose import sensor_a_to_b
@@ -58,9 +59,7 @@ def _one_number_only(v, integer: bool) -> bool:
         return all(_one_number_only(x, integer) for x in v)
     if isinstance(v, np.ndarray):
         return v.dtype.kind in ("iu" if integer else "iuf")
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        return False
-    return not integer or float(v).is_integer()
+    return is_number(v) and (not integer or float(v).is_integer())
 
 
 def _array(d: dict, key: str, width: int | None, where: str, dtype=np.float32, rows=None):
@@ -69,7 +68,7 @@ def _array(d: dict, key: str, width: int | None, where: str, dtype=np.float32, r
         raise DataError(f"{where}: '{key}' must hold {kind} only (no booleans, strings or null)")
     try:
         a = np.asarray(d[key], dtype=dtype)
-    except (ValueError, TypeError) as e:
+    except (ValueError, TypeError, OverflowError) as e:  # ragged; a class id beyond int16
         raise DataError(f"{where}: '{key}' is not a numeric array ({e})") from None
     if width is not None and (a.ndim != 2 or a.shape[1] != width) and not (a.size == 0):
         raise DataError(f"{where}: '{key}' has shape {list(a.shape)}, expected [n, {width}]")
@@ -154,7 +153,7 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
     if method is None:
         method = DEFAULT_METHOD if a.pos_world is not None and b.pos_world is not None \
             else DEFAULT_NO_WORLD
-    if threshold is not None and not _is_number(threshold):
+    if threshold is not None and not is_finite_number(threshold):
         raise DataError(f"threshold must be a number, got {threshold!r}")
     m = _matcher(method, checkpoint)
     pair = Pair(a, b)
@@ -191,7 +190,7 @@ def match_many(observations: list, method: str | None = None, threshold: float |
     if method is None:
         method = DEFAULT_METHOD if all(o.pos_world is not None for o in obs) \
             else DEFAULT_NO_WORLD
-    if threshold is not None and not _is_number(threshold):
+    if threshold is not None and not is_finite_number(threshold):
         raise DataError(f"threshold must be a number, got {threshold!r}")
     m = _matcher(method, checkpoint)
     if options:
@@ -212,16 +211,12 @@ def match_many(observations: list, method: str | None = None, threshold: float |
             "identities": res.identities().tolist(), "pairs": pairs}
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) \
-        and bool(np.isfinite(v))
-
-
 def _check_prior_pose(prior_pose) -> None:
     ok = isinstance(prior_pose, dict) and {"yaw_deg", "t"} <= set(prior_pose)
     if ok:
         t = np.asarray(prior_pose["t"], dtype=object).ravel()
-        ok = _is_number(prior_pose["yaw_deg"]) and len(t) == 2 and all(_is_number(v) for v in t)
+        ok = is_finite_number(prior_pose["yaw_deg"]) and len(t) == 2 and all(
+            map(is_finite_number, t))
     if not ok:
         raise DataError("prior_pose must be an object with a number 'yaw_deg' and 't' [x, z]")
 

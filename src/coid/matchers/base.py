@@ -77,6 +77,16 @@ def _finite(value) -> bool:
     return True
 
 
+def is_number(value) -> bool:
+    """A number, Python's or numpy's, and not a boolean (which Python counts as an int)."""
+    return _is(value, float)
+
+
+def is_finite_number(value) -> bool:
+    """``is_number`` and neither NaN nor infinite: a threshold, a pose's coordinate."""
+    return _is(value, float) and bool(np.isfinite(value))
+
+
 def _is(value, want) -> bool:
     if want is bool:
         return isinstance(value, (bool, np.bool_))
@@ -109,7 +119,7 @@ class Matcher:
     CHOICES: ClassVar[dict] = {}  # the allowed values of a string option
 
     def __init__(self, threshold: float | None = None, **options):
-        if threshold is not None and not (_is(threshold, float) and np.isfinite(threshold)):
+        if threshold is not None and not is_finite_number(threshold):
             raise OptionError(f"method '{self.name}': threshold must be a finite number, "
                               f"got {threshold!r}")
         self.threshold = self.default_threshold if threshold is None else float(threshold)
