@@ -40,7 +40,13 @@ from coid.matchers.registration import (
     unexplained_in_view,
 )
 from coid.matchers.registry import shipped_weights
-from coid.matchers.scorer import PairScorer, as_float32, candidate_features, embed
+from coid.matchers.scorer import (
+    PairScorer,
+    as_float32,
+    candidate_features,
+    embed,
+    padded_features,
+)
 
 # Why each default is what it is (the measurements) is in the model card, checkpoints/coid.md.
 DEFAULTS = {
@@ -228,9 +234,7 @@ class CoidMatcher(Matcher):
     def features(self, pair, a, b, r, t, n_in, s_app, hog, names=None) -> np.ndarray:
         """[n, m, F] candidate features after the pose (R, t): those of ``names`` (default: the
         ones the shipped scorer reads), what the MLP reads."""
-        return candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
-                                  pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
-                                  np.linalg.norm(pair.b.bev, axis=1), n_in,
+        return candidate_features(*feature_inputs(pair, a, b, r, t, n_in, s_app, hog),
                                   names or self.scorer.features)
 
     def probabilities(self, pair, a, b, r, t, n_in, s_app, hog, scorer=None, cues=None):
@@ -257,10 +261,16 @@ class CoidMatcher(Matcher):
         if not pairs:
             return []
         obs = [o for p in pairs for o in (p.a, p.b)]
-        f = as_float32(np.concatenate([o.features for o in obs]))
+        ends = np.cumsum([len(o) for o in obs])
+        # copied row block by row block: np.concatenate is slower on strided views (the CAD
+        # file's x is column-major)
+        f = np.empty((ends[-1], obs[0].features.shape[1]),
+                     np.result_type(*[o.features for o in obs]))
+        for o, hi in zip(obs, ends):
+            f[hi - len(o):hi] = o.features
+        f = as_float32(f)
         e = embed(f, *self.scorer.embedding) if self.scorer.embedding is not None else None
         f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
-        ends = np.cumsum([len(o) for o in obs])
         f_parts = np.split(f, ends[:-1])
         e_parts = np.split(e, ends[:-1]) if e is not None else None
         return [(e_parts[2 * k] @ e_parts[2 * k + 1].T if e_parts is not None else None,
@@ -312,12 +322,15 @@ class CoidMatcher(Matcher):
         for k, q in enumerate(posed):
             if not q.empty and max(len(q.a), len(q.b)) <= TRAINED_OBJECTS:
                 groups.setdefault((id(q.scorer), len(q.b)), []).append(k)
+        feats = {}
+        for scorer_id in {key[0] for key in groups}:  # the features of all its pairs at once
+            ks = [k for key, ks in groups.items() if key[0] == scorer_id for k in ks]
+            items = [feature_inputs(q.pair, q.a, q.b, q.r, q.t, q.n_in, q.s_app, q.hog)
+                     for q in (posed[k] for k in ks)]
+            feats.update(zip(ks, padded_features(items, posed[ks[0]].scorer.features)))
         for ks in groups.values():
-            scorer = posed[ks[0]].scorer
-            feats = [self.features(q.pair, q.a, q.b, q.r, q.t, q.n_in, q.s_app, q.hog,
-                                   scorer.features) for q in (posed[k] for k in ks)]
-            p = scorer.probability(np.concatenate(feats))
-            for k, part in zip(ks, np.split(p, np.cumsum([len(f) for f in feats])[:-1])):
+            p = posed[ks[0]].scorer.probability(np.concatenate([feats[k] for k in ks]))
+            for k, part in zip(ks, np.split(p, np.cumsum([len(feats[k]) for k in ks])[:-1])):
                 cues = posed[k].cues
                 out[k] = part if cues is None else np.where(cues.gate(posed[k].r), part, 0.0)
         return out
@@ -399,6 +412,13 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     name = "coid-nognss-track"
     # the previous frame's prior alone: the learned re-ranking lost out of fold here (model card)
     DEFAULTS = {**DEFAULTS, "track": True}
+
+
+def feature_inputs(pair: Pair, a, b, r, t, n_in, s_app, hog) -> tuple:
+    """What ``scorer.candidate_features`` reads of a pair after the pose (R, t)."""
+    return (residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
+            pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
+            np.linalg.norm(pair.b.bev, axis=1), n_in)
 
 
 def track_key(pair: Pair) -> tuple:

@@ -53,42 +53,77 @@ APPEARANCE = ("s_app", "hog_cos")  # the features that need HOG on both sides
 
 
 def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, n_inliers,
-                       names=FEATURES):
-    """[n, m, F] features of every candidate (i, j), those of ``names`` in that order.
+                       names=FEATURES, sizes=None):
+    """[..., n, m, F] features of every candidate (i, j), those of ``names`` in that order.
 
-    res: [n, m] bird's-eye residual after alignment (m); range_*: distance from each camera;
-    s_app, hog_cos: [n, m], or None where ``names`` holds neither (geometry-only scorers).
+    res: [..., n, m] bird's-eye residual after alignment (m); range_*: [..., n], [..., m]
+    distance from each camera; s_app, hog_cos: [..., n, m], or None where ``names`` holds
+    neither (geometry-only scorers); n_inliers: a number or [...]. A leading batch of pairs
+    padded to one n and m (``padded_features``) passes its own sizes (n_k [...], m_k [...]).
     """
-    n, m = res.shape
+    n, m = res.shape[-2:]
+    n_a, n_b = (n, m) if sizes is None else (_each(sizes[0]), _each(sizes[1]))
     big = 1e3
     r = np.minimum(res, big)
-    need = set(names)
-    if need & {"row_margin", "col_margin"}:
+    if set(names) & {"row_margin", "col_margin"}:
         # distance to the best *other* partner: small margins mean ambiguity (look-alikes near)
-        sorted_row = np.sort(r, axis=1)
-        sorted_col = np.sort(r, axis=0)
-        second_row = np.where(r <= sorted_row[:, :1], sorted_row[:, 1:2] if m > 1 else big,
-                              sorted_row[:, :1])
-        second_col = np.where(r <= sorted_col[:1, :], sorted_col[1:2, :] if n > 1 else big,
-                              sorted_col[:1, :])
+        sorted_row = np.sort(r, axis=-1)
+        sorted_col = np.sort(r, axis=-2)
+        second_row = np.where(r <= sorted_row[..., :1], sorted_row[..., 1:2] if m > 1 else big,
+                              sorted_row[..., :1])
+        second_col = np.where(r <= sorted_col[..., :1, :],
+                              sorted_col[..., 1:2, :] if n > 1 else big, sorted_col[..., :1, :])
+    ra, rb = range_a[..., :, None], range_b[..., None, :]
+    la, lb = label_a[..., :, None], label_b[..., None, :]
     make = {"residual": lambda: r,
-            "residual_norm": lambda: r / np.sqrt(
-                0.5 ** 2 + (0.03 * np.maximum(range_a[:, None], range_b[None, :])) ** 2),
+            "residual_norm": lambda: r / np.sqrt(0.5 ** 2 + (0.03 * np.maximum(ra, rb)) ** 2),
             "row_margin": lambda: np.minimum(second_row - r, 20.0),
             "col_margin": lambda: np.minimum(second_col - r, 20.0),
             "s_app": lambda: s_app, "hog_cos": lambda: hog_cos,
-            "same_class": lambda: label_a[:, None] == label_b[None, :],
-            "person_a": lambda: (label_a == 0)[:, None],
-            "large_a": lambda: ((label_a == LARGE[0]) | (label_a == LARGE[1]))[:, None],
-            "range_a": lambda: range_a[:, None] / 50,
-            "range_b": lambda: range_b[None, :] / 50,
-            "n_inliers": lambda: n_inliers / 10, "n_a": lambda: n / 10, "n_b": lambda: m / 10}
+            "same_class": lambda: la == lb, "person_a": lambda: la == 0,
+            "large_a": lambda: (la == LARGE[0]) | (la == LARGE[1]),
+            "range_a": lambda: ra / 50, "range_b": lambda: rb / 50,
+            "n_inliers": lambda: _each(n_inliers) / 10, "n_a": lambda: n_a / 10,
+            "n_b": lambda: n_b / 10}
     # each feature written straight into the float32 array, broadcast over (i, j): the values
     # of stacking float64 [n, m] planes and casting, without the planes
-    out = np.empty((n, m, len(names)), np.float32)
+    out = np.empty(r.shape + (len(names),), np.float32)
     for k, f in enumerate(names):
-        out[:, :, k] = make[f]()
+        out[..., k] = make[f]()
     return out
+
+
+def _each(v):
+    """A number, or one per pair [...], broadcast over a pair's candidates (i, j)."""
+    return np.asarray(v)[..., None, None]
+
+
+def padded_features(items: list[tuple], names=FEATURES) -> list[np.ndarray]:
+    """``candidate_features`` of many pairs at once, each [n_k, m_k, F] with the values it has
+    alone: the pairs are padded to one n and m, residuals beyond the cap (1e3 m, which no
+    margin reads past) and nothing elsewhere, and every operation is elementwise or a sort
+    along one pair's row or column. items: (res, s_app, hog_cos, label_a, label_b, range_a,
+    range_b, n_inliers) per pair, as ``candidate_features`` takes them."""
+    kinds = {tuple(None if x is None else x.dtype for x in it[:7]) for it in items}
+    if len(kinds) != 1:  # one dtype per input, or the padded arithmetic would differ
+        return [candidate_features(*it, names) for it in items]
+    kind = kinds.pop()
+    sizes = np.array([it[0].shape for it in items]).reshape(-1, 2)
+    n, m = sizes.max(0)
+    res = np.full((len(items), n, m), 1e3, kind[0])
+    app = [None if kind[k] is None else np.zeros((len(items), n, m), kind[k]) for k in (1, 2)]
+    la, lb = np.full((len(items), n), -1, np.int64), np.full((len(items), m), -1, np.int64)
+    ra, rb = np.zeros((len(items), n), kind[5]), np.zeros((len(items), m), kind[6])
+    for k, (r, s, h, label_a, label_b, range_a, range_b, _) in enumerate(items):
+        i, j = r.shape
+        res[k, :i, :j] = r
+        for dst, src in zip(app, (s, h)):
+            if dst is not None:
+                dst[k, :i, :j] = src
+        la[k, :i], lb[k, :j], ra[k, :i], rb[k, :j] = label_a, label_b, range_a, range_b
+    out = candidate_features(res, *app, la, lb, ra, rb, np.array([it[7] for it in items]),
+                             names, sizes=(sizes[:, 0], sizes[:, 1]))
+    return [out[k, :i, :j] for k, (i, j) in enumerate(sizes)]
 
 
 def read_weights(path: Path) -> dict:
