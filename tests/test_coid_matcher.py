@@ -161,3 +161,25 @@ def test_pose_errors_counts_a_pose_off_by_more_than_the_tolerance():
     counts = breakdown(outcomes, "run", tol=3.0)
     assert counts["all"]["pairs"] == 1 and counts["all"]["wrong"] == 0
     assert counts["all"]["true_yaw_deg"] == pytest.approx(90.0, abs=3.0)
+
+
+def test_padded_features_of_many_pairs_equal_each_pair_alone():
+    """The chunk's features, padded to one n and m, are bit for bit each pair's own: sizes
+    from 1 (no other partner: the margin's cap) to 7, capped residuals among them."""
+    from coid.matchers.scorer import FEATURES, candidate_features, padded_features
+
+    rng = np.random.default_rng(4)
+    items = []
+    for n, m in [(1, 1), (1, 5), (6, 1), (7, 4), (3, 7), (2, 2)]:
+        res = rng.uniform(0, 12, (n, m))
+        res[0, 0] = 5e3  # beyond the cap
+        items.append((res, rng.random((n, m)).astype(np.float32),
+                      rng.random((n, m)).astype(np.float32),
+                      rng.choice([0, 2, 5, 7], n).astype(np.int16),
+                      rng.choice([0, 2, 5, 7], m).astype(np.int16),
+                      rng.uniform(5, 60, n).astype(np.float32),
+                      rng.uniform(5, 60, m).astype(np.float32), int(rng.integers(0, 9))))
+    for got, it in zip(padded_features(items), items, strict=True):
+        want = candidate_features(*it)
+        assert got.shape == want.shape == (*it[0].shape, len(FEATURES))
+        np.testing.assert_array_equal(got, want)
