@@ -29,7 +29,7 @@ def assign(cost: np.ndarray, gate: float, mode: str = "clipped") -> tuple[np.nda
         raise ValueError(f"unknown assignment {mode!r}, expected one of {ASSIGNMENTS}")
     r, c = linear_sum_assignment(solve)
     keep = cost[r, c] < gate
-    return r[keep].astype(np.int64), c[keep].astype(np.int64)
+    return r[keep].astype(np.int64, copy=False), c[keep].astype(np.int64, copy=False)
 
 
 def gated_matches(cost: np.ndarray, gate: float, mode: str = "clipped", extra=None) -> Matches:
