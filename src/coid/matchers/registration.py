@@ -47,7 +47,8 @@ def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
 
 def soft_support(res2: np.ndarray, allowed: np.ndarray, inlier: float) -> np.ndarray:
     """[H] soft one-to-one inlier counts of squared residuals [H, n, m] (allowed: [n, m] bool)."""
-    s = 1.0 - res2 / inlier ** 2  # in place from here: the values of clip, then * allowed
+    s = res2 / inlier ** 2  # in place from here: the values of 1 - that, clip, * allowed
+    np.subtract(1.0, s, out=s)
     np.maximum(s, 0.0, out=s)
     s *= allowed
     return np.minimum(s.max(2).sum(1), s.max(1).sum(1))
@@ -153,9 +154,9 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
     exact = len(ci) * (len(ci) - 1) // 2 <= EXACT_SPANS
     if exact:
         p, q = _upper_pairs(len(ci)) if len(ci) <= 512 else np.triu_indices(len(ci), 1)
-        ok = (ci[p] != ci[q]) & (cj[p] != cj[q])
-        p, q = p[ok], q[ok]
         ip, jp, iq, jq = ci[p], cj[p], ci[q], cj[q]
+        ok = (ip != iq) & (jp != jq)
+        ip, jp, iq, jq = ip[ok], jp[ok], iq[ok], jq[ok]
     else:
         ip, jp, iq, jq = local_spans(a, b, allowed, 16 * max_hypotheses, seed)
     va = a[iq] - a[ip]
@@ -193,7 +194,11 @@ def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
     out = []
     for h in blocks(len(rs), len(a) * len(b)):
         moved = np.einsum("hij,nj->hni", rs[h], a) + ts[h][:, None, :]  # a in b's frame
-        res2 = (moved ** 2).sum(2)[:, :, None] - 2 * np.einsum("hnk,mk->hnm", moved, b) + b2
+        # |moved|² - 2 moved·b + |b|², in place: x - 2y is x + (-2y) exactly
+        res2 = np.einsum("hnk,mk->hnm", moved, b)
+        res2 *= -2.0
+        res2 += (moved ** 2).sum(2)[:, :, None]
+        res2 += b2
         out.append(soft_support(res2, allowed, inlier))
     return np.concatenate(out) if out else np.zeros(0)
 
