@@ -41,7 +41,13 @@ from coid.matchers.registration import (
     view_fovs,
 )
 from coid.matchers.registry import shipped_weights
-from coid.matchers.scorer import PairScorer, as_float32, candidate_features, embed
+from coid.matchers.scorer import (
+    PairScorer,
+    as_float32,
+    candidate_features,
+    embed,
+    padded_features,
+)
 
 # Why each default is what it is (the measurements) is in the model card, checkpoints/coid.md.
 DEFAULTS = {
@@ -237,9 +243,7 @@ class CoidMatcher(Matcher):
     def features(self, pair, a, b, r, t, n_in, s_app, hog, names=None) -> np.ndarray:
         """[n, m, F] candidate features after the pose (R, t): those of ``names`` (default: the
         ones the shipped scorer reads), what the MLP reads."""
-        return candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
-                                  pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
-                                  np.linalg.norm(pair.b.bev, axis=1), n_in,
+        return candidate_features(*feature_inputs(pair, a, b, r, t, n_in, s_app, hog),
                                   names or self.scorer.features)
 
     def probabilities(self, pair, a, b, r, t, n_in, s_app, hog, scorer=None, cues=None):
@@ -266,10 +270,16 @@ class CoidMatcher(Matcher):
         if not pairs:
             return []
         obs = [o for p in pairs for o in (p.a, p.b)]
-        f = as_float32(np.concatenate([o.features for o in obs]))
+        ends = np.cumsum([len(o) for o in obs])
+        # copied row block by row block: np.concatenate is slower on strided views (the CAD
+        # file's x is column-major)
+        f = np.empty((ends[-1], obs[0].features.shape[1]),
+                     np.result_type(*[o.features for o in obs]))
+        for o, hi in zip(obs, ends):
+            f[hi - len(o):hi] = o.features
+        f = as_float32(f)
         e = embed(f, *self.scorer.embedding) if self.scorer.embedding is not None else None
         f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
-        ends = np.cumsum([len(o) for o in obs])
         f_parts = np.split(f, ends[:-1])
         e_parts = np.split(e, ends[:-1]) if e is not None else None
         return [(e_parts[2 * k] @ e_parts[2 * k + 1].T if e_parts is not None else None,
@@ -282,43 +292,79 @@ class CoidMatcher(Matcher):
         scorers = [self.scorer_for(p) for p in pairs]
         reads = [k for k, s in enumerate(scorers) if s.uses_appearance]
         app = dict(zip(reads, self.appearance([pairs[k] for k in reads])))
-        return [self.prepare_one(p, *app.get(k, (None, None)), scorer=s)
-                for k, (p, s) in enumerate(zip(pairs, scorers))]
+        jobs = [(p, *app.get(k, (None, None)), s) for k, (p, s) in enumerate(zip(pairs, scorers))]
+        if self.options["track"]:  # each pair starts from the answer before it: one at a time
+            return [self.prepare_one(*job) for job in jobs]
+        posed = [self.pose_stage(*job) for job in jobs]
+        return [self.finish(q, p) for q, p in zip(posed, self.stacked_probabilities(posed))]
 
     def prepare_one(self, pair: Pair, s_app: np.ndarray | None, hog: np.ndarray | None,
                     scorer: PairScorer | None = None):
-        n, m = len(pair.a), len(pair.b)
-        if n == 0 or m == 0:
-            return np.zeros((n, m)), {}
-        scorer = scorer or self.scorer
-        a, b = self.planes(pair)
+        return self.finish(self.pose_stage(pair, s_app, hog, scorer))
+
+    def pose_stage(self, pair: Pair, s_app, hog, scorer: PairScorer | None = None) -> Posed:
+        """Everything before the match probabilities: the pose hypotheses, the chosen pose."""
+        q = Posed(pair, s_app, hog, scorer or self.scorer)
+        if q.empty:
+            return q
+        q.a, q.b = a, b = self.planes(pair)
         allowed = class_mask(pair)
-        cues = BoxCues.of(pair, self.options, world=self.variant == "gnss")
+        q.cues = cues = BoxCues.of(pair, self.options, world=self.variant == "gnss")
         gate = None
         if cues is not None:  # GNSS: the correction's rotation is near zero, gate before it
             allowed = allowed & (cues.gate() if self.variant == "gnss" else cues.size_ok)
             gate = None if self.variant == "gnss" else cues.hypothesis_gate
-        poses, p_rank = self.ranked_poses(a, b, allowed, s_app, self.prior(pair), pair, scorer,
-                                          gate)
-        r, t, n_in = poses[0]
-        ambiguous = bool(p_rank is not None and p_rank[0] < self.options["ambiguity"])
+        q.poses, q.p_rank = self.ranked_poses(a, b, allowed, s_app, self.prior(pair), pair,
+                                              q.scorer, gate)
+        q.r, q.t, q.n_in = q.poses[0]
+        q.ambiguous = bool(q.p_rank is not None and q.p_rank[0] < self.options["ambiguity"])
         if self.options["pose"] == "truth":
-            r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
-            ambiguous = False
-        p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer, cues)
-        if ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those
+            q.r, q.t, q.n_in = self.true_pose(pair, a, b, q.r, q.t, q.n_in)
+            q.ambiguous = False
+        return q
+
+    def stacked_probabilities(self, posed: list[Posed]) -> list:
+        """``probabilities`` of each posed pair within the MLPs' range, the MLP run once per
+        scorer and b-side size on the stacked candidates (the same products, row by row, as
+        pair by pair); None for the others, which ``finish`` takes one at a time."""
+        out, groups = [None] * len(posed), {}
+        for k, q in enumerate(posed):
+            if not q.empty and max(len(q.a), len(q.b)) <= TRAINED_OBJECTS:
+                groups.setdefault((id(q.scorer), len(q.b)), []).append(k)
+        feats = {}
+        for scorer_id in {key[0] for key in groups}:  # the features of all its pairs at once
+            ks = [k for key, ks in groups.items() if key[0] == scorer_id for k in ks]
+            items = [feature_inputs(q.pair, q.a, q.b, q.r, q.t, q.n_in, q.s_app, q.hog)
+                     for q in (posed[k] for k in ks)]
+            feats.update(zip(ks, padded_features(items, posed[ks[0]].scorer.features)))
+        for ks in groups.values():
+            p = posed[ks[0]].scorer.probability(np.concatenate([feats[k] for k in ks]))
+            for k, part in zip(ks, np.split(p, np.cumsum([len(feats[k]) for k in ks])[:-1])):
+                cues = posed[k].cues
+                out[k] = part if cues is None else np.where(cues.gate(posed[k].r), part, 0.0)
+        return out
+
+    def finish(self, q: Posed, p: np.ndarray | None = None):
+        """The prepared pair from its pose stage (and its probabilities, where computed)."""
+        if q.empty:
+            return np.zeros((len(q.pair.a), len(q.pair.b))), {}
+        pair, a, b, r, t, scorer, cues = q.pair, q.a, q.b, q.r, q.t, q.scorer, q.cues
+        if p is None:
+            p = self.probabilities(pair, a, b, r, t, q.n_in, q.s_app, q.hog, scorer, cues)
+        if q.ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those
             # probable under both near-tied poses
-            p = np.minimum(p, self.probabilities(pair, a, b, *poses[1], s_app, hog, scorer, cues))
+            p = np.minimum(p, self.probabilities(pair, a, b, *q.poses[1], q.s_app, q.hog,
+                                                 scorer, cues))
         for _ in range(int(self.options["refine"])):
             i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
             if len(i) < 2:
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
-            p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog, scorer, cues)
+            p = self.probabilities(pair, a, b, r, t, len(i), q.s_app, q.hog, scorer, cues)
         pose = pose_estimate(a, b, p, r, t, self.variant, scorer)
-        if p_rank is not None:
-            pose["ambiguous"] = ambiguous
-            pose["rank_probability"] = float(p_rank[0])
+        if q.p_rank is not None:
+            pose["ambiguous"] = q.ambiguous
+            pose["rank_probability"] = float(q.p_rank[0])
         self.remember(pair, r, t, pose["n_matches"])
         return p, {"relative_pose": pose}
 
@@ -348,6 +394,19 @@ class CoidMatcher(Matcher):
         return _logit(prepared[0]) - _logit(np.array(threshold))
 
 
+class Posed:
+    """A pair after ``CoidMatcher.pose_stage``: its pose (R, t, n_inliers) among the ranked
+    ``poses`` (``p_rank`` their ranking probabilities, or None), its planes, box cues and
+    appearance; ``empty`` where a side has no objects (nothing was computed)."""
+
+    __slots__ = ("pair", "s_app", "hog", "scorer", "empty", "a", "b", "cues", "poses", "p_rank",
+                 "r", "t", "n_in", "ambiguous")
+
+    def __init__(self, pair: Pair, s_app, hog, scorer: PairScorer):
+        self.pair, self.s_app, self.hog, self.scorer = pair, s_app, hog, scorer
+        self.empty = len(pair.a) == 0 or len(pair.b) == 0
+
+
 class CoidNoGnssMatcher(CoidMatcher):
     name = "coid-nognss"
     variant = "nognss"
@@ -365,6 +424,13 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     name = "coid-nognss-track"
     # the learned re-ranking where a track starts, the previous frame's prior after (model card)
     DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8}
+
+
+def feature_inputs(pair: Pair, a, b, r, t, n_in, s_app, hog) -> tuple:
+    """What ``scorer.candidate_features`` reads of a pair after the pose (R, t)."""
+    return (residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
+            pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
+            np.linalg.norm(pair.b.bev, axis=1), n_in)
 
 
 def track_key(pair: Pair) -> tuple:
