@@ -1,5 +1,6 @@
 """Subcommands of the evaluation layer: ``coid evaluate``, ``table``, ``pose-errors``,
-``report`` and ``view``. Each runs through the one engine, ``coid.eval.protocol.evaluate``."""
+``errors``, ``report`` and ``view``. Each runs through the one engine,
+``coid.eval.protocol.evaluate``."""
 
 from __future__ import annotations
 
@@ -52,6 +53,20 @@ def add_parser(sub) -> None:
                    "run); class and range group a's truly matched objects")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run_pose_errors)
+
+    p = sub.add_parser("errors", help="false positives and negatives broken down by class, "
+                       "range, covisible count, encounter, pose (right or wrong), kind or run")
+    add_data_args(p)
+    p.add_argument("--method", required=True, help=method_help())
+    add_method_args(p)
+    p.add_argument("--by", type=_error_keys, default=("pose", "kind"), metavar="KEY,...",
+                   help="comma-separated, of class, range, covisible, encounter, pose, kind, run "
+                   "(default: pose,kind)")
+    p.add_argument("--pose-tol", type=at_least(0.0, float), default=2.0,
+                   help="a pose is right where every true partner lies within this many metres "
+                   "of where the true-pair fit puts it (default 2)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run_errors)
 
     _add_report_parser(sub)
 
@@ -176,6 +191,35 @@ def run_pose_errors(args) -> int:
                   f"{row['rre_deg_median']:.2f} deg, RTE median {row['rte_m_median']:.2f} m\t"
                   f"success {ok}\t(true pose, medians: |yaw| {row['true_yaw_deg']:.0f} deg, "
                   f"distance {row['true_distance_m']:.1f} m)")
+    return 0
+
+
+def _error_keys(text: str) -> tuple[str, ...]:
+    from coid.eval.errors import BY
+
+    keys = tuple(k.strip() for k in text.split(",") if k.strip())
+    if not keys or any(k not in BY for k in keys):
+        raise argparse.ArgumentTypeError(f"expected some of {','.join(BY)}, got {text!r}")
+    return keys
+
+
+def run_errors(args) -> int:
+    from coid.data.jsonio import dumps
+    from coid.eval.errors import breakdown, describe
+    from coid.eval.protocol import evaluate
+
+    data, calib = open_data(args)
+    ev = evaluate(matcher_from_args(args.method, args), data, calib, args.threshold, n_boot=0,
+                  show=False)
+    tables = {by: breakdown(ev.outcomes, by, args.pose_tol) for by in args.by}
+    if args.json:
+        print(dumps({"method": ev.summary["method"], "f1": ev.summary["f1"],
+                     "threshold": ev.summary["threshold"], "pose_tol_m": args.pose_tol,
+                     "by": tables}))
+        return 0
+    print(f"{ev.summary['method']}: F1 {ev.summary['f1']:.4f} at threshold "
+          f"{ev.summary['threshold']:.3g}")
+    print("\n".join(describe(tables, args.pose_tol)))
     return 0
 
 
