@@ -29,6 +29,7 @@ from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
+from coid.matchers.gnss_pose import best_by_assignment, translation_hypotheses
 from coid.matchers.pose_cues import hypothesis_cues, rank_scores
 from coid.matchers.registration import (
     kabsch_2d,
@@ -49,6 +50,10 @@ DEFAULTS = {
     "prior_sigma": 6.0,  # GNSS: weak prior on the correction's size (m)
     "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1))
     "refine": 0,  # weighted-Procrustes refinement rounds
+    "refine_p": 0.5,  # the matches a refinement round refits on: p above this
+    # GNSS: the best `gnss_hypotheses` distinct corrections by support, the one kept whose
+    # assignment sums the most log-odds beyond p_min (gnss_pose; 1 = support alone)
+    "gnss_hypotheses": 1,
     # no GNSS: the best `hypotheses` distinct poses by support are re-ranked (1 = support alone):
     # "learned": by the checkpoint's weights on the cues of pose_cues (the other vehicle as a
     # detection, occlusion-aware visibility), support order where it has none;
@@ -296,12 +301,17 @@ class CoidMatcher(Matcher):
         if self.options["pose"] == "truth":
             r, t, n_in = self.true_pose(pair, a, b, r, t, n_in)
             ambiguous = False
-        p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer, cues)
+        p = None
+        if self.variant == "gnss" and self.options["gnss_hypotheses"] > 1 \
+                and self.options["pose"] == "estimate":
+            r, t, n_in, p = self.chosen_correction(pair, a, b, allowed, s_app, hog, scorer, cues)
+        if p is None:
+            p = self.probabilities(pair, a, b, r, t, n_in, s_app, hog, scorer, cues)
         if ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those
             # probable under both near-tied poses
             p = np.minimum(p, self.probabilities(pair, a, b, *poses[1], s_app, hog, scorer, cues))
         for _ in range(int(self.options["refine"])):
-            i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
+            i, j = assign(-_logit(p), float(-_logit(np.array(self.options["refine_p"]))))
             if len(i) < 2:
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
@@ -312,6 +322,16 @@ class CoidMatcher(Matcher):
             pose["rank_probability"] = float(p_rank[0])
         self.remember(pair, r, t, pose["n_matches"])
         return p, {"relative_pose": pose}
+
+    def chosen_correction(self, pair, a, b, allowed, s_app, hog, scorer, cues):
+        """(R, t, n_inliers, p) of the GNSS correction, among ``gnss_hypotheses``, whose
+        assignment sums the most log-odds beyond p_min (``gnss_pose``)."""
+        c = self.options
+        poses = translation_hypotheses(a, b, allowed, c["candidate_radius"], c["inlier"],
+                                       c["prior_sigma"], int(c["gnss_hypotheses"]))
+        h, p = best_by_assignment(poses, lambda r, t, n: self.probabilities(
+            pair, a, b, r, t, n, s_app, hog, scorer, cues), float(scorer.p_min))
+        return (*poses[h], p)
 
     def true_pose(self, pair: Pair, a, b, r, t, n_in):
         """The pose fit on the ground truth (diagnostics only); the estimate where it has too

@@ -1,0 +1,150 @@
+"""Where `coid`'s errors are, out of fold, and which options close them (never runs 084-087).
+
+The folds of ``nognss_oof.py`` (A, B, C of whole runs 069-083): for each fold, ``coid
+fit-coid``'s recipe fit on the other two (the ``fit-not-X.npz`` that script caches, made here
+where missing), then `coid` with each option set below run on the fold at the fit's stored p_min.
+Each row: mean out-of-fold F1, its three folds, and CPU milliseconds a pair (the matcher's
+prepare and decide, ``time.process_time``). For the defaults and the true-pose bound it prints the
+false positives and negatives of the three folds pooled (``coid.eval.errors``) by class, range,
+covisible count, encounter, kind, and whether the estimated pose was right (every true partner
+within 2 m of the true-pair fit): in the bound's table that key is the estimate's, so that the
+errors of wrong-pose pairs that the bound removes are the pose's, the rest the scorer's.
+Resumable: each evaluation is one file under OUT. Usage (some minutes a row on two shared cores):
+
+    python scripts/coid_errors_oof.py ../shared/data/cad/cad-val.npz [--fits out/nognss-oof]
+        [--out out/coid-errors-oof] [--only TEXT] [--fold A]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from nognss_oof import FOLDS  # noqa: E402
+
+from coid.data.cpu import cpu_model_and_flags  # noqa: E402
+from coid.data.npz import load  # noqa: E402
+from coid.eval import errors  # noqa: E402
+from coid.eval.protocol import evaluate  # noqa: E402
+from coid.matchers.registry import get_matcher  # noqa: E402
+
+ROWS = [  # (label, options)
+    ("defaults", {}),
+    ("pose=truth (bound)", {"pose": "truth"}),
+    ("refine=1", {"refine": 1}),
+    ("refine=1 refine_p=0.9", {"refine": 1, "refine_p": 0.9}),
+    ("refine=2", {"refine": 2}),
+    ("gnss_hypotheses=3", {"gnss_hypotheses": 3}),
+    ("gnss_hypotheses=5", {"gnss_hypotheses": 5}),
+]
+TABLES = ("pose", "kind", "covisible", "class", "range", "encounter")
+POSE_TOL = 2.0
+
+
+def run_row(data, fold: str, fits: Path, options: dict, pose_of: dict | None = None):
+    runs = FOLDS[fold]
+    m = get_matcher("coid", checkpoint=str(fits / f"fit-not-{fold}.npz")).with_options(**options)
+    test = data.select(runs)
+    t0 = time.process_time()
+    ev = evaluate(m, test, None, n_boot=0, breakdown=False, show=False)
+    cpu_ms = 1e3 * (time.process_time() - t0) / len(test)
+    if pose_of is not None:  # the bound's errors keyed by whether the estimate's pose was right
+        for o in ev.outcomes:
+            o.pose_error = pose_of.get(o.pair_id)
+    return ev, cpu_ms
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("data")
+    ap.add_argument("--fits", default="out/nognss-oof")
+    ap.add_argument("--out", default="out/coid-errors-oof")
+    ap.add_argument("--only", help="labels containing this text only")
+    ap.add_argument("--fold", choices=sorted(FOLDS), action="append")
+    args = ap.parse_args()
+    out, fits = Path(args.out), Path(args.fits)
+    out.mkdir(parents=True, exist_ok=True)
+    fits.mkdir(parents=True, exist_ok=True)
+    data = load(args.data)
+    model, flags = cpu_model_and_flags()
+    print(f"CPU: {model}; avx512f {'avx512f' in flags}, amx_tile {'amx_tile' in flags}",
+          flush=True)
+    for f in FOLDS:
+        if args.fold and f not in args.fold:
+            continue
+        weights = fits / f"fit-not-{f}.npz"
+        if not weights.is_file():
+            from coid.train.coid_fit import fit
+
+            fit(data.select(",".join(v for g, v in FOLDS.items() if g != f)), str(weights),
+                show=False)
+        pose_of = None
+        for label, options in ROWS:
+            if args.only and args.only not in label and label != "defaults":
+                continue
+            res = out / f"eval-{f}-{re.sub('[^a-z0-9]+', '-', label.lower()).strip('-')}.json"
+            truth = options.get("pose") == "truth"
+            # the defaults run again where the bound is still to run: it keys the bound's errors
+            bound_due = not (out / f"eval-{f}-pose-truth-bound.json").is_file() and (
+                not args.only or args.only in "pose=truth (bound)")
+            if res.is_file() and not (label == "defaults" and bound_due):
+                continue
+            ev, cpu_ms = run_row(data, f, fits, options, pose_of if truth else None)
+            if label == "defaults":
+                pose_of = {o.pair_id: o.pose_error for o in ev.outcomes}
+            row = {"fold": f, "label": label, "f1": ev.summary["f1"], "cpu_ms_pair": cpu_ms,
+                   "tables": {by: errors.breakdown(ev.outcomes, by, POSE_TOL) for by in TABLES}}
+            res.write_text(json.dumps(row))
+            print(f"{f} {label}: F1 {row['f1']:.4f}, {cpu_ms:.2f} ms/pair", flush=True)
+    rows = [json.loads(p.read_text()) for p in sorted(out.glob("eval-*.json"))]
+    print(f"\n{'options':32} " + "  ".join(f"{f:>6}" for f in FOLDS) + "    mean  ms/pair")
+    for label, _ in ROWS:
+        got = {r["fold"]: r for r in rows if r["label"] == label}
+        if len(got) < len(FOLDS):
+            continue
+        f1 = [got[f]["f1"] for f in FOLDS]
+        ms = np.mean([got[f]["cpu_ms_pair"] for f in FOLDS])
+        print(f"{label:32} " + "  ".join(f"{v:.4f}" for v in f1) + f"  {np.mean(f1):.4f}"
+              f"  {ms:6.2f}")
+    for label in ("defaults", "pose=truth (bound)"):
+        got = [r for r in rows if r["label"] == label]
+        if len(got) < len(FOLDS):
+            continue
+        print(f"\n== {label}, the three folds pooled ==")
+        print("\n".join(errors.describe(pool([r["tables"] for r in got]), POSE_TOL)))
+    return 0
+
+
+def pool(tables: list[dict]) -> dict:
+    """The folds' counts summed (F1 lost recomputed on the pooled counts)."""
+    out = {}
+    for by in tables[0]:
+        rows: dict = {}
+        for t in tables:
+            for key, r in t[by].items():
+                acc = rows.setdefault(key, {"fp": 0, "fn": 0, "true": 0, "pairs": 0})
+                for k in acc:
+                    acc[k] += r[k]
+        total = rows["all"]
+        tp = total["true"] - total["fn"]
+        f1 = 2 * tp / max(2 * tp + total["fp"] + total["fn"], 1)
+        for key, r in rows.items():
+            if key == "all":
+                r["f1_lost"] = 1 - f1
+                continue
+            fixed_tp = tp + r["fn"]
+            r["f1_lost"] = 2 * fixed_tp / max(2 * fixed_tp + total["fp"] - r["fp"]
+                                              + total["fn"] - r["fn"], 1) - f1
+        out[by] = rows
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())
