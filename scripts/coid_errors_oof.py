@@ -30,12 +30,15 @@ sys.path.insert(0, str(Path(__file__).parent))
 from nognss_oof import FOLDS  # noqa: E402
 
 from coid.data.cpu import cpu_model_and_flags  # noqa: E402
+from coid.data.encounter import encounter  # noqa: E402
 from coid.data.npz import load  # noqa: E402
 from coid.eval import errors  # noqa: E402
 from coid.eval.protocol import evaluate  # noqa: E402
 from coid.matchers.registry import get_matcher  # noqa: E402
 
-ROWS = [  # (label, options)
+# fits besides fit-coid's recipe: {name: optional features added (fit-coid --add-feature)}
+FITS = {"": (), "view_out": ("view_out",)}
+ROWS = [  # (label, options[, fit]): fit names one of FITS, default fit-coid's recipe
     ("defaults", {}),
     ("pose=truth (bound)", {"pose": "truth"}),
     ("refine=1", {"refine": 1}),
@@ -43,18 +46,41 @@ ROWS = [  # (label, options)
     ("refine=2", {"refine": 2}),
     ("gnss_hypotheses=3", {"gnss_hypotheses": 3}),
     ("gnss_hypotheses=5", {"gnss_hypotheses": 5}),
+    ("inlier=1.5", {"inlier": 1.5}),
+    ("inlier=2", {"inlier": 2.0}),
+    ("inlier=2.5", {"inlier": 2.5}),
+    ("inlier=4", {"inlier": 4.0}),
+    ("view_gate margin 0", {"view_gate": True}),
+    ("view_gate margin 5", {"view_gate": True, "view_margin_deg": 5.0}),
+    ("view_gate margin 10", {"view_gate": True, "view_margin_deg": 10.0}),
+    ("view_gate margin 20", {"view_gate": True, "view_margin_deg": 20.0}),
+    ("view_gate margin 10, pose=truth", {"view_gate": True, "view_margin_deg": 10.0,
+                                         "pose": "truth"}),
+    ("scorer + view_out", {}, "view_out"),
+    ("scorer + view_out, pose=truth", {"pose": "truth"}, "view_out"),
 ]
 TABLES = ("pose", "kind", "covisible", "class", "range", "encounter")
 POSE_TOL = 2.0
 
 
-def run_row(data, fold: str, fits: Path, options: dict, pose_of: dict | None = None):
+def weights_of(fits: Path, fold: str, fit: str = "") -> Path:
+    return fits / (f"fit-not-{fold}.npz" if not fit else f"fit-not-{fold}-{fit}.npz")
+
+
+def run_row(data, fold: str, fits: Path, options: dict, pose_of: dict | None = None,
+            fit: str = ""):
     runs = FOLDS[fold]
-    m = get_matcher("coid", checkpoint=str(fits / f"fit-not-{fold}.npz")).with_options(**options)
-    test = data.select(runs)
+    m = get_matcher("coid", checkpoint=str(weights_of(fits, fold, fit))).with_options(**options)
+    test = list(data.select(runs).pairs())
+    for pair in test[:20]:  # warm: the first calls load weights and fill caches
+        m.decide(m.prepare(pair), m.threshold_for(pair))
     t0 = time.process_time()
+    for prepared, pair in zip(m.prepare_many(test), test):
+        m.decide(prepared, m.threshold_for(pair))
+    cpu_ms = 1e3 * (time.process_time() - t0) / len(test)  # the matcher's own CPU time a pair
     ev = evaluate(m, test, None, n_boot=0, breakdown=False, show=False)
-    cpu_ms = 1e3 * (time.process_time() - t0) / len(test)
+    for o, pair in zip(ev.outcomes, test):
+        o.encounter = encounter(pair)
     if pose_of is not None:  # the bound's errors keyed by whether the estimate's pose was right
         for o in ev.outcomes:
             o.pose_error = pose_of.get(o.pair_id)
@@ -79,16 +105,17 @@ def main():
     for f in FOLDS:
         if args.fold and f not in args.fold:
             continue
-        weights = fits / f"fit-not-{f}.npz"
-        if not weights.is_file():
-            from coid.train.coid_fit import fit
-
-            fit(data.select(",".join(v for g, v in FOLDS.items() if g != f)), str(weights),
-                show=False)
         pose_of = None
-        for label, options in ROWS:
+        for label, options, *fit in ROWS:
             if args.only and args.only not in label and label != "defaults":
                 continue
+            fit = fit[0] if fit else ""
+            weights = weights_of(fits, f, fit)
+            if not weights.is_file():
+                from coid.train.coid_fit import fit as fit_coid
+
+                fit_coid(data.select(",".join(v for g, v in FOLDS.items() if g != f)),
+                         str(weights), show=False, add=FITS[fit])
             res = out / f"eval-{f}-{re.sub('[^a-z0-9]+', '-', label.lower()).strip('-')}.json"
             truth = options.get("pose") == "truth"
             # the defaults run again where the bound is still to run: it keys the bound's errors
@@ -96,7 +123,7 @@ def main():
                 not args.only or args.only in "pose=truth (bound)")
             if res.is_file() and not (label == "defaults" and bound_due):
                 continue
-            ev, cpu_ms = run_row(data, f, fits, options, pose_of if truth else None)
+            ev, cpu_ms = run_row(data, f, fits, options, pose_of if truth else None, fit)
             if label == "defaults":
                 pose_of = {o.pair_id: o.pose_error for o in ev.outcomes}
             row = {"fold": f, "label": label, "f1": ev.summary["f1"], "cpu_ms_pair": cpu_ms,
@@ -105,7 +132,7 @@ def main():
             print(f"{f} {label}: F1 {row['f1']:.4f}, {cpu_ms:.2f} ms/pair", flush=True)
     rows = [json.loads(p.read_text()) for p in sorted(out.glob("eval-*.json"))]
     print(f"\n{'options':32} " + "  ".join(f"{f:>6}" for f in FOLDS) + "    mean  ms/pair")
-    for label, _ in ROWS:
+    for label, *_ in ROWS:
         got = {r["fold"]: r for r in rows if r["label"] == label}
         if len(got) < len(FOLDS):
             continue

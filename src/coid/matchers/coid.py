@@ -42,6 +42,7 @@ from coid.matchers.registration import (
 )
 from coid.matchers.registry import shipped_weights
 from coid.matchers.scorer import PairScorer, as_float32, candidate_features, embed
+from coid.matchers.view_gate import in_other_view, view_excess
 
 # Why each default is what it is (the measurements) is in the model card, checkpoints/coid.md.
 DEFAULTS = {
@@ -54,6 +55,10 @@ DEFAULTS = {
     # GNSS: the best `gnss_hypotheses` distinct corrections by support, the one kept whose
     # assignment sums the most log-odds beyond p_min (gnss_pose; 1 = support alone)
     "gnss_hypotheses": 1,
+    # after the pose, candidates whose a-object lies outside b's view or b-object outside a's
+    # (by more than view_margin_deg beyond fov_deg / 2) cannot match (view_gate)
+    "view_gate": False,
+    "view_margin_deg": 0.0,
     # no GNSS: the best `hypotheses` distinct poses by support are re-ranked (1 = support alone):
     # "learned": by the checkpoint's weights on the cues of pose_cues (the other vehicle as a
     # detection, occlusion-aware visibility), support order where it has none;
@@ -233,10 +238,12 @@ class CoidMatcher(Matcher):
     def features(self, pair, a, b, r, t, n_in, s_app, hog, names=None) -> np.ndarray:
         """[n, m, F] candidate features after the pose (R, t): those of ``names`` (default: the
         ones the shipped scorer reads), what the MLP reads."""
+        names = names or self.scorer.features
+        view = (view_excess(pair, a, b, r, t, self.variant == "gnss", self.options["fov_deg"])
+                if "view_out" in names else None)
         return candidate_features(residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
                                   pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
-                                  np.linalg.norm(pair.b.bev, axis=1), n_in,
-                                  names or self.scorer.features)
+                                  np.linalg.norm(pair.b.bev, axis=1), n_in, names, view)
 
     def probabilities(self, pair, a, b, r, t, n_in, s_app, hog, scorer=None, cues=None):
         """[n, m] match probabilities: the MLP's within its training range; beyond it (a side
@@ -316,6 +323,10 @@ class CoidMatcher(Matcher):
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
             p = self.probabilities(pair, a, b, r, t, len(i), s_app, hog, scorer, cues)
+        if self.options["view_gate"]:
+            p = np.where(in_other_view(pair, a, b, r, t, self.variant == "gnss",
+                                       self.options["fov_deg"], self.options["view_margin_deg"]),
+                         p, 0.0)
         pose = pose_estimate(a, b, p, r, t, self.variant, scorer)
         if p_rank is not None:
             pose["ambiguous"] = ambiguous

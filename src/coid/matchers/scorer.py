@@ -50,14 +50,18 @@ def cosine(fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
 
 
 APPEARANCE = ("s_app", "hog_cos")  # the features that need HOG on both sides
+# read only by weights that name them (not fit by default): degrees by which the pose puts the
+# candidate's a-object outside b's view or its b-object outside a's (``view_gate.view_excess``)
+OPTIONAL = ("view_out",)
 
 
 def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, n_inliers,
-                       names=FEATURES):
+                       names=FEATURES, view_out=None):
     """[n, m, F] features of every candidate (i, j), those of ``names`` in that order.
 
     res: [n, m] bird's-eye residual after alignment (m); range_*: distance from each camera;
-    s_app, hog_cos: [n, m], or None where ``names`` holds neither (geometry-only scorers).
+    s_app, hog_cos: [n, m], or None where ``names`` holds neither (geometry-only scorers);
+    view_out: [n, m], or None where ``names`` does not hold it.
     """
     n, m = res.shape
     big = 1e3
@@ -81,7 +85,7 @@ def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, 
             "range_a": lambda: range_a[:, None] / 50 * ones,
             "range_b": lambda: range_b[None, :] / 50 * ones,
             "n_inliers": lambda: n_inliers / 10 * ones, "n_a": lambda: n / 10 * ones,
-            "n_b": lambda: m / 10 * ones}
+            "n_b": lambda: m / 10 * ones, "view_out": lambda: view_out / 30}
     return np.stack([make[f]() for f in names], axis=2).astype(np.float32)
 
 

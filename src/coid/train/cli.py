@@ -88,6 +88,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--drop-feature", action="append", metavar="NAME",
                    help="an ablation: the MLPs ignore this candidate feature (repeatable; names "
                    "in coid.matchers.scorer.FEATURES, e.g. s_app, hog_cos)")
+    p.add_argument("--add-feature", action="append", metavar="NAME",
+                   choices=("view_out",),  # coid.matchers.scorer.OPTIONAL
+                   help="an optional candidate feature the MLPs also read (repeatable): "
+                   "view_out, degrees outside the other vehicle's view")
     p.set_defaults(func=run_fit_coid)
     return p
 
@@ -97,8 +101,8 @@ def run_fit_coid(args) -> int:
     from coid.train.coid_fit import fit
 
     drop = tuple(args.drop_feature or ())
-    print(dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed, drop=drop),
-                indent=1))
+    print(dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed, drop=drop,
+                    add=tuple(args.add_feature or ())), indent=1))
     return 0
 
 

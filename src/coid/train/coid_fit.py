@@ -25,7 +25,7 @@ from coid.eval.protocol import fit_threshold, prepare_all
 from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
 from coid.matchers.pose_cues import RANK_CUES
-from coid.matchers.scorer import APPEARANCE, FEATURES, cosine, embed
+from coid.matchers.scorer import APPEARANCE, FEATURES, OPTIONAL, cosine, embed
 from coid.train.pose_rank import cue_table, fit_ranker, fit_std_scales
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
@@ -143,9 +143,11 @@ def check_fit_inputs(data: PairSet, drop: tuple) -> None:
         raise DataError(f"{data.source}: the training runs hold no true correspondence")
 
 
-def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple = ()) -> dict:
+def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple = (),
+        add: tuple = ()) -> dict:
     """Fit and write the weights to ``out``; the file appears only when complete (with its
-    ``meta`` record, the completeness marker the loader checks)."""
+    ``meta`` record, the completeness marker the loader checks). ``add``: optional features
+    (``scorer.OPTIONAL``) the MLPs read besides the others."""
     import torch
 
     check_fit_inputs(data, tuple(drop))
@@ -157,7 +159,7 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
     runs = data.runs()
     folds = [set(runs[0::2]), set(runs[1::2])]
     fold_pairs = [[p for p in pairs if p.run in f] for f in folds]
-    names = [f for f in FEATURES if f not in drop]
+    names = [f for f in FEATURES if f not in drop] + [f for f in OPTIONAL if f in add]
     if any(f in APPEARANCE for f in names) and not data.has("x"):
         raise DataError(f"{data.source} has no appearance features ('x'): fit without them, "
                         "--drop-feature s_app --drop-feature hog_cos")
