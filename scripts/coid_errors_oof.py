@@ -36,8 +36,10 @@ from coid.eval import errors  # noqa: E402
 from coid.eval.protocol import evaluate  # noqa: E402
 from coid.matchers.registry import get_matcher  # noqa: E402
 
-# fits besides fit-coid's recipe: {name: optional features added (fit-coid --add-feature)}
-FITS = {"": (), "view_out": ("view_out",)}
+# fits besides fit-coid's recipe: {name: (optional features added (fit-coid --add-feature),
+# seed)}; a second seed tells a feature's gain from the refit's own spread
+FITS = {"": ((), 0), "view_out": (("view_out",), 0), "seed1": ((), 1),
+        "view_out-seed1": (("view_out",), 1)}
 ROWS = [  # (label, options[, fit]): fit names one of FITS, default fit-coid's recipe
     ("defaults", {}),
     ("pose=truth (bound)", {"pose": "truth"}),
@@ -56,8 +58,12 @@ ROWS = [  # (label, options[, fit]): fit names one of FITS, default fit-coid's r
     ("view_gate margin 20", {"view_gate": True, "view_margin_deg": 20.0}),
     ("view_gate margin 10, pose=truth", {"view_gate": True, "view_margin_deg": 10.0,
                                          "pose": "truth"}),
+    ("class_p_min fit on the other folds", {"class_p_min": "fit"}),
     ("scorer + view_out", {}, "view_out"),
     ("scorer + view_out, pose=truth", {"pose": "truth"}, "view_out"),
+    ("refit seed 1", {}, "seed1"),
+    ("refit seed 1, pose=truth", {"pose": "truth"}, "seed1"),
+    ("scorer + view_out, seed 1", {}, "view_out-seed1"),
 ]
 TABLES = ("pose", "kind", "covisible", "class", "range", "encounter")
 POSE_TOL = 2.0
@@ -85,6 +91,36 @@ def run_row(data, fold: str, fits: Path, options: dict, pose_of: dict | None = N
         for o in ev.outcomes:
             o.pose_error = pose_of.get(o.pair_id)
     return ev, cpu_ms
+
+
+def fit_class_p_min(data, fold: str, fits: Path) -> dict:
+    """{class: p_min} by pooled F1 on the other folds (the runs the fold's weights were fit on,
+    as fit-coid fits its p_min), one class at a time, the rest held."""
+    from coid.data.types import CLASS_NAMES
+    from coid.eval.metrics import correct_flags
+    from coid.matchers.coid import class_shifted
+
+    m = get_matcher("coid", checkpoint=str(weights_of(fits, fold)))
+    pairs = list(data.select(",".join(v for g, v in FOLDS.items() if g != fold)).pairs())
+    prepared, p_min, chosen = m.prepare_many(pairs), float(m.scorer.p_min), {}
+
+    def f1(table):
+        tp = n = 0
+        for pair, (p, extra) in zip(pairs, prepared):
+            q = class_shifted(p, pair.a.labels_or_zeros(), table, p_min) if table else p
+            got = m.decide((q, extra), p_min).pairs
+            tp, n = tp + correct_flags(got, pair.ground_truth()).sum(), n + len(got)
+        return 2 * tp / (n + sum(len(pair.ground_truth()) for pair in pairs))
+
+    for name in CLASS_NAMES.values():
+        best, best_f1 = None, f1(chosen)
+        for v in m.grid():
+            score = f1({**chosen, name: float(v)})
+            if score > best_f1 + 1e-9:
+                best, best_f1 = float(v), score
+        if best is not None:
+            chosen[name] = best
+    return chosen
 
 
 def main():
@@ -115,9 +151,12 @@ def main():
                 from coid.train.coid_fit import fit as fit_coid
 
                 fit_coid(data.select(",".join(v for g, v in FOLDS.items() if g != f)),
-                         str(weights), show=False, add=FITS[fit])
+                         str(weights), show=False, add=FITS[fit][0], seed=FITS[fit][1])
             res = out / f"eval-{f}-{re.sub('[^a-z0-9]+', '-', label.lower()).strip('-')}.json"
             truth = options.get("pose") == "truth"
+            if options.get("class_p_min") == "fit":
+                options = {**options, "class_p_min": fit_class_p_min(data, f, fits)}
+                print(f"{f} class_p_min: {options['class_p_min']}", flush=True)
             # the defaults run again where the bound is still to run: it keys the bound's errors
             bound_due = not (out / f"eval-{f}-pose-truth-bound.json").is_file() and (
                 not args.only or args.only in "pose=truth (bound)")
@@ -127,6 +166,7 @@ def main():
             if label == "defaults":
                 pose_of = {o.pair_id: o.pose_error for o in ev.outcomes}
             row = {"fold": f, "label": label, "f1": ev.summary["f1"], "cpu_ms_pair": cpu_ms,
+                   "options": options,
                    "tables": {by: errors.breakdown(ev.outcomes, by, POSE_TOL) for by in TABLES}}
             res.write_text(json.dumps(row))
             print(f"{f} {label}: F1 {row['f1']:.4f}, {cpu_ms:.2f} ms/pair", flush=True)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.data.types import DataError, Matches, Observation, Pair, yaw_of
+from coid.data.types import CLASS_NAMES, DataError, Matches, Observation, Pair, yaw_of
 from coid.matchers import boxcues
 from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
@@ -59,6 +59,9 @@ DEFAULTS = {
     # (by more than view_margin_deg beyond fov_deg / 2) cannot match (view_gate)
     "view_gate": False,
     "view_margin_deg": 0.0,
+    # {class name: p_min} for candidates whose a-object is of that class (the others keep the
+    # threshold): their log-odds shifted so that the one threshold acts as that class's
+    "class_p_min": None,
     # no GNSS: the best `hypotheses` distinct poses by support are re-ranked (1 = support alone):
     # "learned": by the checkpoint's weights on the cues of pose_cues (the other vehicle as a
     # detection, occlusion-aware visibility), support order where it has none;
@@ -109,7 +112,7 @@ class CoidMatcher(Matcher):
     uses_features = True  # where both sides have them; else the geometry-only weights
     uses_labels = True
     DEFAULTS = DEFAULTS
-    TYPES = {"prior_pose": dict}
+    TYPES = {"prior_pose": dict, "class_p_min": dict}
     CHOICES = {"pose": ("estimate", "truth"), "rerank": ("learned", "visibility"),
                **boxcues.CHOICES}
 
@@ -327,6 +330,9 @@ class CoidMatcher(Matcher):
             p = np.where(in_other_view(pair, a, b, r, t, self.variant == "gnss",
                                        self.options["fov_deg"], self.options["view_margin_deg"]),
                          p, 0.0)
+        if self.options["class_p_min"]:
+            p = class_shifted(p, pair.a.labels_or_zeros(), self.options["class_p_min"],
+                              float(scorer.p_min))
         pose = pose_estimate(a, b, p, r, t, self.variant, scorer)
         if p_rank is not None:
             pose["ambiguous"] = ambiguous
@@ -384,6 +390,17 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     name = "coid-nognss-track"
     # the previous frame's prior alone: the learned re-ranking lost out of fold here (model card)
     DEFAULTS = {**DEFAULTS, "track": True}
+
+
+def class_shifted(p: np.ndarray, label_a: np.ndarray, class_p_min: dict, p_min: float):
+    """p [n, m] with each row of a class in ``class_p_min`` moved by logit(p_min) -
+    logit(its p_min): at threshold p_min it is then decided at its class's own."""
+    shift = np.zeros(len(label_a))
+    for code, name in CLASS_NAMES.items():
+        if name in class_p_min:
+            shift[label_a == code] = float(_logit(np.array(p_min))
+                                           - _logit(np.array(float(class_p_min[name]))))
+    return 1.0 / (1.0 + np.exp(-(_logit(p) + shift[:, None])))
 
 
 def track_key(pair: Pair) -> tuple:
