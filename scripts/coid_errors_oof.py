@@ -7,7 +7,7 @@ Each row: mean out-of-fold F1, its three folds, and CPU milliseconds a pair (the
 prepare and decide, ``time.process_time``). For the defaults and the true-pose bound it prints the
 false positives and negatives of the three folds pooled (``coid.eval.errors``) by class, range,
 covisible count, encounter, kind, and whether the estimated pose was right (every true partner
-within 2 m of the true-pair fit): in the bound's table that key is the estimate's, so that the
+within 5 cm of the true-pair fit: ``POSE_TOL``): in the bound's table that key is the estimate's, so that the
 errors of wrong-pose pairs that the bound removes are the pose's, the rest the scorer's.
 Resumable: each evaluation is one file under OUT. Usage (some minutes a row on two shared cores):
 
@@ -66,7 +66,9 @@ ROWS = [  # (label, options[, fit]): fit names one of FITS, default fit-coid's r
     ("scorer + view_out, seed 1", {}, "view_out-seed1"),
 ]
 TABLES = ("pose", "kind", "covisible", "class", "range", "encounter")
-POSE_TOL = 2.0
+# "right": every true partner within 5 cm of the true-pair fit, i.e. the consensus refit on
+# exactly the true pairs; at 2 m only 12 of 2,105 pairs are wrong, and they hold few errors
+POSE_TOL = 0.05
 
 
 def weights_of(fits: Path, fold: str, fit: str = "") -> Path:
@@ -123,6 +125,33 @@ def fit_class_p_min(data, fold: str, fits: Path) -> dict:
     return chosen
 
 
+def time_rows(data, fits: Path, rounds: int, only: str | None) -> int:
+    """CPU time a pair of each row's matcher over the defaults', on one fold's pairs, the rows
+    interleaved round by round so that load on shared cores falls on all alike; the median
+    ratio over rounds."""
+    model, flags = cpu_model_and_flags()
+    print(f"CPU: {model}; avx512f {'avx512f' in flags}, amx_tile {'amx_tile' in flags}")
+    pairs = list(data.select(FOLDS["A"]).pairs())
+    rows = [(label, o, *fit) for label, o, *fit in ROWS if "truth" not in label
+            and o.get("class_p_min") != "fit" and (not only or only in label
+                                                   or label == "defaults")]
+    matchers = [get_matcher("coid", checkpoint=str(weights_of(fits, "A", fit[0] if fit else "")))
+                .with_options(**o) for _, o, *fit in rows]
+    ms = np.zeros((rounds, len(rows)))
+    for k in range(rounds):
+        for h, m in enumerate(matchers):
+            if k == 0:  # warm
+                m.prepare_many(pairs[:20])
+            t0 = time.process_time()
+            for prepared, pair in zip(m.prepare_many(pairs), pairs):
+                m.decide(prepared, m.threshold_for(pair))
+            ms[k, h] = 1e3 * (time.process_time() - t0) / len(pairs)
+    for h, (label, *_) in enumerate(rows):
+        ratio = np.median(ms[:, h] / ms[:, 0])
+        print(f"{label:34} {np.median(ms[:, h]):6.3f} ms/pair  x{ratio:.2f} the defaults'")
+    return 0
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("data")
@@ -130,11 +159,16 @@ def main():
     ap.add_argument("--out", default="out/coid-errors-oof")
     ap.add_argument("--only", help="labels containing this text only")
     ap.add_argument("--fold", choices=sorted(FOLDS), action="append")
+    ap.add_argument("--time", type=int, metavar="ROUNDS",
+                    help="only time each row's matcher against the defaults on fold A's pairs "
+                    "(its fit-not-A weights), interleaved for ROUNDS rounds")
     args = ap.parse_args()
     out, fits = Path(args.out), Path(args.fits)
     out.mkdir(parents=True, exist_ok=True)
     fits.mkdir(parents=True, exist_ok=True)
     data = load(args.data)
+    if args.time:
+        return time_rows(data, fits, args.time, args.only)
     model, flags = cpu_model_and_flags()
     print(f"CPU: {model}; avx512f {'avx512f' in flags}, amx_tile {'amx_tile' in flags}",
           flush=True)
