@@ -2,17 +2,17 @@
 
 The folds of ``nognss_oof.py`` (A, B, C of whole runs 069-083): for each fold, ``coid
 fit-coid``'s recipe fit on the other two (the ``fit-not-X.npz`` that script caches, made here
-where missing), then `coid` with each option set below run on the fold at the fit's stored p_min.
-Each row: mean out-of-fold F1, its three folds, and CPU milliseconds a pair (the matcher's
-prepare and decide, ``time.process_time``). For the defaults and the true-pose bound it prints the
-false positives and negatives of the three folds pooled (``coid.eval.errors``) by class, range,
-covisible count, encounter, kind, and whether the estimated pose was right (every true partner
-within 5 cm of the true-pair fit: ``POSE_TOL``): in the bound's table that key is the estimate's, so that the
-errors of wrong-pose pairs that the bound removes are the pose's, the rest the scorer's.
-Resumable: each evaluation is one file under OUT. Usage (some minutes a row on two shared cores):
+where missing; ``FITS``: the same with an optional feature or another seed), then `coid` with
+each row's options run on the fold at the fit's stored p_min. Each row: mean out-of-fold F1 and
+its three folds. For the defaults and the true-pose bound it prints the false positives and
+negatives of the three folds pooled (``coid.eval.errors``) by class, range, covisible count,
+encounter, kind, and whether the estimated pose was right (every true partner within 5 cm of
+the true-pair fit, ``POSE_TOL``). In the bound's table that key is the estimate's: the errors of
+wrong-pose pairs that the bound removes are the pose's, the rest the scorer's. ``--time``
+times the rows instead. Resumable: each evaluation is one file under OUT. Usage:
 
     python scripts/coid_errors_oof.py ../shared/data/cad/cad-val.npz [--fits out/nognss-oof]
-        [--out out/coid-errors-oof] [--only TEXT] [--fold A]
+        [--out out/coid-errors-oof] [--only TEXT] [--fold A] [--time ROUNDS]
 """
 
 from __future__ import annotations
