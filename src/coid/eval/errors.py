@@ -116,6 +116,7 @@ def describe(tables: dict, pose_tol: float) -> list[str]:
         lines.append(f"by {by}" + (f" (right: every true partner within {pose_tol:g} m)"
                                    if by == "pose" else ""))
         for key, r in sorted(rows.items(), key=lambda kv: (kv[0] == "all", kv[0])):
-            lines.append(f"  {key:12}\tFP {r['fp']:4d}\tFN {r['fn']:4d}\tof {r['true']:5d} true "
-                         f"pairs in {r['pairs']:4d} pairs\tF1 lost {r['f1_lost']:.4f}")
+            of = "" if by == "kind" and key != "all" else f"of {r['true']:5d} true pairs "
+            lines.append(f"  {key:12}\tFP {r['fp']:4d}\tFN {r['fn']:4d}\t{of}in {r['pairs']:4d} "
+                         f"pairs\tF1 lost {r['f1_lost']:.4f}")
     return lines
