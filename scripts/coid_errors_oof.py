@@ -39,7 +39,8 @@ from coid.matchers.registry import get_matcher  # noqa: E402
 # fits besides fit-coid's recipe: {name: (optional features added (fit-coid --add-feature),
 # seed)}; a second seed tells a feature's gain from the refit's own spread
 FITS = {"": ((), 0), "view_out": (("view_out",), 0), "seed1": ((), 1),
-        "view_out-seed1": (("view_out",), 1)}
+        "view_out-seed1": (("view_out",), 1), "seed2": ((), 2),
+        "view_out-seed2": (("view_out",), 2)}
 ROWS = [  # (label, options[, fit]): fit names one of FITS, default fit-coid's recipe
     ("defaults", {}),
     ("pose=truth (bound)", {"pose": "truth"}),
@@ -64,6 +65,8 @@ ROWS = [  # (label, options[, fit]): fit names one of FITS, default fit-coid's r
     ("refit seed 1", {}, "seed1"),
     ("refit seed 1, pose=truth", {"pose": "truth"}, "seed1"),
     ("scorer + view_out, seed 1", {}, "view_out-seed1"),
+    ("refit seed 2", {}, "seed2"),
+    ("scorer + view_out, seed 2", {}, "view_out-seed2"),
 ]
 TABLES = ("pose", "kind", "covisible", "class", "range", "encounter")
 # "right": every true partner within 5 cm of the true-pair fit, i.e. the consensus refit on
