@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from coid.data.types import DataError, Matches, Observation, Pair, yaw_of
+from coid.data.types import CLASS_NAMES, DataError, Matches, Observation, Pair, yaw_of
 from coid.matchers import boxcues
 from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
+from coid.matchers.gnss_pose import best_by_assignment, translation_hypotheses
 from coid.matchers.pose_cues import hypothesis_cues, rank_scores
 from coid.matchers.registration import (
     kabsch_2d,
@@ -48,6 +49,7 @@ from coid.matchers.scorer import (
     embed,
     padded_features,
 )
+from coid.matchers.view_gate import in_other_view, view_excess
 
 # Why each default is what it is (the measurements) is in the model card, checkpoints/coid.md.
 DEFAULTS = {
@@ -56,6 +58,17 @@ DEFAULTS = {
     "prior_sigma": 6.0,  # GNSS: weak prior on the correction's size (m)
     "appearance_weight": 0.0,  # no GNSS: support scaled by exp(w * (s_app - 1))
     "refine": 0,  # weighted-Procrustes refinement rounds
+    "refine_p": 0.5,  # the matches a refinement round refits on: p above this
+    # GNSS: the best `gnss_hypotheses` distinct corrections by support, the one kept whose
+    # assignment sums the most log-odds beyond p_min (gnss_pose; 1 = support alone)
+    "gnss_hypotheses": 1,
+    # after the pose, candidates whose a-object lies outside b's view or b-object outside a's
+    # (by more than view_margin_deg beyond fov_deg / 2) cannot match (view_gate)
+    "view_gate": False,
+    "view_margin_deg": 0.0,
+    # {class name: p_min} for candidates whose a-object is of that class (the others keep the
+    # threshold): their log-odds shifted so that the one threshold acts as that class's
+    "class_p_min": None,
     # no GNSS: the best `hypotheses` distinct poses by support are re-ranked (1 = support alone;
     # coid-nognss takes 8, below):
     # "learned": by the checkpoint's weights on the cues of pose_cues (the other vehicle as a
@@ -110,7 +123,7 @@ class CoidMatcher(Matcher):
     uses_features = True  # where both sides have them; else the geometry-only weights
     uses_labels = True
     DEFAULTS = DEFAULTS
-    TYPES = {"prior_pose": dict}
+    TYPES = {"prior_pose": dict, "class_p_min": dict}
     CHOICES = {"pose": ("estimate", "truth"), "rerank": ("learned", "visibility"),
                **boxcues.CHOICES}
 
@@ -243,8 +256,11 @@ class CoidMatcher(Matcher):
     def features(self, pair, a, b, r, t, n_in, s_app, hog, names=None) -> np.ndarray:
         """[n, m, F] candidate features after the pose (R, t): those of ``names`` (default: the
         ones the shipped scorer reads), what the MLP reads."""
-        return candidate_features(*feature_inputs(pair, a, b, r, t, n_in, s_app, hog),
-                                  names or self.scorer.features)
+        names = names or self.scorer.features
+        view = (view_excess(pair, a, b, r, t, self.variant == "gnss", self.options["fov_deg"])
+                if "view_out" in names else None)
+        return candidate_features(*feature_inputs(pair, a, b, r, t, n_in, s_app, hog), names,
+                                  view_out=view)
 
     def probabilities(self, pair, a, b, r, t, n_in, s_app, hog, scorer=None, cues=None):
         """[n, m] match probabilities: the MLP's within its training range; beyond it (a side
@@ -321,6 +337,10 @@ class CoidMatcher(Matcher):
         if self.options["pose"] == "truth":
             q.r, q.t, q.n_in = self.true_pose(pair, a, b, q.r, q.t, q.n_in)
             q.ambiguous = False
+        if self.variant == "gnss" and self.options["gnss_hypotheses"] > 1 \
+                and self.options["pose"] == "estimate":
+            q.r, q.t, q.n_in, q.p = self.chosen_correction(pair, a, b, allowed, s_app, q.hog,
+                                                           q.scorer, cues)
         return q
 
     def stacked_probabilities(self, posed: list[Posed]) -> list:
@@ -329,7 +349,8 @@ class CoidMatcher(Matcher):
         pair by pair); None for the others, which ``finish`` takes one at a time."""
         out, groups = [None] * len(posed), {}
         for k, q in enumerate(posed):
-            if not q.empty and max(len(q.a), len(q.b)) <= TRAINED_OBJECTS:
+            if not q.empty and q.p is None and max(len(q.a), len(q.b)) <= TRAINED_OBJECTS \
+                    and "view_out" not in q.scorer.features:  # view_out: one pair at a time
                 groups.setdefault((id(q.scorer), len(q.b)), []).append(k)
         feats = {}
         for scorer_id in {key[0] for key in groups}:  # the features of all its pairs at once
@@ -350,23 +371,42 @@ class CoidMatcher(Matcher):
             return np.zeros((len(q.pair.a), len(q.pair.b))), {}
         pair, a, b, r, t, scorer, cues = q.pair, q.a, q.b, q.r, q.t, q.scorer, q.cues
         if p is None:
+            p = q.p
+        if p is None:
             p = self.probabilities(pair, a, b, r, t, q.n_in, q.s_app, q.hog, scorer, cues)
         if q.ambiguous and self.options["prune_ambiguous"]:  # fewer, surer matches: those
             # probable under both near-tied poses
             p = np.minimum(p, self.probabilities(pair, a, b, *q.poses[1], q.s_app, q.hog,
                                                  scorer, cues))
         for _ in range(int(self.options["refine"])):
-            i, j = assign(-_logit(p), 0.0)  # the probable matches, p > 0.5
+            i, j = assign(-_logit(p), float(-_logit(np.array(self.options["refine_p"]))))
             if len(i) < 2:
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
             p = self.probabilities(pair, a, b, r, t, len(i), q.s_app, q.hog, scorer, cues)
+        if self.options["view_gate"]:
+            p = np.where(in_other_view(pair, a, b, r, t, self.variant == "gnss",
+                                       self.options["fov_deg"], self.options["view_margin_deg"]),
+                         p, 0.0)
+        if self.options["class_p_min"]:
+            p = class_shifted(p, pair.a.labels_or_zeros(), self.options["class_p_min"],
+                              float(scorer.p_min))
         pose = pose_estimate(a, b, p, r, t, self.variant, scorer)
         if q.p_rank is not None:
             pose["ambiguous"] = q.ambiguous
             pose["rank_probability"] = float(q.p_rank[0])
         self.remember(pair, r, t, pose["n_matches"])
         return p, {"relative_pose": pose}
+
+    def chosen_correction(self, pair, a, b, allowed, s_app, hog, scorer, cues):
+        """(R, t, n_inliers, p) of the GNSS correction, among ``gnss_hypotheses``, whose
+        assignment sums the most log-odds beyond p_min (``gnss_pose``)."""
+        c = self.options
+        poses = translation_hypotheses(a, b, allowed, c["candidate_radius"], c["inlier"],
+                                       c["prior_sigma"], int(c["gnss_hypotheses"]))
+        h, p = best_by_assignment(poses, lambda r, t, n: self.probabilities(
+            pair, a, b, r, t, n, s_app, hog, scorer, cues), float(scorer.p_min))
+        return (*poses[h], p)
 
     def true_pose(self, pair: Pair, a, b, r, t, n_in):
         """The pose fit on the ground truth (diagnostics only); the estimate where it has too
@@ -400,11 +440,12 @@ class Posed:
     appearance; ``empty`` where a side has no objects (nothing was computed)."""
 
     __slots__ = ("pair", "s_app", "hog", "scorer", "empty", "a", "b", "cues", "poses", "p_rank",
-                 "r", "t", "n_in", "ambiguous")
+                 "r", "t", "n_in", "ambiguous", "p")
 
     def __init__(self, pair: Pair, s_app, hog, scorer: PairScorer):
         self.pair, self.s_app, self.hog, self.scorer = pair, s_app, hog, scorer
         self.empty = len(pair.a) == 0 or len(pair.b) == 0
+        self.p = None  # probabilities the pose stage computed already (gnss_hypotheses)
 
 
 class CoidNoGnssMatcher(CoidMatcher):
@@ -431,6 +472,17 @@ def feature_inputs(pair: Pair, a, b, r, t, n_in, s_app, hog) -> tuple:
     return (residuals(a, b, r, t), s_app, hog, pair.a.labels_or_zeros(),
             pair.b.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1),
             np.linalg.norm(pair.b.bev, axis=1), n_in)
+
+
+def class_shifted(p: np.ndarray, label_a: np.ndarray, class_p_min: dict, p_min: float):
+    """p [n, m] with each row of a class in ``class_p_min`` moved by logit(p_min) -
+    logit(its p_min): at threshold p_min it is then decided at its class's own."""
+    shift = np.zeros(len(label_a))
+    for code, name in CLASS_NAMES.items():
+        if name in class_p_min:
+            shift[label_a == code] = float(_logit(np.array(p_min))
+                                           - _logit(np.array(float(class_p_min[name]))))
+    return 1.0 / (1.0 + np.exp(-(_logit(p) + shift[:, None])))
 
 
 def track_key(pair: Pair) -> tuple:

@@ -50,16 +50,20 @@ def cosine(fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
 
 
 APPEARANCE = ("s_app", "hog_cos")  # the features that need HOG on both sides
+# read only by weights that name them (not fit by default): degrees by which the pose puts the
+# candidate's a-object outside b's view or its b-object outside a's (``view_gate.view_excess``)
+OPTIONAL = ("view_out",)
 
 
 def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, n_inliers,
-                       names=FEATURES, sizes=None):
+                       names=FEATURES, sizes=None, view_out=None):
     """[..., n, m, F] features of every candidate (i, j), those of ``names`` in that order.
 
     res: [..., n, m] bird's-eye residual after alignment (m); range_*: [..., n], [..., m]
     distance from each camera; s_app, hog_cos: [..., n, m], or None where ``names`` holds
     neither (geometry-only scorers); n_inliers: a number or [...]. A leading batch of pairs
     padded to one n and m (``padded_features``) passes its own sizes (n_k [...], m_k [...]).
+    view_out: [..., n, m], or None where ``names`` does not hold it.
     """
     n, m = res.shape[-2:]
     n_a, n_b = (n, m) if sizes is None else (_each(sizes[0]), _each(sizes[1]))
@@ -84,7 +88,7 @@ def candidate_features(res, s_app, hog_cos, label_a, label_b, range_a, range_b, 
             "large_a": lambda: (la == LARGE[0]) | (la == LARGE[1]),
             "range_a": lambda: ra / 50, "range_b": lambda: rb / 50,
             "n_inliers": lambda: _each(n_inliers) / 10, "n_a": lambda: n_a / 10,
-            "n_b": lambda: n_b / 10}
+            "n_b": lambda: n_b / 10, "view_out": lambda: view_out / 30}
     # each feature written straight into the float32 array, broadcast over (i, j): the values
     # of stacking float64 [n, m] planes and casting, without the planes
     out = np.empty(r.shape + (len(names),), np.float32)
