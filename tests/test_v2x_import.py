@@ -290,7 +290,10 @@ def test_writer_round_trip_same_geometry_and_figures(tmp_path):
                        ("coid-nognss", {"checkpoint": noapp})):
         figures = []
         for ps in (own, back):
-            ev = evaluate(get_matcher(method, **kw), ps.select(",".join(ps.runs()[1:])),
+            m = get_matcher(method, **kw)
+            if "lidar_fov_deg" in m.DEFAULTS:  # the views are the simulator's 120° camera's
+                m = m.with_options(lidar_fov_deg=120.0)
+            ev = evaluate(m, ps.select(",".join(ps.runs()[1:])),
                           ps.select(calib[0]), n_boot=0, breakdown=False, show=False)
             figures.append({k: ev.summary[k] for k in ("threshold", "precision", "recall",
                                                          "f1")})

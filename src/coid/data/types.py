@@ -46,11 +46,12 @@ def bev_basis(frame: str) -> np.ndarray:
     return _TO_BEV_UP[frame]
 
 
-def horizontal_fov(frame: str, camera_fov_deg: float) -> float:
+def horizontal_fov(frame: str, camera_fov_deg: float, lidar_fov_deg: float = 360.0) -> float:
     """The horizontal field of view (degrees) of a ``frame``'s sensor: a camera's
-    ``camera_fov_deg``, a LiDAR's all round (360)."""
+    ``camera_fov_deg``, a LiDAR's ``lidar_fov_deg`` (all round, unless the detections given in
+    a LiDAR frame came from a narrower sensor)."""
     bev_basis(frame)
-    return 360.0 if frame == "lidar" else float(camera_fov_deg)
+    return float(lidar_fov_deg) if frame == "lidar" else float(camera_fov_deg)
 
 
 def bev_heading(yaw: np.ndarray, frame: str) -> np.ndarray:

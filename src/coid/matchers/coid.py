@@ -84,7 +84,10 @@ DEFAULTS = {
     "prune_ambiguous": False,
     "visibility_weight": 0.5,
     "visibility_range": 30.0,  # m
-    "fov_deg": 120.0,  # the cameras' horizontal field of view (CAD's); a LiDAR sees all round
+    "fov_deg": 120.0,  # the cameras' horizontal field of view (CAD's)
+    # a LiDAR frame's: all round, or a camera's where its detections were stored in a LiDAR
+    # frame (coid simulate --format opencood writes the simulator's camera views so)
+    "lidar_fov_deg": 360.0,
     # no GNSS, sequences: the previous frame's pose as a prior (coid-nognss-track)
     "track": False,
     "track_max_gap": 5,  # frames; a longer gap starts the track afresh
@@ -194,7 +197,9 @@ class CoidMatcher(Matcher):
         learned = (self.variant != "gnss" and k > 1 and self.options["rerank"] == "learned"
                    and rank is not None and pair is not None)
         poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate, rerank=not learned,
-                                     fov=view_fovs(pair, self.options["fov_deg"]) if pair else None)
+                                     fov=view_fovs(pair, self.options["fov_deg"],
+                                                   self.options["lidar_fov_deg"])
+                                     if pair else None)
         if not learned or len(poses) == 1:
             return poses, None
         score = rank_scores(hypothesis_cues(pair, a, b, allowed, poses, self.options, tuple(rank)),

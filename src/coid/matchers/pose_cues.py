@@ -70,7 +70,7 @@ def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str
     """{cue: [H]} for the poses [(R, t, n_inliers), ...] of a pair (a, b: [n, 2], [m, 2]); the
     height cues (an assignment per pose) only where ``names`` holds them."""
     inlier, rng = options["inlier"], options["visibility_range"]
-    fov_a, fov_b = view_fovs(pair, options["fov_deg"])  # a LiDAR sees all round
+    fov_a, fov_b = view_fovs(pair, options["fov_deg"], options["lidar_fov_deg"])
     la, lb = pair.a.label, pair.b.label
     ya, yb = pair.a.height, pair.b.height
     rs = np.stack([q[0] for q in poses])

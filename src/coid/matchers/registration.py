@@ -300,10 +300,12 @@ def in_view(p, fov_deg: float, max_range: float) -> np.ndarray:
     return (p[:, 1] > 0) & (np.abs(ang) < fov_deg / 2) & near
 
 
-def view_fovs(pair: Pair, camera_fov_deg: float) -> tuple[float, float]:
-    """(a's, b's) horizontal field of view: a camera's ``camera_fov_deg``, a LiDAR's 360."""
-    return (horizontal_fov(pair.a.frame, camera_fov_deg),
-            horizontal_fov(pair.b.frame, camera_fov_deg))
+def view_fovs(pair: Pair, camera_fov_deg: float,
+              lidar_fov_deg: float = 360.0) -> tuple[float, float]:
+    """(a's, b's) horizontal field of view: a camera's ``camera_fov_deg``, a LiDAR's
+    ``lidar_fov_deg``."""
+    return (horizontal_fov(pair.a.frame, camera_fov_deg, lidar_fov_deg),
+            horizontal_fov(pair.b.frame, camera_fov_deg, lidar_fov_deg))
 
 
 def _near_any(moved, others, tol: float) -> bool:
