@@ -27,6 +27,7 @@ from itertools import chain
 import numpy as np
 
 from coid.data.jsonio import answer, dumps
+from coid.data.packed import is_packed, unpack
 from coid.data.types import CLASS_NAMES, FEATURE_DIM, FRAMES, DataError, Observation, Pair
 from coid.matchers.base import is_finite_number, is_number
 from coid.matchers.cli import method_help, parse_option
@@ -63,13 +64,17 @@ def _one_number_only(v, integer: bool) -> bool:
 
 
 def _array(d: dict, key: str, width: int | None, where: str, dtype=np.float32, rows=None):
-    if not _numbers_only(d[key], np.dtype(dtype).kind in "iu"):
-        kind = "whole numbers" if np.dtype(dtype).kind in "iu" else "numbers"
+    whole = np.dtype(dtype).kind in "iu"
+    if is_packed(d[key]) and not whole:  # coid.data.packed: base64 bytes, no text to parse
+        a = unpack(d[key], key, where, 1 if width is None else 2).astype(dtype)
+    elif not _numbers_only(d[key], whole):
+        kind = "whole numbers" if whole else "numbers"
         raise DataError(f"{where}: '{key}' must hold {kind} only (no booleans, strings or null)")
-    try:
-        a = np.asarray(d[key], dtype=dtype)
-    except (ValueError, TypeError, OverflowError) as e:  # ragged; a class id beyond int16
-        raise DataError(f"{where}: '{key}' is not a numeric array ({e})") from None
+    else:
+        try:
+            a = np.asarray(d[key], dtype=dtype)
+        except (ValueError, TypeError, OverflowError) as e:  # ragged; a class id beyond int16
+            raise DataError(f"{where}: '{key}' is not a numeric array ({e})") from None
     if width is not None and (a.ndim != 2 or a.shape[1] != width) and not (a.size == 0):
         raise DataError(f"{where}: '{key}' has shape {list(a.shape)}, expected [n, {width}]")
     if width is not None and a.size == 0:

@@ -134,15 +134,11 @@ def torch_threads() -> int | None:
     return sys.modules["torch"].get_num_threads() if "torch" in sys.modules else None
 
 
-def observation_dict(obs: Observation) -> dict:
-    """An observation in the JSON form ``coid match`` reads (``coid.api``)."""
-    d = {"pos": obs.pos.tolist()}
-    if obs.features is not None and obs.features.size:
-        d["features"] = obs.features.astype(np.float32).tolist()
-    for key in ("pos_world", "label", "pix"):
-        if getattr(obs, key) is not None:
-            d[key] = getattr(obs, key).tolist()
-    return d
+def observation_dict(obs: Observation, wire: str = "json") -> dict:
+    """An observation in the JSON form ``coid match`` reads (``coid.data.packed``)."""
+    from coid.data.packed import observation_to_dict
+
+    return observation_to_dict(obs, wire)
 
 
 def latencies(matcher, pairs: list[Pair], method: str, single: bool,
