@@ -142,15 +142,15 @@ def observation_dict(obs: Observation, wire: str = "json") -> dict:
 
 
 def latencies(matcher, pairs: list[Pair], method: str, single: bool,
-              checkpoint=None) -> np.ndarray:
+              checkpoint=None, wire: str = "json") -> np.ndarray:
     """Milliseconds for one pair, each of ``pairs`` timed once after one warm-up: the matcher's
-    ``match``, or with ``single`` the path of ``coid match`` (the two observations' JSON parsed,
-    matched, the answer written as JSON) without the process start-up."""
+    ``match``, or with ``single`` the path of ``coid match`` (the two observations' JSON, its
+    float arrays as ``wire`` writes them, parsed, matched, the answer written as JSON) without
+    the process start-up."""
     if single:
         from coid.api import match
 
-        texts = [(json.dumps(observation_dict(p.a)), json.dumps(observation_dict(p.b)))
-                 for p in pairs]
+        texts = wire_texts(pairs, wire)
 
         def one(k):
             dumps(match(json.loads(texts[k][0]), json.loads(texts[k][1]), method,
@@ -167,11 +167,18 @@ def latencies(matcher, pairs: list[Pair], method: str, single: bool,
     return 1000 * np.array(out)
 
 
-def parse_latencies(pairs: list[Pair]) -> np.ndarray:
+def wire_texts(pairs: list[Pair], wire: str = "json") -> list[tuple[str, str]]:
+    """Each pair's two observations as ``coid match`` reads them, float arrays as nested lists
+    (``json``) or packed (``base64``, ``coid.data.packed``)."""
+    return [(json.dumps(observation_dict(p.a, wire)), json.dumps(observation_dict(p.b, wire)))
+            for p in pairs]
+
+
+def parse_latencies(pairs: list[Pair], wire: str = "json") -> np.ndarray:
     """Milliseconds to parse each pair's two observations from JSON alone: the floor of
-    ``coid match``'s path, whatever the matcher (900 HOG numbers an object)."""
-    texts = [(json.dumps(observation_dict(p.a)), json.dumps(observation_dict(p.b)))
-             for p in pairs]
+    ``coid match``'s path, whatever the matcher (900 HOG numbers an object as text with
+    ``json``)."""
+    texts = wire_texts(pairs, wire)
     out = []
     for a, b in texts:
         t0 = time.perf_counter()
@@ -194,7 +201,7 @@ def load_pairs(data, n: int) -> list[Pair]:
 
 
 def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: int | None = None,
-          single: bool = False, runtime: str = "default") -> dict:
+          single: bool = False, runtime: str = "default", wire: str = "json") -> dict:
     """The issue's keys: single-pair latency (median, p95 over ``SINGLE_PAIRS`` pairs), batched
     pairs/s, the floor's pairs/s and their ratio, ``gnss``'s pairs/s on the same pairs, the
     threads and the CPU's flags."""
@@ -206,7 +213,7 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
     batch = pairs[:n_batch]
     floor_fn = FLOORS.get(getattr(matcher, "arch", None)) if hasattr(matcher, "model") else None
     floor = [floor_fn(matcher.model, batch)] if floor_fn else []
-    ms = latencies(matcher, pairs[:SINGLE_PAIRS], method, single, checkpoint)
+    ms = latencies(matcher, pairs[:SINGLE_PAIRS], method, single, checkpoint, wire)
     batched = batched_seconds(matcher, batch)
     if floor_fn:
         floor.append(floor_fn(matcher.model, batch))  # right after too: the cores may be shared
@@ -214,10 +221,11 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
     if all(p.a.pos_world is not None and p.b.pos_world is not None for p in batch):
         # gnss takes milliseconds a batch: more repeats keep its median steady on shared cores
         gnss = len(batch) / batched_seconds(default_runtime("gnss"), batch, 21)
-    json_ms = float(np.median(parse_latencies(pairs[:SINGLE_PAIRS]))) if single else None
+    json_ms = float(np.median(parse_latencies(pairs[:SINGLE_PAIRS], wire))) if single else None
     floor_ps = len(batch) / min(floor) if floor else None
     rate = len(batch) / batched
     out = {"method": method, "runtime": runtime, "batch": len(batch), "single": single,
+            "wire": wire if single else None,
             "single_ms_median": float(np.median(ms)), "single_ms_p95": float(np.percentile(ms, 95)),
             "json_parse_ms_median": json_ms,
             "batched_pairs_per_s": rate, "floor_pairs_per_s": floor_ps,
@@ -423,6 +431,8 @@ def add_parser(subparsers):
                    "default 1)")
     p.add_argument("--single", action="store_true", help="time coid match's path: each pair's "
                    "two observations as JSON, parsed, matched, answered (no process start-up)")
+    p.add_argument("--wire", choices=("json", "base64"), default="json", help="--single: the "
+                   "observations' float arrays as nested lists (default) or packed base64")
     p.add_argument("--objects", type=object_list, metavar="N,N,...",
                    help="seconds and peak RSS of one crowd pair of N objects a side, per method "
                    f"(e.g. {','.join(map(str, OBJECTS))})")
@@ -475,13 +485,13 @@ def run_one(args, method: str) -> None:
                   f"{' '.join(r['cpu_flags']) or 'none of amx/avx512'}")
         return
     r = bench(method, args.batch or 256, data=args.data, checkpoint=args.checkpoint,
-              threads=args.threads, single=args.single)
+              threads=args.threads, single=args.single, wire=args.wire)
     if args.json:
         print(dumps(r))
         return
     floor = ("" if r["floor_pairs_per_s"] is None else
              f" (floor {r['floor_pairs_per_s']:.0f} pairs/s: {r['ratio_to_floor']:.2f} of it)")
-    path = ("coid match's path (of it, JSON parsing alone "
+    path = (f"coid match's path, {r['wire']} wire (of it, JSON parsing alone "
             f"{r['json_parse_ms_median']:.2f} ms)" if r["single"] else "one pair")
     print(f"{r['method']}: {path} {r['single_ms_median']:.2f} ms median, "
           f"{r['single_ms_p95']:.2f} ms p95; batches of {r['batch']}: "
