@@ -66,7 +66,8 @@ def _one_number_only(v, integer: bool) -> bool:
 def _array(d: dict, key: str, width: int | None, where: str, dtype=np.float32, rows=None):
     whole = np.dtype(dtype).kind in "iu"
     if is_packed(d[key]) and not whole:  # coid.data.packed: base64 bytes, no text to parse
-        a = unpack(d[key], key, where, 1 if width is None else 2).astype(dtype)
+        with np.errstate(over="ignore"):  # float64 beyond float32's range: inf, refused below
+            a = unpack(d[key], key, where, 1 if width is None else 2).astype(dtype)
     elif not _numbers_only(d[key], whole):
         kind = "whole numbers" if whole else "numbers"
         raise DataError(f"{where}: '{key}' must hold {kind} only (no booleans, strings or null)")
