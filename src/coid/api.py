@@ -11,6 +11,10 @@ An observation in JSON (one vehicle, n objects)::
      "box_yaw": [0.3, ...],      # optional: box yaw about the frame's vertical axis, radians
      "frame": "camera"}          # optional: "camera" (default) or "lidar" (x forward, y left, z up)
 
+Wherever a float array takes a nested list, it also takes the array packed: ``{"dtype":
+"float16", "shape": [n, 900], "base64": "..."}``, little-endian bytes (``coid.data.packed``),
+so that a live stack sends no HOG numbers as decimal text.
+
 Both are specified as JSON Schema in ``coid/data/schema/`` (observation.schema.json,
 answer.schema.json). The answer::
 
@@ -171,8 +175,9 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
         options["prior_pose"] = prior_pose
     if options:
         m = m.with_options(**options)
+        m.check(pair)  # an option may change what the method needs
     threshold = m.threshold_for(pair) if threshold is None else threshold
-    res = m.match(pair, threshold)
+    res = m.decide(m.prepare(pair), threshold)  # Matcher.match, less the check made above
     pose = res.extra.get("relative_pose")
     if pose is not None:
         t_ab = sensor_a_to_b(pair, pose, res.pairs)

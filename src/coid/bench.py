@@ -142,11 +142,12 @@ def observation_dict(obs: Observation, wire: str = "json") -> dict:
 
 
 def latencies(matcher, pairs: list[Pair], method: str, single: bool,
-              checkpoint=None, wire: str = "json") -> np.ndarray:
+              checkpoint=None, wire: str = "json", cpu_ms: list | None = None) -> np.ndarray:
     """Milliseconds for one pair, each of ``pairs`` timed once after one warm-up: the matcher's
     ``match``, or with ``single`` the path of ``coid match`` (the two observations' JSON, its
     float arrays as ``wire`` writes them, parsed, matched, the answer written as JSON) without
-    the process start-up."""
+    the process start-up. ``cpu_ms`` collects each pair's process CPU milliseconds too, the
+    figure to read on shared cores."""
     if single:
         from coid.api import match
 
@@ -161,9 +162,11 @@ def latencies(matcher, pairs: list[Pair], method: str, single: bool,
     one(0)
     out = []
     for k in range(len(pairs)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         one(k)
         out.append(time.perf_counter() - t0)
+        if cpu_ms is not None:
+            cpu_ms.append(1000 * (time.process_time() - c0))
     return 1000 * np.array(out)
 
 
@@ -213,7 +216,8 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
     batch = pairs[:n_batch]
     floor_fn = FLOORS.get(getattr(matcher, "arch", None)) if hasattr(matcher, "model") else None
     floor = [floor_fn(matcher.model, batch)] if floor_fn else []
-    ms = latencies(matcher, pairs[:SINGLE_PAIRS], method, single, checkpoint, wire)
+    cpu_ms = []
+    ms = latencies(matcher, pairs[:SINGLE_PAIRS], method, single, checkpoint, wire, cpu_ms)
     batched = batched_seconds(matcher, batch)
     if floor_fn:
         floor.append(floor_fn(matcher.model, batch))  # right after too: the cores may be shared
@@ -227,7 +231,7 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
     out = {"method": method, "runtime": runtime, "batch": len(batch), "single": single,
             "wire": wire if single else None,
             "single_ms_median": float(np.median(ms)), "single_ms_p95": float(np.percentile(ms, 95)),
-            "json_parse_ms_median": json_ms,
+            "json_parse_ms_median": json_ms, "single_cpu_ms_median": float(np.median(cpu_ms)),
             "batched_pairs_per_s": rate, "floor_pairs_per_s": floor_ps,
             "ratio_to_floor": rate / floor_ps if floor_ps else None,
             "gnss_pairs_per_s": gnss, "ratio_to_gnss": rate / gnss if gnss else None,
@@ -494,7 +498,8 @@ def run_one(args, method: str) -> None:
     path = (f"coid match's path, {r['wire']} wire (of it, JSON parsing alone "
             f"{r['json_parse_ms_median']:.2f} ms)" if r["single"] else "one pair")
     print(f"{r['method']}: {path} {r['single_ms_median']:.2f} ms median, "
-          f"{r['single_ms_p95']:.2f} ms p95; batches of {r['batch']}: "
+          f"{r['single_ms_p95']:.2f} ms p95 ({r['single_cpu_ms_median']:.2f} ms of CPU); "
+          f"batches of {r['batch']}: "
           f"{r['batched_pairs_per_s']:.0f} pairs/s{floor}")
     if r.get("onnx_batched_pairs_per_s"):
         print(f"  onnxruntime: one pair {r['onnx_single_pair_ms']:.2f} ms, "
