@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import math
 
 import numpy as np
 
@@ -59,7 +60,7 @@ def unpack(v: dict, key: str, where: str, ndim: int) -> np.ndarray:
         raw = base64.b64decode(text, validate=True)
     except (binascii.Error, ValueError) as e:
         raise DataError(f"{where}: '{key}' is not valid base64 ({e})") from None
-    want = int(np.prod(shape, dtype=np.int64)) * DTYPES[dtype].itemsize
+    want = math.prod(shape) * DTYPES[dtype].itemsize  # Python ints: no overflow to wrap
     if len(raw) != want:
         raise DataError(f"{where}: '{key}' holds {len(raw)} bytes, but shape {shape} of "
                         f"{dtype} needs {want}")
