@@ -135,3 +135,17 @@ def test_bench_single_times_the_packed_wire(capsys):
                  "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["wire"] == "base64" and 0 < r["json_parse_ms_median"] < r["single_ms_median"]
+
+
+def test_coid_match_reads_packed_files_as_it_reads_lists(tmp_path, capsys):
+    from coid.cli import main
+
+    p, out = PAIRS[0], {}
+    for how in ("json", "base64"):
+        for side, obs in (("a", p.a), ("b", p.b)):
+            (tmp_path / f"{how}-{side}.json").write_text(json.dumps(observation_to_dict(obs, how)))
+        capsys.readouterr()
+        assert main(["match", str(tmp_path / f"{how}-a.json"), str(tmp_path / f"{how}-b.json"),
+                     "--method", "coid"]) == 0
+        out[how] = capsys.readouterr().out
+    assert out["json"] == out["base64"] and json.loads(out["json"])["matches"]
