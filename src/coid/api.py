@@ -11,6 +11,10 @@ An observation in JSON (one vehicle, n objects)::
      "box_yaw": [0.3, ...],      # optional: box yaw about the frame's vertical axis, radians
      "frame": "camera"}          # optional: "camera" (default) or "lidar" (x forward, y left, z up)
 
+Wherever a float array takes a nested list, it also takes the array packed: ``{"dtype":
+"float16", "shape": [n, 900], "base64": "..."}``, little-endian bytes (``coid.data.packed``),
+so that a live stack sends no HOG numbers as decimal text.
+
 Both are specified as JSON Schema in ``coid/data/schema/`` (observation.schema.json,
 answer.schema.json). The answer::
 
@@ -27,6 +31,7 @@ from itertools import chain
 import numpy as np
 
 from coid.data.jsonio import answer, dumps
+from coid.data.packed import is_packed, unpack
 from coid.data.types import CLASS_NAMES, FEATURE_DIM, FRAMES, DataError, Observation, Pair
 from coid.matchers.base import is_finite_number, is_number
 from coid.matchers.cli import method_help, parse_option
@@ -63,13 +68,18 @@ def _one_number_only(v, integer: bool) -> bool:
 
 
 def _array(d: dict, key: str, width: int | None, where: str, dtype=np.float32, rows=None):
-    if not _numbers_only(d[key], np.dtype(dtype).kind in "iu"):
-        kind = "whole numbers" if np.dtype(dtype).kind in "iu" else "numbers"
+    whole = np.dtype(dtype).kind in "iu"
+    if is_packed(d[key]) and not whole:  # coid.data.packed: base64 bytes, no text to parse
+        with np.errstate(over="ignore"):  # float64 beyond float32's range: inf, refused below
+            a = unpack(d[key], key, where, 1 if width is None else 2).astype(dtype)
+    elif not _numbers_only(d[key], whole):
+        kind = "whole numbers" if whole else "numbers"
         raise DataError(f"{where}: '{key}' must hold {kind} only (no booleans, strings or null)")
-    try:
-        a = np.asarray(d[key], dtype=dtype)
-    except (ValueError, TypeError, OverflowError) as e:  # ragged; a class id beyond int16
-        raise DataError(f"{where}: '{key}' is not a numeric array ({e})") from None
+    else:
+        try:
+            a = np.asarray(d[key], dtype=dtype)
+        except (ValueError, TypeError, OverflowError) as e:  # ragged; a class id beyond int16
+            raise DataError(f"{where}: '{key}' is not a numeric array ({e})") from None
     if width is not None and (a.ndim != 2 or a.shape[1] != width) and not (a.size == 0):
         raise DataError(f"{where}: '{key}' has shape {list(a.shape)}, expected [n, {width}]")
     if width is not None and a.size == 0:
@@ -165,8 +175,9 @@ def match(obs_a: Observation | dict, obs_b: Observation | dict, method: str | No
         options["prior_pose"] = prior_pose
     if options:
         m = m.with_options(**options)
+        m.check(pair)  # an option may change what the method needs
     threshold = m.threshold_for(pair) if threshold is None else threshold
-    res = m.match(pair, threshold)
+    res = m.decide(m.prepare(pair), threshold)  # Matcher.match, less the check made above
     pose = res.extra.get("relative_pose")
     if pose is not None:
         t_ab = sensor_a_to_b(pair, pose, res.pairs)
