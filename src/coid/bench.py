@@ -54,7 +54,10 @@ def _best(fn, repeat: int) -> float:
 
 
 def matmul_floor(model, pairs: list[Pair]) -> float:
-    """Seconds for the dense matrix products of one forward pass over ``pairs``."""
+    """Seconds for the dense matrix products of one forward pass over ``pairs``: every
+    attention layer's query, key, value and root projections at its own input and output widths
+    (read off the network), the final Linear layers, H H'ᵀ and, per consensus step, φ's first
+    Linear on every candidate pair's difference."""
     import torch
 
     cfg = model.cfg
@@ -62,33 +65,27 @@ def matmul_floor(model, pairs: list[Pair]) -> float:
     B = len(pairs)
     n = max(len(p.a) for p in pairs)
     m = max(len(p.b) for p in pairs)
-    c = cfg.hidden * cfg.heads
-    x = torch.randn(N, cfg.in_dim)
-    w1 = torch.randn(cfg.in_dim, 4 * c)  # q, k, v and the root weight of layer 1
-    h1 = torch.randn(N, c)
-    w2 = torch.randn(c, 3 * c + cfg.hidden)
+
+    def products(net):  # (input, weight) of each layer's projections, then its final Linear
+        lins = [(c.lin_query, c.lin_key, c.lin_value, c.lin_skip) for c in net.convs]
+        lins += [(net.final,)] if net.final_linear else []
+        shapes = [(ls[0].weight.shape[1], sum(lin.weight.shape[0] for lin in ls)) for ls in lins]
+        return [(torch.randn(N, i), torch.randn(i, o)) for i, o in shapes]
+
+    psi = products(model.psi)
+    psi2 = products(model.psi2) if cfg.steps else []
     H, Hp = torch.randn(B, n, cfg.hidden), torch.randn(B, m, cfg.hidden)
     D = torch.randn(B * n * m, cfg.r)
     wphi = torch.randn(cfg.r, cfg.r)
-    u = torch.randn(N, cfg.r)
-    # Ψ₂'s q, k, v and root weights per head; the authors' network adds a final Linear to Ψ₁, Ψ₂
-    wpsi2 = torch.randn(cfg.r, 4 * cfg.r * getattr(cfg, "psi2_heads", 1))
-    final = getattr(cfg, "final_linear", False)
-    h_all, w_out1 = torch.randn(N, cfg.hidden), torch.randn(cfg.hidden, cfg.hidden)
-    w_out2 = torch.randn(cfg.r, cfg.r)
 
     def run():
-        x @ w1
-        h1 @ w2
-        if final:
-            h_all @ w_out1
+        for x, w in psi:
+            x @ w
         H @ Hp.transpose(1, 2)
         for _ in range(cfg.steps):
             D @ wphi
-            for _ in range(cfg.psi2_layers):
-                u @ wpsi2
-            if final:
-                u @ w_out2
+            for x, w in psi2:
+                x @ w
 
     with torch.no_grad():
         return _best(run, 5)

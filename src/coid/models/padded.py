@@ -114,41 +114,58 @@ def graph_blocks(adj: torch.Tensor, att: torch.Tensor) -> tuple[torch.Tensor, ..
     return ~edge, att[:, None], edge.any(-1, keepdim=True).to(att.dtype)
 
 
+def heads(qkvs: torch.Tensor, H: int, C: int) -> tuple[torch.Tensor, ...]:
+    """q, k, v [B, H, n, C] of projections [B, n, 3HC + out], in one contiguous block: one
+    copy here, none in the three products that read them."""
+    B, n = qkvs.shape[:2]
+    return qkvs[..., :3 * H * C].reshape(B, n, 3, H, C).permute(2, 0, 3, 1, 4).contiguous() \
+        .unbind(0)
+
+
 def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tensor:
     """``TransformerConv`` (edge_dim 1, root weight) on padded graphs from their projections,
     [B, n, 3HC + out] -> [B, n, out]: ``dense.dense_conv`` without the flat layout; g is
-    ``graph_blocks``'. A node without neighbours gets its root term alone, as in PyG."""
+    ``graph_blocks``'. A node without neighbours gets its root term alone, as in PyG.
+
+    Not ``scaled_dot_product_attention``: the message α_ij (v_j + a_ij w_e) needs α itself."""
     H, C = conv.heads, conv.out_channels
-    B, n = qkvs.shape[:2]
     no_edge, a, has_nb = g
-    q, k, v = qkvs[..., :3 * H * C].reshape(B, n, 3, H, C).permute(2, 0, 3, 1, 4)
+    B, n = no_edge.shape[0], qkvs.shape[1]  # qkvs may be one [1, n, ·] block every pair shares
+    q, k, v = heads(qkvs, H, C)
     we = conv.lin_edge.weight.view(H, C).to(q.dtype)  # e_ij = a_ij w_e
     a = a.to(q.dtype)
-    logit = (q @ k.transpose(-1, -2) + a * (q @ we[None, :, :, None])) / math.sqrt(C)
+    logit = torch.addcmul(q @ k.transpose(-1, -2), a, q @ we[None, :, :, None])
     # a finite fill and a row mask, not -inf and nan_to_num: exports to ONNX without NaN tricks
-    logit = logit.masked_fill(no_edge, torch.finfo(logit.dtype).min)
-    alpha = torch.softmax(logit, dim=-1) * has_nb.to(logit.dtype)
+    logit = logit.mul_(1 / math.sqrt(C)).masked_fill_(no_edge, torch.finfo(logit.dtype).min)
+    alpha = torch.softmax(logit, dim=-1).mul_(has_nb.to(logit.dtype))
     if conv.training:
         alpha = F.dropout(alpha, conv.dropout, True)
-    out = alpha @ v + (alpha * a).sum(-1, keepdim=True) * we[None, :, None, :]
-    out = out.transpose(1, 2)  # [B, n, H, C]
-    out = out.reshape(B, n, H * C) if conv.concat else out.mean(2)
-    return out + qkvs[..., 3 * H * C:]
+    if v.shape[0] == B:
+        out = alpha @ v
+    else:  # the shared values: one product per head over all pairs' rows, v never copied B times
+        out = (alpha.transpose(0, 1).reshape(H, B * n, n) @ v[0]).view(H, B, n, C).transpose(0, 1)
+    out = out.addcmul_((alpha * a).sum(-1, keepdim=True), we[None, :, None, :])
+    if conv.concat:
+        return torch.add(qkvs[..., 3 * H * C:], out.transpose(1, 2).reshape(B, n, H * C))
+    return torch.add(qkvs[..., 3 * H * C:], out.mean(1))
 
 
-def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None):
+def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, final=True):
     """``AttentionalGNN._run`` of Ψ or Ψ₂ on both sides at once: g_a, g_b the sides'
-    ``graph_blocks``, masks as ``project``'s."""
+    ``graph_blocks``, masks as ``project``'s; ``first`` the first layer's projections of both
+    sides where the caller has them (then x_a, x_b are unused); ``final`` False stops before
+    the final Linear (the caller folds it into what follows)."""
     last = len(net.convs) - 1
     drop = net.training and net.dropout > 0  # F.dropout is a no-op in eval: skip its calls
     for l, conv in enumerate(net.convs):  # noqa: E741
-        qa, qb = project(conv, x_a, x_b, mask_a, mask_b)
+        qa, qb = first if l == 0 and first is not None else project(conv, x_a, x_b, mask_a,
+                                                                    mask_b)
         x_a, x_b = attend(conv, qa, g_a), attend(conv, qb, g_b)
         if net.final_linear or l < last:
-            x_a, x_b = F.relu(x_a), F.relu(x_b)
+            x_a, x_b = x_a.relu_(), x_b.relu_()
         if drop and not net.final_linear:
             x_a, x_b = (F.dropout(x, net.dropout, True) for x in (x_a, x_b))
-    if net.final_linear:
+    if net.final_linear and final:
         if drop:
             x_a, x_b = (F.dropout(x, net.dropout, True) for x in (x_a, x_b))
         x_a, x_b = net.final(x_a), net.final(x_b)
@@ -163,16 +180,6 @@ def distances(p_a: torch.Tensor, p_b: torch.Tensor) -> torch.Tensor:
     return torch.cdist(p_a, p_b)
 
 
-def phi(model, o: torch.Tensor, op: torch.Tensor) -> torch.Tensor:
-    """φ(o_i − o'_j) [B, n, m] as ``ConsensusMixin.phi_of_difference``; in eval its hidden
-    [B, n, m, r'] block is rectified in place (one such block, not three)."""
-    if model.training:
-        return model.phi_of_difference(o, op)
-    lin1, lin2 = model.phi[0], model.phi[3]
-    h = F.linear(o, lin1.weight, lin1.bias)[:, :, None, :] - F.linear(op, lin1.weight)[:, None]
-    return F.linear(h.relu_(), lin2.weight, lin2.bias).squeeze(-1)
-
-
 def indicator_table(model, steps: int, n: int) -> torch.Tensor:
     """U [K, rows, r] of eval mode, rows ≥ n in whole chunks: row i of step k is
     ``ConsensusMixin.indicators``' row i, whatever n the table was built for."""
@@ -181,6 +188,45 @@ def indicator_table(model, steps: int, n: int) -> torch.Tensor:
         return torch.zeros(0, rows, model.cfg.r)
     with torch.inference_mode(False), torch.no_grad():  # cached past an inference block
         return torch.stack([model.indicators(k, 1, rows)[0] for k in range(steps)])
+
+
+def consensus_weights(model, U: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """What eval-mode consensus steps read, derived from the weights once (``cached``):
+
+    - P [K, rows, F₀] = U W₀ᵀ, Ψ₂'s first projections (query, key, value, root) of the
+      indicators without their bias. They are linear in U, so side b's, of Yᵀ U, are Yᵀ P: the
+      first layer's product leaves the loop.
+    - W [r', r'] = W₁ W_f and b₁: φ's first Linear after Ψ₂'s final one, with no nonlinearity
+      between, so W₁(W_f o + b_f) + b₁ − W₁(W_f o' + b_f) = W o − W o' + b₁ (the same numbers
+      up to rounding).
+    """
+    conv0, lin1 = model.psi2.convs[0], model.phi[0]
+    sources = [U, lin1.weight, lin1.bias, *(p for p in conv0.parameters())]
+    if model.psi2.final_linear:
+        sources += [model.psi2.final.weight]
+
+    def build():
+        w0, _ = fused_projection(conv0)
+        W = lin1.weight @ model.psi2.final.weight if model.psi2.final_linear else lin1.weight
+        return F.linear(U, w0), W, lin1.bias
+
+    return cached(model, ("consensus", U.shape), sources, build)
+
+
+def cached(model, key, sources: list[torch.Tensor], build):
+    """``build()``, kept on ``model`` while ``sources`` are unchanged (their version counters
+    and storage). Built afresh where traced (the weights are symbols), where a gradient is
+    needed, and for inference tensors (they keep no version counter)."""
+    if tracing() or any(s.is_inference() for s in sources) or (
+            torch.is_grad_enabled() and any(s.requires_grad for s in sources)):
+        return build()
+    version = tuple((s._version, s.data_ptr()) for s in sources)
+    store = model.__dict__.setdefault("_derived", {})
+    hit = store.get(key)
+    if hit is None or hit[0] != version:
+        with torch.inference_mode(False), torch.no_grad():  # usable past an inference block
+            hit = store[key] = (version, build())
+    return hit[1]
 
 
 def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
@@ -200,11 +246,20 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
             S = S + G
     n = x_a.shape[1]
     row = mask_a[:, :, None].to(S.dtype)
+    if U.shape[0]:
+        P, W, b1 = consensus_weights(model, U)
+        b0 = fused_projection(model.psi2.convs[0])[1]
+        lin2 = model.phi[3]
     for k in range(U.shape[0]):
-        Uk = U[k, :n][None] * row  # [B, n, r]
-        Ut = masked_softmax(S, mask_b).transpose(1, 2) @ Uk
-        o, op = gnn_pair(model.psi2, Uk, Ut, g_a, g_b)
-        S = S + phi(model, o, op) * valid
+        # side a's first projections are the table's, one block for every pair (a padding row
+        # carries junk no valid row attends to); side b's are Yᵀ P over a's valid rows
+        Yt = (masked_softmax(S, mask_b) * row).transpose(1, 2)  # [B, m, n]
+        Pb = torch.addmm(b0, Yt.reshape(-1, n), P[k, :n]).view(Yt.shape[0], Yt.shape[1], -1)
+        o, op = gnn_pair(model.psi2, None, None, g_a, g_b, first=((P[k, :n] + b0)[None], Pb),
+                         final=False)
+        h = F.linear(torch.cat([o, op], 1), W)  # φ's first layer on both sides, one product
+        d = torch.sub((h[:, :n] + b1)[:, :, None], h[:, None, n:])  # [B, n, m, r']
+        S = S + F.linear(d.relu_(), lin2.weight, lin2.bias).squeeze(-1) * valid
     if G is not None and not cfg.gnss_in_consensus:
         S = S + G
     return masked_softmax(S, mask_b) * row
