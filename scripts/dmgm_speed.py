@@ -49,28 +49,30 @@ def main() -> None:
             b = collate([pair_item(p, m.cfg) for p in ps])
             return m.model(b)["Y"]
 
-    rows = [("floor (matmuls only)", None, None),
+    rows = [("floor (matmuls only)", pairs, None),
             ("forward, batched", lambda: forward_path(pairs), None),
             ("infer, batched", lambda: m.prepare_many(pairs), None),
             ("infer bf16, batched", lambda: m.with_options(precision="bf16").prepare_many(pairs),
              None),
+            ("floor, one pair", [one], 1),
             ("forward, one pair", lambda: forward_path([one]), 1),
             ("infer, one pair", lambda: m.prepare(one), 1),
-            ("infer, one pair, with decision", lambda: m.decide(m.prepare(one), m.threshold), 1)]
+            ("infer, one pair, with decision", lambda: m.decide(m.prepare(one), m.threshold), 1),
+            ("infer bf16, one pair, with decision",
+             lambda: m.decide(m.with_options(precision="bf16").prepare(one), m.threshold), 1)]
     print(f"{args.method}, {cpu_text()}, 1 torch thread, synthetic 9-object pairs")
-    floor = None
+    floor = {}  # pairs per call -> the floor's pairs/s (CPU)
     for name, fn, n in rows:
+        k = n or len(pairs)
         if name.startswith("floor"):
             # matmul_floor runs its products 6 times (a warm-up and 5) and returns wall seconds
             c = time.process_time()
-            wall = matmul_floor(m.model, pairs)
+            wall = matmul_floor(m.model, fn)
             cpu = (time.process_time() - c) / 6
+            floor[k] = k / cpu
         else:
             wall, cpu = timed(fn, args.repeat if n is None else 10 * args.repeat)
-        k = n or len(pairs)
-        if floor is None:
-            floor = k / cpu
-        ratio = "" if n else f"  {k / cpu / floor:.2f} x floor (CPU time)"
+        ratio = f"  {k / cpu / floor[k]:.2f} x floor (CPU time)"
         print(f"{name:<32} wall {1000 * wall / k:7.2f} ms/pair  CPU {1000 * cpu / k:7.2f} ms/pair"
               f"  {k / cpu:7.1f} pairs/s (CPU){ratio}")
 
