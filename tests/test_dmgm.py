@@ -159,3 +159,31 @@ def test_config_defaults_and_old_checkpoints():
     assert DmgmConfig.from_checkpoint(old).edge_attr == "sqdist"
     assert DmgmConfig.from_checkpoint({**old, "edge_attr": "dist_norm"}).edge_attr == "dist_norm"
     assert DmgmConfig.from_checkpoint(old).final_linear is False
+
+
+@pytest.mark.parametrize("over", [{}, AUTHORS], ids=["coid", "authors"])
+def test_padded_inference_equals_forward_and_follows_weight_updates(over):
+    """``DMGM.infer`` (Ψ₂'s first projections from the indicator table, φ folded into Ψ₂'s
+    final Linear, cached) gives ``forward``'s Y on a padded batch of unequal pairs, and still
+    does after the weights change in place, as in training's dev checks."""
+    from coid.models.padded import padded_pairs
+
+    net = model(**over)
+    pairs = [tiny_pair(5, n_common=3, extra_a=0, extra_b=2),
+             tiny_pair(6, n_common=7, extra_a=3, extra_b=1), tiny_pair(7, n_common=5)]
+    items = [pair_item(p, net.cfg) for p in pairs]
+
+    def both():
+        with torch.inference_mode():
+            Y = net.infer(padded_pairs(items))
+        return [Y[i, :n, :m].numpy() for i, (n, m) in enumerate(padded_pairs(items).sizes)], \
+            run(net, pairs)["Y"]
+
+    for _ in range(2):
+        got, want = both()
+        for g, w in zip(got, want):
+            np.testing.assert_allclose(g, w, rtol=0, atol=1e-5)
+        with torch.no_grad():  # an optimiser's step: every cached source changes in place
+            for p in net.parameters():
+                p.mul_(1.5)
+    assert not np.allclose(got[1], both()[0][1], atol=1e-4)  # the update reached the output

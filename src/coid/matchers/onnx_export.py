@@ -46,7 +46,7 @@ class DmgmGraph(nn.Module):
         super().__init__()
         self.model = model.eval()
         K = model.cfg.steps if steps is None else steps
-        self.register_buffer("U", model.padded_indicators(K, n_max).clone())
+        self.register_buffer("U", model.padded_indicators(K, n_max)[:, :n_max].clone())
 
     def forward(self, x_a, x_b, adj_a, adj_b, p_a, p_b):
         from coid.models.padded import infer

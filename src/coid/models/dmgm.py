@@ -153,12 +153,13 @@ class DMGM(ConsensusMixin, nn.Module):
         return net.forward_dense(x, b.dense)
 
     def padded_indicators(self, steps: int, n: int) -> torch.Tensor:
-        """U [K, n, r] of the K eval-mode steps, from a table built once per K and grown by
-        whole chunks (``padded.indicator_table``)."""
+        """U [K, ≥n, r] of the K eval-mode steps: a table built once per K and grown by whole
+        chunks (``padded.indicator_table``), itself, not a slice, so that what is derived from
+        it stays cached past an inference block."""
         U = self._u_padded.get(steps)
         if U is None or U.shape[1] < n:
             U = self._u_padded[steps] = indicator_table(self, steps, n)
-        return U[:, :n]
+        return U
 
     def infer(self, pp: PaddedPairs, steps: int | None = None, precision: str = "fp32"):
         """Y [B, n, m] of padded pairs in eval mode: ``forward``'s Y up to float rounding, by
