@@ -187,3 +187,24 @@ def test_padded_inference_equals_forward_and_follows_weight_updates(over):
             for p in net.parameters():
                 p.mul_(1.5)
     assert not np.allclose(got[1], both()[0][1], atol=1e-4)  # the update reached the output
+
+
+def test_int8_precision_is_opt_in_and_close_to_fp32():
+    """``precision=int8`` (the attention layers' weights in int8) moves Y a little, never the
+    default; the exported ONNX network is fp32 only."""
+    from coid.matchers.base import OptionError
+    from coid.matchers.dmgm import DmgmMatcher
+    from coid.models.padded import int8_available
+
+    if not int8_available():
+        pytest.skip("this torch has no quantized ops")
+    net = model(**AUTHORS)
+    pairs = [tiny_pair(8, n_common=6, extra_a=2, extra_b=1), tiny_pair(9, n_common=4)]
+    fp32 = DmgmMatcher(model=net)
+    int8 = fp32.with_options(precision="int8")
+    assert fp32.options["precision"] == "fp32"
+    for a, b in zip(fp32.prepare_many(pairs), int8.prepare_many(pairs)):
+        assert a.Y.shape == b.Y.shape
+        assert 0 < np.abs(a.Y - b.Y).max() < 0.05
+    with pytest.raises(OptionError, match="precision=int8 is torch's"):
+        fp32.with_options(precision="int8", runtime="onnx")

@@ -27,7 +27,7 @@ from coid.matchers.assign import hungarian
 from coid.matchers.base import OptionError
 from coid.matchers.network import NetworkMatcher
 from coid.models.common import Batch, unpad
-from coid.models.padded import padded_pairs
+from coid.models.padded import int8_available, padded_pairs
 
 DECISIONS = ("paper", "authors")
 
@@ -47,9 +47,11 @@ class DmgmMatcher(NetworkMatcher):
 
     Options: ``decision`` (``authors`` or ``paper``, above), ``gnss_prior`` (the GNSS prior on
     Y before the Hungarian; needs world positions), ``steps`` overrides K (consensus steps) at
-    inference, e.g. 0 for an ablation; ``precision`` ``fp32`` or ``bf16`` (autocast; pays
-    where the CPU has AMX); ``runtime`` ``torch`` or ``onnx`` (the exported network, cached on
-    first use; ``--checkpoint X.onnx`` takes one); ``batch_size``, ``threads`` as every network.
+    inference, e.g. 0 for an ablation; ``precision`` ``fp32``, ``bf16`` (autocast; pays
+    where the CPU has AMX) or ``int8`` (the attention layers' weights in int8: one pair's
+    latency, which reading the weights bounds); ``runtime`` ``torch`` or ``onnx`` (the
+    exported network, cached on first use; ``--checkpoint X.onnx`` takes one); ``batch_size``,
+    ``threads`` as every network.
     """
 
     name = "dmgm"
@@ -61,8 +63,8 @@ class DmgmMatcher(NetworkMatcher):
     DEFAULTS = {**NetworkMatcher.DEFAULTS, "steps": None, "decision": "authors",
                 "gnss_prior": True, "precision": "fp32", "runtime": "torch"}
     TYPES = {**NetworkMatcher.TYPES, "steps": int}
-    CHOICES = {**NetworkMatcher.CHOICES, "decision": DECISIONS, "precision": ("fp32", "bf16"),
-               "runtime": ("torch", "onnx")}
+    CHOICES = {**NetworkMatcher.CHOICES, "decision": DECISIONS,
+               "precision": ("fp32", "bf16", "int8"), "runtime": ("torch", "onnx")}
 
     def __init__(self, checkpoint=None, threshold: float | None = None, model=None, **options):
         self.onnx_path = None
@@ -80,7 +82,10 @@ class DmgmMatcher(NetworkMatcher):
         self._session = None  # the ONNX session, opened on first use
         if self.options["runtime"] == "onnx" and self.options["precision"] != "fp32":
             raise OptionError(f"method '{self.name}': runtime=onnx runs the exported fp32 "
-                              "network; precision=bf16 is torch's")
+                              f"network; precision={self.options['precision']} is torch's")
+        if self.options["precision"] == "int8" and not int8_available():
+            raise OptionError(f"method '{self.name}': precision=int8 needs torch's quantized "
+                              "ops (torch.ops.quantized.linear_dynamic), absent from this torch")
 
     def batch_outputs(self, items: list) -> list[np.ndarray]:
         """[n, m] Y of every pair: the padded path of ``coid.models.padded`` (or the exported

@@ -14,6 +14,7 @@ block and every attention is masked by the adjacency, so they never reach a vali
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import torch
@@ -82,20 +83,28 @@ def tracing() -> bool:
     return torch.jit.is_tracing() or torch.compiler.is_compiling()
 
 
-def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None):
+def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None,
+            int8: bool = False):
     """Query, key, value and root projections of both sides' nodes in one product (inference is
     bound by reading the weights: one read serves both graphs), [B, n, d], [B, m, d] ->
     [B, n, 3HC + out], [B, m, 3HC + out]. With masks [B, n], [B, m] the padding rows are
-    skipped (they would double Ψ's flops in a batch of unequal graphs) and come back zero."""
+    skipped (they would double Ψ's flops in a batch of unequal graphs) and come back zero.
+    ``int8``: the product with int8 weights (``int8_projection``)."""
     w, b = fused_projection(conv)
+    packed = int8_projection(conv, w, b) if int8 else None
+
+    def lin(x):
+        return F.linear(x, w, b) if packed is None else \
+            torch.ops.quantized.linear_dynamic(x, packed)
+
     rows_a = x_a.reshape(-1, x_a.shape[-1]) if mask_a is None else x_a[mask_a]
     rows_b = x_b.reshape(-1, x_b.shape[-1]) if mask_b is None else x_b[mask_b]
     na = rows_a.shape[0]  # not len(): a trace keeps shape[0] symbolic
     if tracing() or na + rows_b.shape[0] <= JOINT_ROWS:
-        flat = F.linear(torch.cat([rows_a, rows_b]), w, b)
+        flat = lin(torch.cat([rows_a, rows_b]))
         flat_a, flat_b = flat[:na], flat[na:]
     else:  # enough rows to amortise the weights' read: no copy into one block
-        flat_a, flat_b = F.linear(rows_a, w, b), F.linear(rows_b, w, b)
+        flat_a, flat_b = lin(rows_a), lin(rows_b)
     out = []
     for x, mask, rows in ((x_a, mask_a, flat_a), (x_b, mask_b, flat_b)):
         if mask is None:
@@ -105,6 +114,26 @@ def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None
             full[mask] = rows
             out.append(full)
     return out
+
+
+def int8_available() -> bool:
+    return hasattr(torch.ops.quantized, "linear_dynamic") and \
+        hasattr(torch, "quantize_per_channel")
+
+
+def int8_projection(conv, w: torch.Tensor, b: torch.Tensor):
+    """The fused projection with int8 weights, symmetric per output channel, for
+    ``torch.ops.quantized.linear_dynamic`` (the input is quantized per call): a quarter of the
+    fp32 weights' bytes, which bound one pair's latency. Cached as ``cached``."""
+    def build():
+        scale = (w.abs().amax(1).clamp_min(1e-12) / 127).double()
+        with warnings.catch_warnings():  # quantized tensors are deprecated in torch 2.13
+            warnings.simplefilter("ignore")
+            q = torch.quantize_per_channel(w, scale, torch.zeros(len(w), dtype=torch.long), 0,
+                                           torch.qint8)
+            return torch.ops.quantized.linear_prepack(q, b)
+
+    return cached(conv, "int8", [w, b], build)
 
 
 def graph_blocks(adj: torch.Tensor, att: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -150,16 +179,17 @@ def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tenso
     return torch.add(qkvs[..., 3 * H * C:], out.mean(1))
 
 
-def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, final=True):
+def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, final=True,
+             int8: bool = False):
     """``AttentionalGNN._run`` of Ψ or Ψ₂ on both sides at once: g_a, g_b the sides'
     ``graph_blocks``, masks as ``project``'s; ``first`` the first layer's projections of both
     sides where the caller has them (then x_a, x_b are unused); ``final`` False stops before
-    the final Linear (the caller folds it into what follows)."""
+    the final Linear (the caller folds it into what follows); ``int8`` as ``project``'s."""
     last = len(net.convs) - 1
     drop = net.training and net.dropout > 0  # F.dropout is a no-op in eval: skip its calls
     for l, conv in enumerate(net.convs):  # noqa: E741
         qa, qb = first if l == 0 and first is not None else project(conv, x_a, x_b, mask_a,
-                                                                    mask_b)
+                                                                    mask_b, int8)
         x_a, x_b = attend(conv, qa, g_a), attend(conv, qb, g_b)
         if net.final_linear or l < last:
             x_a, x_b = x_a.relu_(), x_b.relu_()
@@ -230,14 +260,15 @@ def cached(model, key, sources: list[torch.Tensor], build):
 
 
 def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
-          U: torch.Tensor, flat_a=None, flat_b=None) -> torch.Tensor:
+          U: torch.Tensor, flat_a=None, flat_b=None, int8: bool = False) -> torch.Tensor:
     """Y [B, n, m] of DMGM (Eq. 5-10) on padded pairs; U [K, ≥n, r] the indicators of the K
     steps (K = len(U)); ``flat_a``, ``flat_b`` the masks Ψ's projections skip padding by (None:
-    no padding, as in the exported graph)."""
+    no padding, as in the exported graph); ``int8`` the attention layers' projections with int8
+    weights."""
     cfg = model.cfg
     valid = (mask_a[:, :, None] & mask_b[:, None, :]).to(x_a.dtype)
     g_a, g_b = graph_blocks(adj_a, att_a), graph_blocks(adj_b, att_b)
-    H, Hp = gnn_pair(model.psi, x_a, x_b, g_a, g_b, flat_a, flat_b)
+    H, Hp = gnn_pair(model.psi, x_a, x_b, g_a, g_b, flat_a, flat_b, int8=int8)
     S = (H @ Hp.transpose(1, 2)) * valid
     G = None
     if cfg.gnss:
@@ -256,7 +287,7 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
         Yt = (masked_softmax(S, mask_b) * row).transpose(1, 2)  # [B, m, n]
         Pb = torch.addmm(b0, Yt.reshape(-1, n), P[k, :n]).view(Yt.shape[0], Yt.shape[1], -1)
         o, op = gnn_pair(model.psi2, None, None, g_a, g_b, first=((P[k, :n] + b0)[None], Pb),
-                         final=False)
+                         final=False, int8=int8)
         h = F.linear(torch.cat([o, op], 1), W)  # φ's first layer on both sides, one product
         d = torch.sub((h[:, :n] + b1)[:, :, None], h[:, None, n:])  # [B, n, m, r']
         S = S + F.linear(d.relu_(), lin2.weight, lin2.bias).squeeze(-1) * valid
@@ -268,7 +299,8 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
 def infer_pairs(model, pp: PaddedPairs, steps: int | None = None,
                 precision: str = "fp32") -> torch.Tensor:
     """Y [B, n, m] of the padded pairs, in eval mode; ``precision`` "bf16" runs the products
-    under bf16 autocast (the softmax and the sums stay fp32)."""
+    under bf16 autocast (the softmax and the sums stay fp32), "int8" the attention layers'
+    projections with int8 weights (``int8_projection``; everything else fp32)."""
     K = model.cfg.steps if steps is None else steps
     U = model.padded_indicators(K, pp.x_a.shape[1])
     flat = [None if bool(mk.all()) else mk for mk in (pp.mask_a, pp.mask_b)]
@@ -277,4 +309,4 @@ def infer_pairs(model, pp: PaddedPairs, steps: int | None = None,
     if precision == "bf16":
         with torch.autocast("cpu", dtype=torch.bfloat16):
             return infer(model, *args).float()
-    return infer(model, *args)
+    return infer(model, *args, int8=precision == "int8")
