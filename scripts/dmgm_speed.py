@@ -49,17 +49,20 @@ def main() -> None:
             b = collate([pair_item(p, m.cfg) for p in ps])
             return m.model(b)["Y"]
 
+    bf16, int8 = m.with_options(precision="bf16"), m.with_options(precision="int8")
     rows = [("floor (matmuls only)", pairs, None),
             ("forward, batched", lambda: forward_path(pairs), None),
             ("infer, batched", lambda: m.prepare_many(pairs), None),
-            ("infer bf16, batched", lambda: m.with_options(precision="bf16").prepare_many(pairs),
-             None),
+            ("infer bf16, batched", lambda: bf16.prepare_many(pairs), None),
+            ("infer int8, batched", lambda: int8.prepare_many(pairs), None),
             ("floor, one pair", [one], 1),
             ("forward, one pair", lambda: forward_path([one]), 1),
             ("infer, one pair", lambda: m.prepare(one), 1),
             ("infer, one pair, with decision", lambda: m.decide(m.prepare(one), m.threshold), 1),
-            ("infer bf16, one pair, with decision",
-             lambda: m.decide(m.with_options(precision="bf16").prepare(one), m.threshold), 1)]
+            ("infer bf16, one pair, with decision", lambda: m.decide(bf16.prepare(one),
+                                                                     m.threshold), 1),
+            ("infer int8, one pair, with decision", lambda: m.decide(int8.prepare(one),
+                                                                     m.threshold), 1)]
     print(f"{args.method}, {cpu_text()}, 1 torch thread, synthetic 9-object pairs")
     floor = {}  # pairs per call -> the floor's pairs/s (CPU)
     for name, fn, n in rows:
