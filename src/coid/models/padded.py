@@ -261,7 +261,8 @@ def cached(model, key, sources: list[torch.Tensor], build):
 
 def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
           U: torch.Tensor, flat_a=None, flat_b=None, int8: bool = False) -> torch.Tensor:
-    """Y [B, n, m] of DMGM (Eq. 5-10) on padded pairs; U [K, ≥n, r] the indicators of the K
+    """Y [B, n, m] of DMGM (Eq. 5-10) on padded pairs, in eval mode (φ without its dropout,
+    the consensus weights folded); U [K, ≥n, r] the indicators of the K
     steps (K = len(U)); ``flat_a``, ``flat_b`` the masks Ψ's projections skip padding by (None:
     no padding, as in the exported graph); ``int8`` the attention layers' projections with int8
     weights."""
