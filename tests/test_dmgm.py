@@ -159,3 +159,52 @@ def test_config_defaults_and_old_checkpoints():
     assert DmgmConfig.from_checkpoint(old).edge_attr == "sqdist"
     assert DmgmConfig.from_checkpoint({**old, "edge_attr": "dist_norm"}).edge_attr == "dist_norm"
     assert DmgmConfig.from_checkpoint(old).final_linear is False
+
+
+@pytest.mark.parametrize("over", [{}, AUTHORS], ids=["coid", "authors"])
+def test_padded_inference_equals_forward_and_follows_weight_updates(over):
+    """``DMGM.infer`` (Ψ₂'s first projections from the indicator table, φ folded into Ψ₂'s
+    final Linear, cached) gives ``forward``'s Y on a padded batch of unequal pairs, and still
+    does after the weights change in place, as in training's dev checks."""
+    from coid.models.padded import padded_pairs
+
+    net = model(**over)
+    pairs = [tiny_pair(5, n_common=3, extra_a=0, extra_b=2),
+             tiny_pair(6, n_common=7, extra_a=3, extra_b=1), tiny_pair(7, n_common=5)]
+    items = [pair_item(p, net.cfg) for p in pairs]
+
+    def both():
+        with torch.inference_mode():
+            Y = net.infer(padded_pairs(items))
+        return [Y[i, :n, :m].numpy() for i, (n, m) in enumerate(padded_pairs(items).sizes)], \
+            run(net, pairs)["Y"]
+
+    for _ in range(2):
+        got, want = both()
+        for g, w in zip(got, want):
+            np.testing.assert_allclose(g, w, rtol=0, atol=1e-5)
+        with torch.no_grad():  # an optimiser's step: every cached source changes in place
+            for p in net.parameters():
+                p.mul_(1.5)
+    assert not np.allclose(got[1], both()[0][1], atol=1e-4)  # the update reached the output
+
+
+def test_int8_precision_is_opt_in_and_close_to_fp32():
+    """``precision=int8`` (the attention layers' weights in int8) moves Y a little, never the
+    default; the exported ONNX network is fp32 only."""
+    from coid.matchers.base import OptionError
+    from coid.matchers.dmgm import DmgmMatcher
+    from coid.models.padded import int8_available
+
+    if not int8_available():
+        pytest.skip("this torch has no quantized ops")
+    net = model(**AUTHORS)
+    pairs = [tiny_pair(8, n_common=6, extra_a=2, extra_b=1), tiny_pair(9, n_common=4)]
+    fp32 = DmgmMatcher(model=net)
+    int8 = fp32.with_options(precision="int8")
+    assert fp32.options["precision"] == "fp32"
+    for a, b in zip(fp32.prepare_many(pairs), int8.prepare_many(pairs)):
+        assert a.Y.shape == b.Y.shape
+        assert 0 < np.abs(a.Y - b.Y).max() < 0.05
+    with pytest.raises(OptionError, match="precision=int8 is torch's"):
+        fp32.with_options(precision="int8", runtime="onnx")
