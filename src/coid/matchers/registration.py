@@ -14,6 +14,8 @@ paths of ``scale.py`` take over.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from coid.data.types import Pair, horizontal_fov
@@ -46,7 +48,10 @@ def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
 
 def soft_support(res2: np.ndarray, allowed: np.ndarray, inlier: float) -> np.ndarray:
     """[H] soft one-to-one inlier counts of squared residuals [H, n, m] (allowed: [n, m] bool)."""
-    s = np.clip(1.0 - res2 / inlier ** 2, 0.0, None) * allowed
+    s = res2 / inlier ** 2  # in place from here: the values of 1 - that, clip, * allowed
+    np.subtract(1.0, s, out=s)
+    np.maximum(s, 0.0, out=s)
+    s *= allowed
     return np.minimum(s.max(2).sum(1), s.max(1).sum(1))
 
 
@@ -149,10 +154,10 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
     ci, cj = np.nonzero(allowed)
     exact = len(ci) * (len(ci) - 1) // 2 <= EXACT_SPANS
     if exact:
-        p, q = np.triu_indices(len(ci), 1)
-        ok = (ci[p] != ci[q]) & (cj[p] != cj[q])
-        p, q = p[ok], q[ok]
+        p, q = _upper_pairs(len(ci)) if len(ci) <= 512 else np.triu_indices(len(ci), 1)
         ip, jp, iq, jq = ci[p], cj[p], ci[q], cj[q]
+        ok = (ip != iq) & (jp != jq)
+        ip, jp, iq, jq = ip[ok], jp[ok], iq[ok], jq[ok]
     else:
         ip, jp, iq, jq = local_spans(a, b, allowed, 16 * max_hypotheses, seed)
     va = a[iq] - a[ip]
@@ -172,6 +177,14 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
     return rs, mid_b - np.einsum("hij,hj->hi", rs, mid_a)
 
 
+@lru_cache(maxsize=32)
+def _upper_pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(k, 1)``, kept per k (read-only): every pair of k candidates."""
+    p, q = np.triu_indices(k, 1)
+    p.flags.writeable = q.flags.writeable = False
+    return p, q
+
+
 def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
     """[H] soft one-to-one inlier count of each pose (R [H, 2, 2], t [H, 2]) mapping a onto b;
     ``weight`` [n, m] scales each candidate's contribution (an appearance likelihood, say)."""
@@ -182,7 +195,11 @@ def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
     out = []
     for h in blocks(len(rs), len(a) * len(b)):
         moved = np.einsum("hij,nj->hni", rs[h], a) + ts[h][:, None, :]  # a in b's frame
-        res2 = (moved ** 2).sum(2)[:, :, None] - 2 * np.einsum("hnk,mk->hnm", moved, b) + b2
+        # |moved|² - 2 moved·b + |b|², in place: x - 2y is x + (-2y) exactly
+        res2 = np.einsum("hnk,mk->hnm", moved, b)
+        res2 *= -2.0
+        res2 += (moved ** 2).sum(2)[:, :, None]
+        res2 += b2
         out.append(soft_support(res2, allowed, inlier))
     return np.concatenate(out) if out else np.zeros(0)
 
