@@ -36,6 +36,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("paths", nargs=2, help="DATA OUT.npz, or with --compare two answer files")
     p.add_argument("--compare", action="store_true")
+    p.add_argument("--methods", nargs="+", default=list(METHODS), help="matchers to answer with")
     args = p.parse_args()
     if args.compare:
         a, b = (np.load(x) for x in args.paths)
@@ -44,7 +45,7 @@ def main() -> int:
         shown = f": {differ[:5]}" if differ else ""
         print(f"{len(a.files)} arrays, {len(differ)} differ{shown}")
         return 1 if differ else 0
-    out = answers(args.paths[0])
+    out = answers(args.paths[0], tuple(args.methods))
     np.savez(args.paths[1], **out)
     print(f"wrote {args.paths[1]} ({len(out)} arrays)")
     return 0

@@ -42,66 +42,85 @@ RANK_CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occl
              "veh_hit", "veh_miss")
 
 
-def _vehicle(points, labels, camera, fov_deg):
-    """(camera inside the view, a vehicle detection within VEHICLE_NEAR, distance to it, the
-    camera near, unshadowed and with no such detection)."""
-    seen = bool(in_view(camera[None], fov_deg, VEHICLE_RANGE)[0])
+def _vehicle(points, labels, cameras, fov_deg):
+    """[H] arrays (camera inside the view, a vehicle detection within VEHICLE_NEAR, distance to
+    it, the camera near, unshadowed and with no such detection) of the other camera placed at
+    each of ``cameras`` [H, 2] by the hypotheses."""
+    seen = in_view(cameras, fov_deg, VEHICLE_RANGE)
     cars = points[np.isin(labels, VEHICLES)] if labels is not None else points
-    d = float(np.linalg.norm(cars - camera, axis=1).min()) if len(cars) else np.inf
-    hit = seen and d < VEHICLE_NEAR
-    miss = (not hit and bool(in_view(camera[None], fov_deg, VEHICLE_MISS_RANGE)[0])
-            and not shadowed(camera[None], points)[0])
-    return seen, hit, min(d, 20.0) if seen else 0.0, miss
+    d = (np.linalg.norm(cars[None] - cameras[:, None], axis=2).min(1) if len(cars)
+         else np.full(len(cameras), np.inf))
+    hit = seen & (d < VEHICLE_NEAR)
+    miss = (~hit & in_view(cameras, fov_deg, VEHICLE_MISS_RANGE)
+            & ~shadowed(cameras[:, None], points)[:, 0])
+    return seen, hit, np.where(seen, np.minimum(d, 20.0), 0.0), miss
 
 
 def shadowed(p, occluders, width: float = CAR_WIDTH) -> np.ndarray:
-    """[n] bool: bird's-eye points p [n, 2] (camera at the origin) behind one of ``occluders``
-    [k, 2]: nearer by more than a metre, within the angle its width subtends."""
-    if len(p) == 0 or len(occluders) == 0:
-        return np.zeros(len(p), bool)
-    rp, ro = np.linalg.norm(p, axis=1), np.linalg.norm(occluders, axis=1)
-    ang = np.arctan2(p[:, 0], p[:, 1])[:, None] - np.arctan2(occluders[:, 0], occluders[:, 1])
+    """[..., n] bool: bird's-eye points p [..., n, 2] (camera at the origin) behind one of
+    ``occluders`` [..., k, 2] (leading dimensions broadcast: one set per hypothesis, say):
+    nearer by more than a metre, within the angle its width subtends."""
+    lead = np.broadcast_shapes(p.shape[:-2], occluders.shape[:-2])
+    if p.shape[-2] == 0 or occluders.shape[-2] == 0:
+        return np.zeros((*lead, p.shape[-2]), bool)
+    rp, ro = np.linalg.norm(p, axis=-1), np.linalg.norm(occluders, axis=-1)
+    ang = (np.arctan2(p[..., 0], p[..., 1])[..., :, None]
+           - np.arctan2(occluders[..., 0], occluders[..., 1])[..., None, :])
     ang = np.abs((ang + np.pi) % (2 * np.pi) - np.pi)
-    half = np.arctan2(width / 2, np.maximum(ro, 0.5))[None]
-    return ((ro[None] < rp[:, None] - 1.0) & (ang < half)).any(1)
+    half = np.arctan2(width / 2, np.maximum(ro, 0.5))[..., None, :]
+    return ((ro[..., None, :] < rp[..., :, None] - 1.0) & (ang < half)).any(-1)
+
+
+def lone(a, b, allowed, moved, inlier: float) -> tuple[np.ndarray, np.ndarray]:
+    """([H, n], [H, m] bool): a's objects that each hypothesis, moving a to ``moved``
+    [H, n, 2] in b's frame, leaves with no allowed partner within ``inlier``; and b's."""
+    h, n, m = len(moved), len(a), len(b)
+    if n == 0 or m == 0:
+        return np.ones((h, n), bool), np.ones((h, m), bool)
+    diff = moved[:, :, None, :] - b[None, None]
+    res = np.where(allowed, np.sqrt(np.einsum("hnmk,hnmk->hnm", diff, diff)), np.inf)
+    return res.min(2) > inlier, res.min(1) > inlier
 
 
 def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str, np.ndarray]:
-    """{cue: [H]} for the poses [(R, t, n_inliers), ...] of a pair (a, b: [n, 2], [m, 2]); the
-    height cues (an assignment per pose) only where ``names`` holds them."""
+    """{cue: [H]} for the poses [(R, t, n_inliers), ...] of a pair (a, b: [n, 2], [m, 2]), all
+    hypotheses at once; the height cues (an assignment per pose) only where ``names`` holds
+    them."""
     inlier, rng = options["inlier"], options["visibility_range"]
     fov_a, fov_b = view_fovs(pair, options["fov_deg"])  # a LiDAR sees all round
-    la, lb = pair.a.label, pair.b.label
-    ya, yb = pair.a.height, pair.b.height
     rs = np.stack([q[0] for q in poses])
     ts = np.stack([q[1] for q in poses])
     out = {c: np.zeros(len(poses)) for c in CUES}
     out["first"][0] = 1.0  # the best by support (and prior) before re-ranking
     out["support"] = score_poses(a, b, allowed, rs, ts, inlier)
-    for h, (r, t, n_in) in enumerate(poses):
-        out["n_inliers"][h] = n_in
-        res = np.where(allowed, residuals(a, b, r, t), np.inf)
-        lone_a = res.min(1) > inlier if res.shape[1] else np.ones(len(a), bool)
-        lone_b = res.min(0) > inlier if res.shape[0] else np.ones(len(b), bool)
-        a_in_b, b_in_a = a @ r.T + t, (b - t) @ r
-        va, vb = in_view(a_in_b, fov_b, rng) & lone_a, in_view(b_in_a, fov_a, rng) & lone_b
-        out["lone_in_view"][h] = va.sum() + vb.sum()
-        # the shadows of what each camera saw, and of the other vehicle itself
-        occ_b = np.concatenate([b, t[None]])
-        occ_a = np.concatenate([a, (-t @ r)[None]])
-        out["occluded_lone"][h] = ((va & ~shadowed(a_in_b, occ_b)).sum()
-                                   + (vb & ~shadowed(b_in_a, occ_a)).sum())
-        sa, ha, da, ma = _vehicle(a, la, -t @ r, fov_a)  # b's camera, in a's frame
-        sb, hb, db, mb = _vehicle(b, lb, t, fov_b)  # a's camera, in b's frame
-        out["veh_in_view"][h] = sa + sb
-        out["veh_hit"][h] = ha + hb
-        out["veh_dist"][h] = da + db
-        out["veh_miss"][h] = ma + mb
-        i, j = assign(res, inlier) if "height" in names else ([], [])
-        if len(i):
-            dy = np.abs(ya[i] - yb[j])
-            out["height"][h] = float(dy.mean())
-            out["height_bad"][h] = float((dy > 1.0).sum())
+    out["n_inliers"] = np.array([float(q[2]) for q in poses])
+    # each frame in the other's, per hypothesis
+    a_in_b = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]  # [H, n, 2]
+    b_in_a = (b[None] - ts[:, None]) @ rs  # [H, m, 2]
+    lone_a, lone_b = lone(a, b, allowed, a_in_b, inlier)
+    va = in_view(a_in_b.reshape(-1, 2), fov_b, rng).reshape(lone_a.shape) & lone_a
+    vb = in_view(b_in_a.reshape(-1, 2), fov_a, rng).reshape(lone_b.shape) & lone_b
+    out["lone_in_view"] = (va.sum(1) + vb.sum(1)).astype(np.float64)
+    cam_b = np.stack([-t @ r for r, t in zip(rs, ts)])  # b's camera, in a's frame
+    # the shadows of what each camera saw, and of the other vehicle itself
+    occ_b = np.concatenate([np.broadcast_to(b, (len(ts), *b.shape)), ts[:, None]], 1)
+    occ_a = np.concatenate([np.broadcast_to(a, (len(ts), *a.shape)), cam_b[:, None]], 1)
+    out["occluded_lone"] = ((va & ~shadowed(a_in_b, occ_b)).sum(1)
+                            + (vb & ~shadowed(b_in_a, occ_a)).sum(1)).astype(np.float64)
+    sa, ha, da, ma = _vehicle(a, pair.a.label, cam_b, fov_a)
+    sb, hb, db, mb = _vehicle(b, pair.b.label, ts, fov_b)  # a's camera, in b's frame
+    out["veh_in_view"] = (sa.astype(np.float64) + sb)
+    out["veh_hit"] = (ha.astype(np.float64) + hb)
+    out["veh_dist"] = da + db
+    out["veh_miss"] = (ma.astype(np.float64) + mb)
+    if "height" in names:
+        ya, yb = pair.a.height, pair.b.height
+        for h, r, t in zip(range(len(poses)), rs, ts):
+            i, j = assign(np.where(allowed, residuals(a, b, r, t), np.inf), inlier)
+            if len(i):
+                dy = np.abs(ya[i] - yb[j])
+                out["height"][h] = float(dy.mean())
+                out["height_bad"][h] = float((dy > 1.0).sum())
     vis = out["support"] - options["visibility_weight"] * out["lone_in_view"]
     out["vis_first"][int(np.argmax(vis))] = 1.0
     return out

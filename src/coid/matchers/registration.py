@@ -41,8 +41,9 @@ def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
     ca, cb = w @ a, w @ b
     h = ((a - ca) * w[:, None]).T @ (b - cb)
     u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-    r = vt.T @ np.diag([1.0, d]) @ u.T
+    m = vt.T @ u.T  # orthogonal: its determinant is +-1, the 2 x 2 formula exact in sign
+    d = np.sign(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]) or 1.0
+    r = m if d == 1.0 else vt.T @ np.diag([1.0, d]) @ u.T
     return r, cb - r @ ca
 
 
@@ -61,15 +62,18 @@ def residuals(a, b, r, t) -> np.ndarray:
     return np.sqrt(np.einsum("nmk,nmk->nm", diff, diff))
 
 
-def refit(a, b, allowed, r, t, inlier: float, rotate: bool, iters: int = 3):
+def refit(a, b, allowed, r, t, inlier: float, rotate: bool, iters: int = 3, first=None):
     """Refit (R, t) on the one-to-one inliers of the current hypothesis; returns R, t, n_inliers.
 
     Stops early once the inlier assignment no longer changes (then neither would the fit).
+    ``first``: the current hypothesis's assignment (i, j), where the caller has solved it.
     """
     n_in, previous = 0, None
-    for _ in range(iters):
-        res = np.where(allowed, residuals(a, b, r, t), np.inf)
-        i, j = assign(res, inlier)
+    for it in range(iters):
+        if it == 0 and first is not None:
+            i, j = first
+        else:
+            i, j = assign(np.where(allowed, residuals(a, b, r, t), np.inf), inlier)
         n_in = len(i)
         if n_in == 0:
             break
@@ -250,17 +254,38 @@ def rigid_two_point_poses(a, b, allowed, inlier: float, length_tol: float = 1.0,
     if k == 1:
         h = int(np.argmax(score))
         return [refit(a, b, gated(h), rs[h], ts[h], inlier, rotate=True)]
-    poses, seen = [], []  # seen: a moved by every pose tried so far, raw or refit
-    for h in np.argsort(-score, kind="stable")[:16 * k]:  # duplicates cluster at the top
-        if _near_any(a @ rs[h].T + ts[h], seen, distinct):  # its refit is already known
-            continue
-        r, t, n_in = refit(a, b, gated(h), rs[h], ts[h], inlier, rotate=True)
+    top = np.argsort(-score, kind="stable")[:16 * k]  # duplicates cluster at the top
+    return distinct_refits(a, b, lambda h: gated(top[h]), rs[top], ts[top], inlier, k, distinct)
+
+
+def distinct_refits(a, b, gated, rs, ts, inlier: float, k: int, distinct: float) -> list:
+    """The first k distinct refits [(R, t, n_inliers), ...] of the poses (R [H, 2, 2], t [H, 2])
+    in their order; ``gated(h)``: hypothesis h's allowed candidates [n, m].
+
+    A pose whose raw form moves every object of a within ``distinct`` metres of a pose tried
+    before (raw or refit) is skipped, its refit being already known; a refit within that of an
+    earlier kept one is a duplicate. The skip test runs over all remaining poses at once, and a
+    refit is a function of its first assignment (``refit``), so one seen before is reused.
+    """
+    raw = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]  # [H, n, 2]: a @ R^T + t, each
+    left = np.ones(len(rs), bool)
+    poses, known = [], {}
+    while len(poses) < k and left.any():
+        h = int(np.argmax(left))
+        g = gated(h)
+        i, j = assign(np.where(g, residuals(a, b, rs[h], ts[h]), np.inf), inlier)
+        key = (i.tobytes(), j.tobytes(), g.tobytes()) if len(i) >= 2 else None
+        if key in known:
+            r, t, n_in = known[key]
+        else:
+            r, t, n_in = refit(a, b, g, rs[h], ts[h], inlier, rotate=True, first=(i, j))
+            if key is not None:
+                known[key] = r, t, n_in
         moved = a @ r.T + t
         if not _near_any(moved, [q[3] for q in poses], distinct):
             poses.append((r, t, n_in, moved))
-        seen += [a @ rs[h].T + ts[h], moved]
-        if len(poses) == k:
-            break
+        left[h] = False
+        left &= ~(_near(raw, raw[h], distinct) | _near(raw, moved, distinct))
     return [(r, t, n_in) for r, t, n_in, _ in poses]
 
 
@@ -308,3 +333,8 @@ def view_fovs(pair: Pair, camera_fov_deg: float) -> tuple[float, float]:
 
 def _near_any(moved, others, tol: float) -> bool:
     return any(np.abs(moved - o).max() < tol for o in others)
+
+
+def _near(many, one, tol: float) -> np.ndarray:
+    """[H] bool: each of ``many`` [H, n, 2] moves every object within ``tol`` of ``one``."""
+    return np.abs(many - one).max((1, 2)) < tol if many.shape[1] else np.ones(len(many), bool)
