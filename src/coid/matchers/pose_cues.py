@@ -47,7 +47,7 @@ def _vehicle(points, labels, cameras, fov_deg):
     it, the camera near, unshadowed and with no such detection) of the other camera placed at
     each of ``cameras`` [H, 2] by the hypotheses."""
     seen = in_view(cameras, fov_deg, VEHICLE_RANGE)
-    cars = points[np.isin(labels, VEHICLES)] if labels is not None else points
+    cars = points[(labels[:, None] == VEHICLES).any(1)] if labels is not None else points
     d = (np.linalg.norm(cars[None] - cameras[:, None], axis=2).min(1) if len(cars)
          else np.full(len(cameras), np.inf))
     hit = seen & (d < VEHICLE_NEAR)
@@ -101,7 +101,7 @@ def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str
     va = in_view(a_in_b.reshape(-1, 2), fov_b, rng).reshape(lone_a.shape) & lone_a
     vb = in_view(b_in_a.reshape(-1, 2), fov_a, rng).reshape(lone_b.shape) & lone_b
     out["lone_in_view"] = (va.sum(1) + vb.sum(1)).astype(np.float64)
-    cam_b = np.stack([-t @ r for r, t in zip(rs, ts)])  # b's camera, in a's frame
+    cam_b = (-ts[:, None] @ rs)[:, 0]  # b's camera, -t @ R, in a's frame
     # the shadows of what each camera saw, and of the other vehicle itself
     occ_b = np.concatenate([np.broadcast_to(b, (len(ts), *b.shape)), ts[:, None]], 1)
     occ_a = np.concatenate([np.broadcast_to(a, (len(ts), *a.shape)), cam_b[:, None]], 1)

@@ -255,24 +255,26 @@ def rigid_two_point_poses(a, b, allowed, inlier: float, length_tol: float = 1.0,
         h = int(np.argmax(score))
         return [refit(a, b, gated(h), rs[h], ts[h], inlier, rotate=True)]
     top = np.argsort(-score, kind="stable")[:16 * k]  # duplicates cluster at the top
-    return distinct_refits(a, b, lambda h: gated(top[h]), rs[top], ts[top], inlier, k, distinct)
+    return distinct_refits(a, b, allowed if gate is None else (lambda h: gated(top[h])), rs[top],
+                           ts[top], inlier, k, distinct)
 
 
-def distinct_refits(a, b, gated, rs, ts, inlier: float, k: int, distinct: float) -> list:
+def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: float) -> list:
     """The first k distinct refits [(R, t, n_inliers), ...] of the poses (R [H, 2, 2], t [H, 2])
-    in their order; ``gated(h)``: hypothesis h's allowed candidates [n, m].
+    in their order; ``allowed``: the candidates [n, m] bool, or a function of h giving pose h's.
 
     A pose whose raw form moves every object of a within ``distinct`` metres of a pose tried
     before (raw or refit) is skipped, its refit being already known; a refit within that of an
     earlier kept one is a duplicate. The skip test runs over all remaining poses at once, and a
     refit is a function of its first assignment (``refit``), so one seen before is reused.
     """
-    raw = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]  # [H, n, 2]: a @ R^T + t, each
+    # [H, 2n]: a @ R^T + t of each pose, flat, so that one pose's test against all is one max
+    raw = (a[None] @ rs.transpose(0, 2, 1) + ts[:, None]).reshape(len(rs), -1)
     left = np.ones(len(rs), bool)
-    poses, known = [], {}
+    poses, known, kept = [], {}, np.empty((k, raw.shape[1]))  # kept: the poses' moved a, flat
     while len(poses) < k and left.any():
-        h = int(np.argmax(left))
-        g = gated(h)
+        h = int(np.argmax(left))  # the best left; those before it are all decided
+        g = allowed(h) if callable(allowed) else allowed
         i, j = assign(np.where(g, residuals(a, b, rs[h], ts[h]), np.inf), inlier)
         key = (i.tobytes(), j.tobytes(), g.tobytes()) if len(i) >= 2 else None
         if key in known:
@@ -281,12 +283,14 @@ def distinct_refits(a, b, gated, rs, ts, inlier: float, k: int, distinct: float)
             r, t, n_in = refit(a, b, g, rs[h], ts[h], inlier, rotate=True, first=(i, j))
             if key is not None:
                 known[key] = r, t, n_in
-        moved = a @ r.T + t
-        if not _near_any(moved, [q[3] for q in poses], distinct):
-            poses.append((r, t, n_in, moved))
+        moved = (a @ r.T + t).ravel()
+        if not _near(kept[:len(poses)], moved, distinct).any():
+            kept[len(poses)] = moved
+            poses.append((r, t, n_in))
         left[h] = False
-        left &= ~(_near(raw, raw[h], distinct) | _near(raw, moved, distinct))
-    return [(r, t, n_in) for r, t, n_in, _ in poses]
+        rest = raw[h + 1:]
+        left[h + 1:] &= ~(_near(rest, raw[h], distinct) | _near(rest, moved, distinct))
+    return poses
 
 
 def prior_bonus(a, rs, ts, prior, weight: float, sigma: float) -> np.ndarray:
@@ -331,10 +335,10 @@ def view_fovs(pair: Pair, camera_fov_deg: float) -> tuple[float, float]:
             horizontal_fov(pair.b.frame, camera_fov_deg))
 
 
-def _near_any(moved, others, tol: float) -> bool:
-    return any(np.abs(moved - o).max() < tol for o in others)
-
-
 def _near(many, one, tol: float) -> np.ndarray:
-    """[H] bool: each of ``many`` [H, n, 2] moves every object within ``tol`` of ``one``."""
-    return np.abs(many - one).max((1, 2)) < tol if many.shape[1] else np.ones(len(many), bool)
+    """[H] bool: each of ``many`` [H, 2n] (a's objects moved, flat) within ``tol`` of ``one``
+    [2n] in every coordinate."""
+    if many.shape[1] == 0:
+        return np.ones(len(many), bool)
+    d = np.subtract(many, one)
+    return np.abs(d, out=d).max(1) < tol
