@@ -286,11 +286,14 @@ def test_writer_round_trip_same_geometry_and_figures(tmp_path):
             np.testing.assert_allclose(o.pos_world, r.pos_world, atol=1e-3)
     noapp = str(Path(__file__).parents[1] / "src/coid/checkpoints/coid-noapp.npz")
     calib = own.runs()[:1]
-    for method, kw in (("gnss-consensus", {}), ("geometric-nognss", {}),
-                       ("coid-nognss", {"checkpoint": noapp})):
+    # coid-nognss at one hypothesis: the re-ranking of 8 reads each sensor's field of view, and
+    # OpenCOOD's frame is a LiDAR's (all round) where the synthetic pairs are a camera's
+    for method, kw, opts in (("gnss-consensus", {}, {}), ("geometric-nognss", {}, {}),
+                             ("coid-nognss", {"checkpoint": noapp}, {"hypotheses": 1})):
         figures = []
         for ps in (own, back):
-            ev = evaluate(get_matcher(method, **kw), ps.select(",".join(ps.runs()[1:])),
+            ev = evaluate(get_matcher(method, **kw).with_options(**opts),
+                          ps.select(",".join(ps.runs()[1:])),
                           ps.select(calib[0]), n_boot=0, breakdown=False, show=False)
             figures.append({k: ev.summary[k] for k in ("threshold", "precision", "recall",
                                                          "f1")})
