@@ -65,3 +65,21 @@ def test_the_visibility_re_ranking_reads_each_sensor_s_field_of_view(monkeypatch
         assert len(poses) > 1 and seen and all(tuple(f) == want for f in seen), (frame, seen)
         # the true pose still leads: its one unexplained object weighs less than its support
         np.testing.assert_allclose(poses[0][0], FLIP, atol=1e-6)
+
+
+def test_the_view_gate_and_view_out_read_each_sensor_s_field_of_view():
+    # three objects 5-10 m behind b (a sees them ahead, beyond b): outside a camera b's view,
+    # inside a LiDAR b's
+    behind = np.array([[0.0, 35.0], [3.0, 38.0], [-2.0, 40.0]])
+    b_pts = behind @ FLIP.T + T
+    fovs = {"camera": 0, "lidar": 3}
+    for frame, kept in fovs.items():
+        oa, ob = _obs(behind, "camera"), _obs(b_pts, frame)
+        oa.object_id = ob.object_id = np.arange(3)
+        pair = Pair(oa, ob)
+        plain = CoidNoGnssMatcher(pose="truth")
+        gated = CoidNoGnssMatcher(pose="truth", view_gate=True)
+        p, p_gated = plain.prepare(pair)[0], gated.prepare(pair)[0]
+        assert (np.diag(p_gated) > 0).sum() == kept and (np.diag(p) > 0).all(), frame
+        view = plain.features(pair, behind, b_pts, FLIP, T, 3, None, None, ("view_out",))
+        assert (view[..., 0].diagonal() <= 0).all() == (frame == "lidar"), frame

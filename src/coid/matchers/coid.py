@@ -63,7 +63,8 @@ DEFAULTS = {
     # assignment sums the most log-odds beyond p_min (gnss_pose; 1 = support alone)
     "gnss_hypotheses": 1,
     # after the pose, candidates whose a-object lies outside b's view or b-object outside a's
-    # (by more than view_margin_deg beyond fov_deg / 2) cannot match (view_gate)
+    # (by more than view_margin_deg beyond its viewer's fov_deg / 2, lidar_fov_deg / 2 a LiDAR
+    # frame's) cannot match (view_gate)
     "view_gate": False,
     "view_margin_deg": 0.0,
     # {class name: p_min} for candidates whose a-object is of that class (the others keep the
@@ -178,6 +179,11 @@ class CoidMatcher(Matcher):
         return np.concatenate([np.arange(0.05, 0.95, 0.05), [0.95, 0.97, 0.99]])
 
     # -- the parts ---------------------------------------------------------------------------
+    def fovs(self, pair: Pair) -> tuple[float, float]:
+        """(a's, b's) horizontal field of view: ``fov_deg`` a camera's, ``lidar_fov_deg`` a
+        LiDAR frame's."""
+        return view_fovs(pair, self.options["fov_deg"], self.options["lidar_fov_deg"])
+
     def planes(self, pair: Pair):
         """Positions in the frame the pose is estimated in."""
         if self.variant == "gnss":
@@ -197,9 +203,7 @@ class CoidMatcher(Matcher):
         learned = (self.variant != "gnss" and k > 1 and self.options["rerank"] == "learned"
                    and rank is not None and pair is not None)
         poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate, rerank=not learned,
-                                     fov=view_fovs(pair, self.options["fov_deg"],
-                                                   self.options["lidar_fov_deg"])
-                                     if pair else None)
+                                     fov=self.fovs(pair) if pair else None)
         if not learned or len(poses) == 1:
             return poses, None
         score = rank_scores(hypothesis_cues(pair, a, b, allowed, poses, self.options, tuple(rank)),
@@ -262,7 +266,7 @@ class CoidMatcher(Matcher):
         """[n, m, F] candidate features after the pose (R, t): those of ``names`` (default: the
         ones the shipped scorer reads), what the MLP reads."""
         names = names or self.scorer.features
-        view = (view_excess(pair, a, b, r, t, self.variant == "gnss", self.options["fov_deg"])
+        view = (view_excess(pair, a, b, r, t, self.variant == "gnss", self.fovs(pair))
                 if "view_out" in names else None)
         return candidate_features(*feature_inputs(pair, a, b, r, t, n_in, s_app, hog), names,
                                   view_out=view)
@@ -390,9 +394,8 @@ class CoidMatcher(Matcher):
             r, t = self.refit(a[i], b[j], p[i, j], r)
             p = self.probabilities(pair, a, b, r, t, len(i), q.s_app, q.hog, scorer, cues)
         if self.options["view_gate"]:
-            p = np.where(in_other_view(pair, a, b, r, t, self.variant == "gnss",
-                                       self.options["fov_deg"], self.options["view_margin_deg"]),
-                         p, 0.0)
+            p = np.where(in_other_view(pair, a, b, r, t, self.variant == "gnss", self.fovs(pair),
+                                       self.options["view_margin_deg"]), p, 0.0)
         if self.options["class_p_min"]:
             p = class_shifted(p, pair.a.labels_or_zeros(), self.options["class_p_min"],
                               float(scorer.p_min))

@@ -45,28 +45,35 @@ def cross_bearings(pair: Pair, a, b, r, t, world: bool):
             None if b_in_a is None else bearing_deg(b_in_a))
 
 
-def view_excess(pair: Pair, a, b, r, t, world: bool, fov_deg: float) -> np.ndarray:
+def per_side(fov_deg) -> tuple[float, float]:
+    """(a's, b's) field of view: one for both, or the pair ``registration.view_fovs`` gives."""
+    return tuple(fov_deg) if np.ndim(fov_deg) else (fov_deg, fov_deg)
+
+
+def view_excess(pair: Pair, a, b, r, t, world: bool, fov_deg) -> np.ndarray:
     """[n, m] degrees by which candidate (i, j) lies outside the other views: the larger of i's
-    bearing in b's view and j's in a's, less ``fov_deg`` / 2, clipped to [-30, 60] (0 where a
-    camera pose cannot be had)."""
+    bearing in b's view less b's ``fov_deg`` / 2 and j's in a's less a's, clipped to [-30, 60]
+    (0 where a camera pose cannot be had). ``fov_deg``: one for both, or (a's, b's)."""
+    fov_a, fov_b = per_side(fov_deg)
     ba, bb = cross_bearings(pair, a, b, r, t, world)
-    ea = np.zeros(len(a)) if ba is None else ba - 0.5 * fov_deg
-    eb = np.zeros(len(b)) if bb is None else bb - 0.5 * fov_deg
+    ea = np.zeros(len(a)) if ba is None else ba - 0.5 * fov_b
+    eb = np.zeros(len(b)) if bb is None else bb - 0.5 * fov_a
     return np.clip(np.maximum(ea[:, None], eb[None, :]), -30.0, 60.0)
 
 
 def in_other_view(pair: Pair, a: np.ndarray, b: np.ndarray, r: np.ndarray, t: np.ndarray,
-                  world: bool, fov_deg: float, margin_deg: float) -> np.ndarray:
+                  world: bool, fov_deg, margin_deg: float) -> np.ndarray:
     """[n, m] bool: candidate (i, j) may match, i.e. a's object i lies within b's view under the
-    pose (a -> b: x = R a_i + t) and b's object j within a's, both within ``fov_deg`` / 2 +
-    ``margin_deg`` of the optical axis. All True where a side's camera pose cannot be had.
+    pose (a -> b: x = R a_i + t) and b's object j within a's, each within its viewer's
+    ``fov_deg`` / 2 + ``margin_deg`` of the optical axis (``fov_deg``: one for both, or (a's,
+    b's); 360: all round). All True where a side's camera pose cannot be had.
 
     Args:
         a, b: [n, 2], [m, 2] positions in the frame the pose maps between (world x-y with GNSS,
             else each side's bird's-eye frame).
     """
+    fov_a, fov_b = per_side(fov_deg)
     ba, bb = cross_bearings(pair, a, b, r, t, world)
-    limit = 0.5 * fov_deg + margin_deg
-    ok_a = np.ones(len(a), bool) if ba is None else ba <= limit
-    ok_b = np.ones(len(b), bool) if bb is None else bb <= limit
+    ok_a = np.ones(len(a), bool) if ba is None else ba <= 0.5 * fov_b + margin_deg
+    ok_b = np.ones(len(b), bool) if bb is None else bb <= 0.5 * fov_a + margin_deg
     return ok_a[:, None] & ok_b[None, :]
