@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from coid.matchers.assign import assign
-from coid.matchers.registration import refit, soft_support, translation_consensus
-from coid.matchers.scale import DENSE_PAIRS, blocks
+from coid.matchers.registration import refit, translation_candidates, translation_consensus
+from coid.matchers.scale import DENSE_PAIRS
 
 
 def translation_hypotheses(a, b, allowed, candidate_radius: float, inlier: float,
@@ -27,18 +27,9 @@ def translation_hypotheses(a, b, allowed, candidate_radius: float, inlier: float
     first = translation_consensus(a, b, allowed, candidate_radius, inlier, prior_sigma)
     if k <= 1 or len(a) * len(b) > DENSE_PAIRS:
         return [first]
-    d = b[None] - a[:, None]  # [n, m, 2]
-    cand = allowed & (np.linalg.norm(d, axis=2) < candidate_radius)
-    ts = d[cand]
+    ts, score = translation_candidates(a, b, allowed, candidate_radius, inlier, prior_sigma)
     if len(ts) < 2:
         return [first]
-    d2 = (d ** 2).sum(2)[None]
-    score = np.concatenate([
-        soft_support(d2 - 2 * np.einsum("nmk,hk->hnm", d, ts[h])
-                     + (ts[h] ** 2).sum(1)[:, None, None], allowed, inlier)
-        for h in blocks(len(ts), d2.size)])
-    if prior_sigma:
-        score = score - 0.5 * (ts ** 2).sum(1) / prior_sigma ** 2
     poses = [first]
     eye = np.eye(2)
     for h in np.argsort(-score, kind="stable"):

@@ -103,11 +103,22 @@ def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
     if len(a) * len(b) > DENSE_PAIRS:
         return _translation_consensus_sampled(a, b, allowed, candidate_radius, inlier,
                                               prior_sigma, rotate)
-    d = b[None] - a[:, None]  # [n, m, 2]: the translation each pair implies
-    cand = allowed & (np.linalg.norm(d, axis=2) < candidate_radius)
-    if not cand.any():
+    ts, score = translation_candidates(a, b, allowed, candidate_radius, inlier, prior_sigma)
+    if len(ts) == 0:
         return eye, np.zeros(2), 0
-    ts = d[cand]  # [H, 2]
+    t0 = ts[int(np.argmax(score))]
+    return refit(a, b, allowed, eye, t0, inlier, rotate)
+
+
+def translation_candidates(a, b, allowed, candidate_radius: float, inlier: float,
+                           prior_sigma: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(t [H, 2], score [H]): the translation b_j - a_i of every allowed pair closer than
+    ``candidate_radius``, and its soft support less the prior's penalty (as
+    ``translation_consensus`` scores them; the dense path)."""
+    d = b[None] - a[:, None]  # [n, m, 2]: the translation each pair implies
+    ts = d[allowed & (np.linalg.norm(d, axis=2) < candidate_radius)]  # [H, 2]
+    if len(ts) == 0:
+        return ts, np.zeros(0)
     # |a_i + t - b_j|^2 = |d_ij|^2 - 2 d_ij . t + |t|^2, without an [H, n, m, 2] tensor
     d2 = (d ** 2).sum(2)[None]
     score = np.concatenate([
@@ -116,8 +127,7 @@ def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
         for h in blocks(len(ts), d2.size)])
     if prior_sigma:
         score = score - 0.5 * (ts ** 2).sum(1) / prior_sigma ** 2
-    t0 = ts[int(np.argmax(score))]
-    return refit(a, b, allowed, eye, t0, inlier, rotate)
+    return ts, score
 
 
 def _translation_consensus_sampled(a, b, allowed, candidate_radius, inlier, prior_sigma, rotate,
