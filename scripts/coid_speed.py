@@ -18,18 +18,12 @@ import argparse
 import json
 import time
 
-import numpy as np
-
 
 def cpu_seconds(fn, repeat: int) -> float:
     """Median process CPU seconds of ``fn`` over ``repeat`` calls after one warm-up."""
-    fn()
-    out = []
-    for _ in range(repeat):
-        t0 = time.process_time()
-        fn()
-        out.append(time.process_time() - t0)
-    return float(np.median(out))
+    from coid.bench import median_seconds
+
+    return median_seconds(fn, repeat, time.process_time)
 
 
 def main() -> None:

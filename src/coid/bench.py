@@ -42,14 +42,15 @@ def synthetic_pairs(n_pairs: int, n: int = 9, seed: int = 0) -> list[Pair]:
     return out
 
 
-def _best(fn, repeat: int) -> float:
-    """Median seconds of ``fn`` over ``repeat`` calls, after one warm-up."""
+def median_seconds(fn, repeat: int, clock=time.perf_counter) -> float:
+    """Median seconds of ``fn`` over ``repeat`` calls, after one warm-up, by ``clock`` (wall
+    time; ``time.process_time``: this process's CPU time, the figure to read on shared cores)."""
     fn()
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return float(np.median(times))
 
 
@@ -88,7 +89,7 @@ def matmul_floor(model, pairs: list[Pair]) -> float:
                 x @ w
 
     with torch.no_grad():
-        return _best(run, 5)
+        return median_seconds(run, 5)
 
 
 def cpu_text() -> str:
@@ -188,7 +189,7 @@ def parse_latencies(pairs: list[Pair], wire: str = "json") -> np.ndarray:
 
 
 def batched_seconds(matcher, pairs: list[Pair], repeat: int = 3) -> float:
-    return _best(lambda: [matcher.decide(p, matcher.threshold)
+    return median_seconds(lambda: [matcher.decide(p, matcher.threshold)
                           for p in matcher.prepare_many(pairs)], repeat)
 
 
@@ -259,9 +260,9 @@ def dmgm_variants(matcher, pairs: list[Pair], repeat: int) -> dict:
     for key, options in variants:
         m = matcher.with_options(**options)
         if key == "onnx":
-            out["onnx_single_pair_ms"] = 1000 * _best(
+            out["onnx_single_pair_ms"] = 1000 * median_seconds(
                 lambda m=m: m.decide(m.prepare(pairs[0]), m.threshold), repeat)
-        out[f"{key}_batched_pairs_per_s"] = len(pairs) / _best(
+        out[f"{key}_batched_pairs_per_s"] = len(pairs) / median_seconds(
             lambda m=m: [m.decide(p, m.threshold) for p in m.prepare_many(pairs)], 3)
     return out
 
@@ -411,7 +412,7 @@ def bench_train(method: str, n_batch: int = 64, steps: int = 5, data=None, check
             k[0] += 1
             train_step(model, model, collate([items[i] for i in idx]), opt, LOSSES["mse"], bf16)
 
-        out[key] = n_batch / _best(step, steps)
+        out[key] = n_batch / median_seconds(step, steps)
     out["bf16_speedup"] = (out["train_pairs_per_s_bf16"] / out["train_pairs_per_s"]
                            if out["train_pairs_per_s_bf16"] else None)
     return out
