@@ -190,7 +190,7 @@ def parse_latencies(pairs: list[Pair], wire: str = "json") -> np.ndarray:
 
 def batched_seconds(matcher, pairs: list[Pair], repeat: int = 3) -> float:
     return median_seconds(lambda: [matcher.decide(p, matcher.threshold)
-                          for p in matcher.prepare_many(pairs)], repeat)
+                                   for p in matcher.prepare_many(pairs)], repeat)
 
 
 def load_pairs(data, n: int) -> list[Pair]:
