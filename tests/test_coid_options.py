@@ -38,3 +38,34 @@ def test_a_wide_view_gate_changes_nothing_and_a_closed_one_removes_all():
     assert plain.pairs.tolist() == wide.pairs.tolist()
     closed = get_matcher("coid", view_gate=True, fov_deg=0.0, view_margin_deg=0.0).match(pair)
     assert len(closed.pairs) == 0
+
+
+def _view_out_weights(rng) -> dict:
+    """The shipped geometry-only weights with ``view_out`` as one more input (random weights on
+    it): a checkpoint that reads the optional feature, as ``--add-feature view_out`` writes."""
+    w = dict(np.load(shipped_weights("coid", appearance=False), allow_pickle=True))
+    for v in ("gnss", "nognss"):
+        w[f"{v}_features"] = np.append(w[f"{v}_features"], "view_out")
+        w[f"{v}_feat_mu"] = np.append(w[f"{v}_feat_mu"], 0.0)
+        w[f"{v}_feat_sd"] = np.append(w[f"{v}_feat_sd"], 1.0)
+        w[f"{v}_w0"] = np.vstack([w[f"{v}_w0"], rng.normal(0, 1, (1, w[f"{v}_w0"].shape[1]))])
+    return w
+
+
+@pytest.mark.skipif(not shipped_weights("coid").exists(), reason="no shipped coid weights")
+@pytest.mark.parametrize("name,options,view_out", [
+    ("coid", {}, False), ("coid", {}, True), ("coid-nognss", {}, True),
+    ("coid", {"gnss_hypotheses": 3}, False), ("coid", {"gnss_hypotheses": 3}, True),
+    ("coid-nognss", {"prune_ambiguous": True, "view_gate": True}, False)])
+def test_a_batch_prepares_each_pair_as_it_is_prepared_alone(name, options, view_out):
+    pairs = [make_pair(noise=0.05, seed=s, n_only_b=s % 3) for s in range(5)]
+    ck = _view_out_weights(np.random.default_rng(0)) if view_out else None
+    m = get_matcher(name, checkpoint=ck, **options)
+    many = m.prepare_many(pairs)
+    for pair, (p_many, extra_many) in zip(pairs, many):
+        p_one, extra_one = m.with_options().prepare(pair)
+        # the MLP run on more rows at once may round its float32 sums otherwise, no more
+        np.testing.assert_allclose(p_many, p_one, rtol=0, atol=1e-6)
+        assert extra_many["relative_pose"]["t"] == pytest.approx(extra_one["relative_pose"]["t"])
+        assert m.decide((p_many, extra_many), m.threshold_for(pair)).pairs.tolist() == \
+            m.decide((p_one, extra_one), m.threshold_for(pair)).pairs.tolist()
