@@ -1,6 +1,7 @@
 """A LiDAR sees all round: the visibility cues (registration.in_view, unexplained_in_view, the
-pose cues and coid-nognss's visibility re-ranking) take a 360° field of view for a ``lidar``
-observation, and the cameras' ``fov_deg`` for a ``camera`` one."""
+pose cues, coid-nognss's visibility re-ranking, the view gate and the view_out feature) take a
+360° field of view for a ``lidar`` observation, and the cameras' ``fov_deg`` for a ``camera``
+one."""
 
 import numpy as np
 

@@ -328,7 +328,8 @@ class CoidMatcher(Matcher):
         return self.finish(self.pose_stage(pair, s_app, hog, scorer))
 
     def pose_stage(self, pair: Pair, s_app, hog, scorer: PairScorer | None = None) -> Posed:
-        """Everything before the match probabilities: the pose hypotheses, the chosen pose."""
+        """Everything before the match probabilities: the pose hypotheses, the chosen pose
+        (with ``gnss_hypotheses`` > 1, the chosen correction's probabilities too, ``q.p``)."""
         q = Posed(pair, s_app, hog, scorer or self.scorer)
         if q.empty:
             return q
