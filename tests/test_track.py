@@ -66,6 +66,17 @@ def test_the_filtered_correction_settles_an_ambiguous_frame():
     assert restarted["t"] == pytest.approx(alone["t"], abs=1e-9)
 
 
+def test_the_filter_s_correction_stands_with_several_gnss_hypotheses():
+    # gnss_hypotheses chooses among corrections about no prior: where the filter predicts one,
+    # that correction is the pose, as with one hypothesis
+    seq = [frame_pair(k) for k in range(6)] + [row_pair(6)]
+    options = {"process_sigma": 0.05, "measurement_sigma": 1.0}
+    one = poses(get_matcher("coid-track", **options), seq)
+    several = poses(get_matcher("coid-track", gnss_hypotheses=3, **options), seq)
+    assert several[-1]["t"] == pytest.approx(one[-1]["t"], abs=1e-9)
+    assert several[-1]["t"] == pytest.approx(list(CORRECTION), abs=0.3)
+
+
 def test_the_filter_follows_a_drifting_correction():
     kf = CorrectionFilter(0, np.zeros(2), q=0.05, r=0.5)
     for k in range(1, 30):

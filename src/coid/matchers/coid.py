@@ -60,7 +60,8 @@ DEFAULTS = {
     "refine": 0,  # weighted-Procrustes refinement rounds
     "refine_p": 0.5,  # the matches a refinement round refits on: p above this
     # GNSS: the best `gnss_hypotheses` distinct corrections by support, the one kept whose
-    # assignment sums the most log-odds beyond p_min (gnss_pose; 1 = support alone)
+    # assignment sums the most log-odds beyond p_min (gnss_pose; 1 = support alone); where a
+    # track predicts the correction (coid-track), that one
     "gnss_hypotheses": 1,
     # after the pose, candidates whose a-object lies outside b's view or b-object outside a's
     # (by more than view_margin_deg beyond its viewer's fov_deg / 2, lidar_fov_deg / 2 a LiDAR
@@ -340,15 +341,16 @@ class CoidMatcher(Matcher):
         if cues is not None:  # GNSS: the correction's rotation is near zero, gate before it
             allowed = allowed & (cues.gate() if self.variant == "gnss" else cues.size_ok)
             gate = None if self.variant == "gnss" else cues.hypothesis_gate
-        q.poses, q.p_rank = self.ranked_poses(a, b, allowed, s_app, self.prior(pair), pair,
-                                              q.scorer, gate)
+        prior = self.prior(pair)
+        q.poses, q.p_rank = self.ranked_poses(a, b, allowed, s_app, prior, pair, q.scorer, gate)
         q.r, q.t, q.n_in = q.poses[0]
         q.ambiguous = bool(q.p_rank is not None and q.p_rank[0] < self.options["ambiguity"])
         if self.options["pose"] == "truth":
             q.r, q.t, q.n_in = self.true_pose(pair, a, b, q.r, q.t, q.n_in)
             q.ambiguous = False
+        # several corrections are chosen among about no prior: a track's (coid-track) stands
         if self.variant == "gnss" and self.options["gnss_hypotheses"] > 1 \
-                and self.options["pose"] == "estimate":
+                and self.options["pose"] == "estimate" and prior is None:
             q.r, q.t, q.n_in, q.p = self.chosen_correction(pair, a, b, allowed, s_app, q.hog,
                                                            q.scorer, cues)
         return q
