@@ -191,7 +191,7 @@ def test_padded_inference_equals_forward_and_follows_weight_updates(over):
 
 def test_int8_precision_is_opt_in_and_close_to_fp32():
     """``precision=int8`` (the attention layers' weights in int8) moves Y a little, never the
-    default; the exported ONNX network is fp32 only."""
+    default; bf16 is torch's only."""
     from coid.matchers.base import OptionError
     from coid.matchers.dmgm import DmgmMatcher
     from coid.models.padded import int8_available
@@ -206,5 +206,5 @@ def test_int8_precision_is_opt_in_and_close_to_fp32():
     for a, b in zip(fp32.prepare_many(pairs), int8.prepare_many(pairs)):
         assert a.Y.shape == b.Y.shape
         assert 0 < np.abs(a.Y - b.Y).max() < 0.05
-    with pytest.raises(OptionError, match="precision=int8 is torch's"):
-        fp32.with_options(precision="int8", runtime="onnx")
+    with pytest.raises(OptionError, match="precision=bf16 is torch's"):
+        fp32.with_options(precision="bf16", runtime="onnx")

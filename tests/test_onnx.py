@@ -116,3 +116,65 @@ def test_export_refused_in_one_line(tmp_path, capsys, name):
     assert len(err.splitlines()) == 1
     assert ("spline convolution" in err) if name != "gnss" else ("learning-free" in err)
     assert not (tmp_path / "x.onnx").exists()
+
+
+def test_onnx_session_is_opened_once_and_shared_by_copies(tmp_path, monkeypatch):
+    """One session a graph file and thread count: repeated calls and ``with_options`` copies
+    (``coid.api.match`` makes one a call) reuse it rather than reopen the file."""
+    import onnxruntime as ort
+
+    from coid.matchers import onnx_runtime
+
+    monkeypatch.setenv("COID_CACHE_DIR", str(tmp_path / "cache"))
+    opened = []
+
+    class Counting(ort.InferenceSession):
+        def __init__(self, *args, **kwargs):
+            opened.append(args[0])
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(ort, "InferenceSession", Counting)
+    ck = tiny_checkpoint(tmp_path / "tiny.pt", gnss=False)
+    m = get_matcher("dmgm-nognss", checkpoint=str(ck), runtime="onnx", threads=1)
+    first = [m.prepare(p).Y for p in PAIRS[:3]]
+    copy = m.with_options(decision="paper")
+    again = [copy.prepare(p).Y for p in PAIRS[:3]]
+    assert len(opened) == 1
+    assert onnx_runtime.session(copy) is onnx_runtime.session(m)
+    assert_same(again, first)
+    m.with_options(threads=2).prepare(PAIRS[0])  # another thread count is another session
+    assert len(opened) == 2
+
+
+def test_onnx_int8_is_opt_in_and_close_to_fp32(tmp_path, monkeypatch):
+    """``precision=int8`` under ``runtime=onnx`` runs a quantized copy of the export, cached;
+    Y moves a little, the default stays fp32."""
+    from coid.matchers.onnx_runtime import quantization_available
+
+    if not quantization_available():
+        pytest.skip("this onnxruntime has no quantization")
+    monkeypatch.setenv("COID_CACHE_DIR", str(tmp_path / "cache"))
+    ck = tiny_checkpoint(tmp_path / "tiny.pt", gnss=False)
+    fp32 = get_matcher("dmgm-nognss", checkpoint=str(ck), runtime="onnx")
+    assert fp32.options["precision"] == "fp32"
+    int8 = fp32.with_options(precision="int8")
+    pairs = PAIRS[::3]
+    want = ref.network_outputs("dmgm-nognss", pairs, checkpoint=str(ck))
+    assert_same([fp32.prepare(p).Y for p in pairs], want)
+    got = [int8.prepare(p).Y for p in pairs]
+    gaps = [np.abs(g - w).max() for g, w in zip(got, want)]
+    assert 0 < max(gaps) < 0.05
+    names = sorted(f.name for f in (tmp_path / "cache" / "onnx").glob("*.onnx"))
+    assert len(names) == 2 and sum(n.endswith("-int8.onnx") for n in names) == 1
+
+
+def test_onnx_int8_refused_in_one_line_without_quantization(tmp_path, monkeypatch):
+    from coid.matchers import onnx_runtime
+    from coid.matchers.base import OptionError
+
+    monkeypatch.setattr(onnx_runtime, "quantization_available", lambda: False)
+    m = get_matcher("dmgm-nognss", checkpoint=str(tiny_checkpoint(tmp_path / "t.pt", gnss=False)))
+    with pytest.raises(OptionError) as e:
+        m.with_options(runtime="onnx", precision="int8")
+    assert "onnxruntime.quantization" in str(e.value) and "\n" not in str(e.value)
+    assert m.with_options(runtime="onnx").options["precision"] == "fp32"  # fp32 still runs

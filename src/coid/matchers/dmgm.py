@@ -49,8 +49,9 @@ class DmgmMatcher(NetworkMatcher):
     Y before the Hungarian; needs world positions), ``steps`` overrides K (consensus steps) at
     inference, e.g. 0 for an ablation; ``precision`` ``fp32``, ``bf16`` (autocast; pays
     where the CPU has AMX) or ``int8`` (the attention layers' weights in int8: one pair's
-    latency, which reading the weights bounds); ``runtime`` ``torch`` or ``onnx`` (the
-    exported network, cached on first use; ``--checkpoint X.onnx`` takes one); ``batch_size``,
+    latency, which reading the weights bounds; under ``runtime=onnx`` every weight product in
+    int8, ``coid.matchers.onnx_runtime``); ``runtime`` ``torch`` or ``onnx`` (the exported
+    network, cached on first use; ``--checkpoint X.onnx`` takes one); ``batch_size``,
     ``threads`` as every network.
     """
 
@@ -80,10 +81,17 @@ class DmgmMatcher(NetworkMatcher):
         super()._apply()
         self.needs_world = bool(getattr(self.cfg, "gnss", False)) or self.options["gnss_prior"]
         self._session = None  # the ONNX session, opened on first use
-        if self.options["runtime"] == "onnx" and self.options["precision"] != "fp32":
-            raise OptionError(f"method '{self.name}': runtime=onnx runs the exported fp32 "
-                              f"network; precision={self.options['precision']} is torch's")
-        if self.options["precision"] == "int8" and not int8_available():
+        onnx = self.options["runtime"] == "onnx"
+        if onnx and self.options["precision"] == "bf16":
+            raise OptionError(f"method '{self.name}': runtime=onnx runs fp32 or int8; "
+                              "precision=bf16 is torch's")
+        if onnx and self.options["precision"] == "int8":
+            from coid.matchers.onnx_runtime import quantization_available
+
+            if not quantization_available():
+                raise OptionError(f"method '{self.name}': precision=int8 with runtime=onnx "
+                                  "needs onnxruntime.quantization, absent from this onnxruntime")
+        elif self.options["precision"] == "int8" and not int8_available():
             raise OptionError(f"method '{self.name}': precision=int8 needs torch's quantized "
                               "ops (torch.ops.quantized.linear_dynamic), absent from this torch")
 

@@ -4,6 +4,11 @@ The exported graph (``onnx_export``) gives Y of one pair; the decision is the to
 Without an ``.onnx`` checkpoint the method's checkpoint is exported on first use into the cache,
 ``$COID_CACHE_DIR`` or else ``$XDG_CACHE_HOME/coid`` (``~/.cache/coid``), keyed by the
 checkpoint's bytes, so a retrained checkpoint gets its own file.
+
+``precision=int8`` (opt-in) runs a copy of that graph whose weight products are int8,
+symmetric per output channel (``onnxruntime.quantization.quantize_dynamic``; activations are
+quantized on the fly), cached beside it, keyed by the fp32 file's bytes. One pair reads the
+network's weights once a call, so a quarter of the bytes is most of the saving.
 """
 
 from __future__ import annotations
@@ -75,24 +80,89 @@ def cached_export(matcher) -> Path:
     return path
 
 
-def session(matcher):
-    """The matcher's ONNX Runtime session, opened once, with the matcher's thread count."""
-    if matcher._session is None:
-        import onnxruntime as ort
+def quantization_available() -> bool:
+    try:
+        from onnxruntime.quantization import quantize_dynamic  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
+
+def quantized(path) -> Path:
+    """The int8 copy of an exported graph (module docstring), made into the cache on first use."""
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    out = cache_dir() / "onnx" / f"{Path(path).stem}-{digest}-int8.onnx"
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(f".{os.getpid()}.tmp")
+        # only products with a constant weight (MatMulConstBOnly, quantize_dynamic's default):
+        # attention's q·k and α·v stay fp32
+        quantize_dynamic(str(path), str(tmp), op_types_to_quantize=["MatMul", "Gemm"],
+                         per_channel=True, weight_type=QuantType.QInt8)
+        tmp.replace(out)  # atomic: a concurrent reader sees no half-written file
+    return out
+
+
+def session_options(threads: int):
+    """One pair's options: every graph rewrite, ``threads`` intra-op threads, no inter-op
+    parallelism (the graph is one chain), and buffers planned once from the first call's
+    shapes."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.enable_mem_pattern = True
+    return opts
+
+
+_SESSIONS: dict = {}  # (graph file, its mtime, threads) -> (session, its input names)
+_EXPORTS: dict = {}  # a checkpoint or graph file (with its mtime) -> its cached export
+
+
+def open_session(path, threads: int):
+    """One session per graph file and thread count in this process: ``with_options`` copies
+    (``coid.api.match`` makes one a call when given options) share it."""
+    import onnxruntime as ort
+
+    key = (str(path), Path(path).stat().st_mtime_ns, threads)
+    if key not in _SESSIONS:
+        sess = ort.InferenceSession(str(path), session_options(threads),
+                                    providers=["CPUExecutionProvider"])
+        # the exporter drops unread inputs (p_a, p_b without the GNSS term)
+        _SESSIONS[key] = sess, {i.name for i in sess.get_inputs()}
+    return _SESSIONS[key]
+
+
+def session(matcher):
+    """The matcher's ONNX Runtime session, opened once and reused, with the matcher's threads."""
+    if matcher._session is None:
         if matcher.onnx_path is None:
             if matcher.options["steps"] is not None:
                 raise DataError(f"method '{matcher.name}': runtime=onnx runs the exported K; "
                                 "option steps is torch's")
-            matcher.onnx_path = cached_export(matcher)
-            matcher.n_max = int(metadata(matcher.onnx_path).get("coid.n_max", 0))
-        else:
-            matcher.n_max = matcher.model.n_max
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = matcher.options["threads"] or torch.get_num_threads()
-        opts.inter_op_num_threads = 1
-        matcher._session = ort.InferenceSession(str(matcher.onnx_path), opts,
-                                                providers=["CPUExecutionProvider"])
+            source = Path(matcher.source or "")
+            st = source.stat() if matcher.source else None
+            key = (str(source), st and (st.st_mtime_ns, st.st_size), str(cache_dir()),
+                   matcher.name)
+            if key not in _EXPORTS:  # hashing and reading the files take tens of ms
+                path = cached_export(matcher)
+                _EXPORTS[key] = path, int(metadata(path).get("coid.n_max", 0))
+            matcher.onnx_path, matcher.n_max = _EXPORTS[key]
+        elif not hasattr(matcher, "n_max"):  # a copy of a matcher that ran keeps its own
+            matcher.n_max = matcher.model.n_max  # an .onnx checkpoint's
+        path = matcher.onnx_path
+        if matcher.options["precision"] == "int8":
+            key = (str(path), Path(path).stat().st_mtime_ns, str(cache_dir()))
+            if key not in _EXPORTS:
+                _EXPORTS[key] = quantized(path)
+            path = _EXPORTS[key]
+        threads = matcher.options["threads"] or torch.get_num_threads()
+        matcher._session, matcher._session_inputs = open_session(path, threads)
     return matcher._session
 
 
@@ -104,6 +174,17 @@ def dense_attributes(ei: torch.Tensor, ea: torch.Tensor, n: int) -> np.ndarray:
     return adj
 
 
+def float32(t: torch.Tensor) -> np.ndarray:
+    """A tensor as the C-contiguous float32 array ORT reads, a view where it already is one."""
+    return np.ascontiguousarray(t.numpy(), dtype=np.float32)
+
+
+def positions(p: torch.Tensor | None, n: int) -> np.ndarray:
+    """[n, 3] world positions, zeros where the pair has none (a config that reads them has
+    refused such a pair already)."""
+    return np.zeros((n, 3), np.float32) if p is None else float32(p)
+
+
 def onnx_outputs(matcher, items: list) -> list[np.ndarray]:
     """[n, m] Y of each pair item, one session call a pair."""
     sess = session(matcher)
@@ -113,12 +194,10 @@ def onnx_outputs(matcher, items: list) -> list[np.ndarray]:
         if matcher.n_max and n > matcher.n_max:
             raise DataError(f"{matcher.onnx_path}: exported for at most {matcher.n_max} objects "
                             f"on side a, got {n}")
-        zeros = (np.zeros((n, 3), np.float32), np.zeros((m, 3), np.float32))
-        feed = {"x_a": it.x_a.numpy(), "x_b": it.x_b.numpy(),
+        feed = {"x_a": float32(it.x_a), "x_b": float32(it.x_b),
                 "adj_a": dense_attributes(it.ei_a, it.ea_a, n),
-                "adj_b": dense_attributes(it.ei_b, it.ea_b, m),
-                "p_a": it.p_a.numpy() if it.p_a is not None else zeros[0],
-                "p_b": it.p_b.numpy() if it.p_b is not None else zeros[1]}
-        names = {i.name for i in sess.get_inputs()}  # the exporter drops unread inputs
-        out.append(sess.run(None, {k: v for k, v in feed.items() if k in names})[0])
+                "adj_b": dense_attributes(it.ei_b, it.ea_b, m)}
+        if "p_a" in matcher._session_inputs:
+            feed["p_a"], feed["p_b"] = positions(it.p_a, n), positions(it.p_b, m)
+        out.append(sess.run(None, feed)[0])
     return out
