@@ -144,6 +144,10 @@ def test_train_and_bench_commands(tiny_npz, tmp_path, capsys, monkeypatch):
             "bf16_batched_pairs_per_s"} <= set(out)
     if importlib.util.find_spec("onnxruntime"):  # the deploy extra: ONNX timed beside torch
         assert out["onnx_single_pair_ms"] > 0 and out["onnx_batched_pairs_per_s"] > 0
+        assert out["onnx_single_cpu_ms_median"] > 0
+        if importlib.util.find_spec("onnxruntime.quantization"):  # int8 beside fp32
+            assert out["onnx_int8_single_pair_ms"] > 0
+            assert out["onnx_int8_batched_pairs_per_s"] > 0
 
 
 def test_shipped_checkpoints_load_and_record_their_config():

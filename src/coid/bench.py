@@ -140,12 +140,13 @@ def observation_dict(obs: Observation, wire: str = "json") -> dict:
 
 
 def latencies(matcher, pairs: list[Pair], method: str, single: bool,
-              checkpoint=None, wire: str = "json", cpu_ms: list | None = None) -> np.ndarray:
+              checkpoint=None, wire: str = "json", cpu_ms: list | None = None,
+              options: dict | None = None) -> np.ndarray:
     """Milliseconds for one pair, each of ``pairs`` timed once after one warm-up: the matcher's
     ``match``, or with ``single`` the path of ``coid match`` (the two observations' JSON, its
     float arrays as ``wire`` writes them, parsed, matched, the answer written as JSON) without
-    the process start-up. ``cpu_ms`` collects each pair's process CPU milliseconds too, the
-    figure to read on shared cores."""
+    the process start-up, with the method's ``options``. ``cpu_ms`` collects each pair's
+    process CPU milliseconds too, the figure to read on shared cores."""
     if single:
         from coid.api import match
 
@@ -153,7 +154,7 @@ def latencies(matcher, pairs: list[Pair], method: str, single: bool,
 
         def one(k):
             dumps(match(json.loads(texts[k][0]), json.loads(texts[k][1]), method,
-                        checkpoint=checkpoint))
+                        checkpoint=checkpoint, **(options or {})))
     else:
         def one(k):
             matcher.match(pairs[k])
@@ -237,31 +238,43 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
             "cpu_flags": sorted(f for f in cpu_flags() if f.startswith(("amx", "avx512"))),
             "cpu": cpu_text()}
     if floor_fn and getattr(matcher, "arch", None) == "dmgm":
-        out.update(dmgm_variants(matcher, batch, 5))
+        out.update(dmgm_variants(matcher, batch, pairs[:SINGLE_PAIRS],
+                                 (method, single, checkpoint, wire)))
     return out
 
 
-def dmgm_variants(matcher, pairs: list[Pair], repeat: int) -> dict:
-    """DMGM under ONNX Runtime (where the deploy extra is installed) and, where the CPU has
-    AMX, under bf16 autocast, timed in the same run as torch's fp32 figures."""
+def dmgm_variants(matcher, pairs: list[Pair], singles: list[Pair], path: tuple) -> dict:
+    """DMGM under ONNX Runtime, fp32 and int8 (where the deploy extra is installed), and, where
+    the CPU has AMX, under bf16 autocast, timed in the same run as torch's fp32 figures. ONNX's
+    one pair is ``latencies``' on the same ``singles`` and the same ``path`` (method, single,
+    checkpoint, wire) as torch's ``single_ms_median``: end to end, the decision included."""
     from coid.data.cpu import cpu_flags
 
-    out = {"onnx_single_pair_ms": None, "onnx_batched_pairs_per_s": None,
+    out = {"onnx_single_pair_ms": None, "onnx_single_cpu_ms_median": None,
+           "onnx_batched_pairs_per_s": None, "onnx_int8_single_pair_ms": None,
+           "onnx_int8_single_cpu_ms_median": None, "onnx_int8_batched_pairs_per_s": None,
            "bf16_batched_pairs_per_s": None}
     variants = []
     try:
-        import onnxruntime  # noqa: F401
+        from coid.matchers.onnx_runtime import quantization_available
 
         variants.append(("onnx", {"runtime": "onnx"}))
+        if quantization_available():
+            variants.append(("onnx_int8", {"runtime": "onnx", "precision": "int8"}))
     except ImportError:
         pass
     if "amx_bf16" in cpu_flags() and matcher.options["runtime"] == "torch":
         variants.append(("bf16", {"precision": "bf16"}))
+    method, single, checkpoint, wire = path
     for key, options in variants:
         m = matcher.with_options(**options)
-        if key == "onnx":
-            out["onnx_single_pair_ms"] = 1000 * median_seconds(
-                lambda m=m: m.decide(m.prepare(pairs[0]), m.threshold), repeat)
+        if key.startswith("onnx"):
+            if matcher.options["threads"]:
+                options = {**options, "threads": matcher.options["threads"]}
+            cpu: list = []
+            ms = latencies(m, singles, method, single, checkpoint, wire, cpu, options)
+            out[f"{key}_single_pair_ms"] = float(np.median(ms))
+            out[f"{key}_single_cpu_ms_median"] = float(np.median(cpu))
         out[f"{key}_batched_pairs_per_s"] = len(pairs) / median_seconds(
             lambda m=m: [m.decide(p, m.threshold) for p in m.prepare_many(pairs)], 3)
     return out
@@ -499,9 +512,11 @@ def run_one(args, method: str) -> None:
           f"{r['single_ms_p95']:.2f} ms p95 ({r['single_cpu_ms_median']:.2f} ms of CPU); "
           f"batches of {r['batch']}: "
           f"{r['batched_pairs_per_s']:.0f} pairs/s{floor}")
-    if r.get("onnx_batched_pairs_per_s"):
-        print(f"  onnxruntime: one pair {r['onnx_single_pair_ms']:.2f} ms, "
-              f"{r['onnx_batched_pairs_per_s']:.0f} pairs/s")
+    for key, label in (("onnx", "onnxruntime"), ("onnx_int8", "onnxruntime int8")):
+        if r.get(f"{key}_batched_pairs_per_s"):
+            print(f"  {label}: one pair {r[f'{key}_single_pair_ms']:.2f} ms "
+                  f"(CPU {r[f'{key}_single_cpu_ms_median']:.2f} ms), "
+                  f"{r[f'{key}_batched_pairs_per_s']:.0f} pairs/s")
     if r.get("bf16_batched_pairs_per_s"):
         print(f"  bf16 autocast: {r['bf16_batched_pairs_per_s']:.0f} pairs/s")
     if r["gnss_pairs_per_s"] is not None:

@@ -141,14 +141,14 @@ def open_session(path, threads: int):
 def session(matcher):
     """The matcher's ONNX Runtime session, opened once and reused, with the matcher's threads."""
     if matcher._session is None:
+        cache = str(cache_dir())
         if matcher.onnx_path is None:
             if matcher.options["steps"] is not None:
                 raise DataError(f"method '{matcher.name}': runtime=onnx runs the exported K; "
                                 "option steps is torch's")
             source = Path(matcher.source or "")
             st = source.stat() if matcher.source else None
-            key = (str(source), st and (st.st_mtime_ns, st.st_size), str(cache_dir()),
-                   matcher.name)
+            key = (str(source), st and (st.st_mtime_ns, st.st_size), cache, matcher.name)
             if key not in _EXPORTS:  # hashing and reading the files take tens of ms
                 path = cached_export(matcher)
                 _EXPORTS[key] = path, int(metadata(path).get("coid.n_max", 0))
@@ -157,7 +157,7 @@ def session(matcher):
             matcher.n_max = matcher.model.n_max  # an .onnx checkpoint's
         path = matcher.onnx_path
         if matcher.options["precision"] == "int8":
-            key = (str(path), Path(path).stat().st_mtime_ns, str(cache_dir()))
+            key = (str(path), Path(path).stat().st_mtime_ns, cache)
             if key not in _EXPORTS:
                 _EXPORTS[key] = quantized(path)
             path = _EXPORTS[key]
