@@ -207,8 +207,24 @@ def train(config: dict | None = None, data=None, stop_after: int | None = None,
     cfg = merge_config(config)
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
-    if world > 1 and not dist.is_initialized():
+    created = world > 1 and not dist.is_initialized()
+    if created:
         dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    try:
+        result = _train(cfg, world, rank, data, stop_after, stop_after_batches)
+    except BaseException:
+        if created:
+            dist.destroy_process_group()
+        raise
+    if created:
+        # the processes end together, and the group is torn down before exit: a process that
+        # exits while its peer still evaluates can abort in the backend's teardown
+        dist.barrier()
+        dist.destroy_process_group()
+    return result
+
+
+def _train(cfg: dict, world: int, rank: int, data, stop_after, stop_after_batches) -> dict:
     if cfg["threads"]:
         torch.set_num_threads(int(cfg["threads"]))
     arch = cfg["arch"]
