@@ -321,7 +321,7 @@ def unexplained_in_view(a, b, allowed, r, t, inlier: float, fov_deg,
     counted on both sides. A true pose leaves few (occlusion and misses only); a chance alignment
     of a few objects usually puts others where the other vehicle would have seen them.
     ``fov_deg``: one field of view for both, or (a's sensor's, b's) as ``view_fovs`` gives."""
-    fov_a, fov_b = fov_deg if np.ndim(fov_deg) else (fov_deg, fov_deg)
+    fov_a, fov_b = per_side(fov_deg)
     res = np.where(allowed, residuals(a, b, r, t), np.inf)
     lone_a = res.min(1) > inlier if res.shape[1] else np.ones(len(a), bool)
     lone_b = res.min(0) > inlier if res.shape[0] else np.ones(len(b), bool)
@@ -345,6 +345,11 @@ def view_fovs(pair: Pair, camera_fov_deg: float,
     ``lidar_fov_deg``."""
     return (horizontal_fov(pair.a.frame, camera_fov_deg, lidar_fov_deg),
             horizontal_fov(pair.b.frame, camera_fov_deg, lidar_fov_deg))
+
+
+def per_side(fov_deg) -> tuple[float, float]:
+    """(a's, b's) field of view: one for both, or the pair ``view_fovs`` gives."""
+    return tuple(fov_deg) if np.ndim(fov_deg) else (fov_deg, fov_deg)
 
 
 def _near(many, one, tol: float) -> np.ndarray:

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from coid.data.perturb import procrustes
 from coid.data.types import Pair
+from coid.matchers.registration import per_side
 
 
 def bearing_deg(uv: np.ndarray) -> np.ndarray:
@@ -26,11 +28,8 @@ def to_own_view(obs_bev: np.ndarray, obs_world: np.ndarray, points_world: np.nda
     are ``obs_bev`` [n, 2] / ``obs_world`` [n, 2]; None where n < 2 (no pose to fit)."""
     if len(obs_bev) < 2:
         return None
-    p, q = obs_bev.astype(np.float64), obs_world.astype(np.float64)
-    cp, cq = p.mean(0), q.mean(0)
-    u, _, vt = np.linalg.svd((p - cp).T @ (q - cq))
-    r = (u @ vt).T  # the orthogonal R (det +1 or -1) minimising |R p + t - q|
-    return (points_world - (cq - r @ cp)) @ r  # R^T (x - t), row-wise
+    r, t = procrustes(obs_bev, obs_world)  # the orthogonal R (det +1 or -1) and its shift
+    return (points_world - t) @ r  # R^T (x - t), row-wise
 
 
 def cross_bearings(pair: Pair, a, b, r, t, world: bool):
@@ -43,11 +42,6 @@ def cross_bearings(pair: Pair, a, b, r, t, world: bool):
         b_in_a = to_own_view(pair.a.bev, a, b_in_a)
     return (None if a_in_b is None else bearing_deg(a_in_b),
             None if b_in_a is None else bearing_deg(b_in_a))
-
-
-def per_side(fov_deg) -> tuple[float, float]:
-    """(a's, b's) field of view: one for both, or the pair ``registration.view_fovs`` gives."""
-    return tuple(fov_deg) if np.ndim(fov_deg) else (fov_deg, fov_deg)
 
 
 def view_excess(pair: Pair, a, b, r, t, world: bool, fov_deg) -> np.ndarray:
