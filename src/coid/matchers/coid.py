@@ -241,9 +241,8 @@ class CoidMatcher(Matcher):
         if prior is not None and c["pose_prior_weight"]:
             score = score + prior_bonus(a, rs, ts, prior, c["pose_prior_weight"],
                                         c["pose_prior_sigma"])
-        score = score - c["visibility_weight"] * np.array(
-            [unexplained_in_view(a, b, allowed, r, t, c["inlier"], fov or c["fov_deg"],
-                                 c["visibility_range"]) for r, t, _ in poses])
+        score = score - c["visibility_weight"] * unexplained_in_view(
+            a, b, allowed, rs, ts, c["inlier"], fov or c["fov_deg"], c["visibility_range"])
         return [poses[h] for h in np.argsort(-score, kind="stable")]
 
     def prior(self, pair: Pair):

@@ -27,7 +27,13 @@ from __future__ import annotations
 import numpy as np
 
 from coid.matchers.assign import assign
-from coid.matchers.registration import in_view, residuals, score_poses, view_fovs
+from coid.matchers.registration import (
+    in_view,
+    lone_in_view,
+    residuals,
+    score_poses,
+    view_fovs,
+)
 
 VEHICLES = (2, 5, 7)  # car, bus, truck: what the other connected vehicle is detected as
 VEHICLE_NEAR = 4.0  # m, camera to its vehicle's detected centre (mounting offset + depth)
@@ -71,17 +77,6 @@ def shadowed(p, occluders, width: float = CAR_WIDTH) -> np.ndarray:
     return ((ro[..., None, :] < rp[..., :, None] - 1.0) & (ang < half)).any(-1)
 
 
-def lone(a, b, allowed, moved, inlier: float) -> tuple[np.ndarray, np.ndarray]:
-    """([H, n], [H, m] bool): a's objects that each hypothesis, moving a to ``moved``
-    [H, n, 2] in b's frame, leaves with no allowed partner within ``inlier``; and b's."""
-    h, n, m = len(moved), len(a), len(b)
-    if n == 0 or m == 0:
-        return np.ones((h, n), bool), np.ones((h, m), bool)
-    diff = moved[:, :, None, :] - b[None, None]
-    res = np.where(allowed, np.sqrt(np.einsum("hnmk,hnmk->hnm", diff, diff)), np.inf)
-    return res.min(2) > inlier, res.min(1) > inlier
-
-
 def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str, np.ndarray]:
     """{cue: [H]} for the poses [(R, t, n_inliers), ...] of a pair (a, b: [n, 2], [m, 2]), all
     hypotheses at once; the height cues (an assignment per pose) only where ``names`` holds
@@ -94,12 +89,8 @@ def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str
     out["first"][0] = 1.0  # the best by support (and prior) before re-ranking
     out["support"] = score_poses(a, b, allowed, rs, ts, inlier)
     out["n_inliers"] = np.array([float(q[2]) for q in poses])
-    # each frame in the other's, per hypothesis
-    a_in_b = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]  # [H, n, 2]
-    b_in_a = (b[None] - ts[:, None]) @ rs  # [H, m, 2]
-    lone_a, lone_b = lone(a, b, allowed, a_in_b, inlier)
-    va = in_view(a_in_b.reshape(-1, 2), fov_b, rng).reshape(lone_a.shape) & lone_a
-    vb = in_view(b_in_a.reshape(-1, 2), fov_a, rng).reshape(lone_b.shape) & lone_b
+    # the lone objects in view, and each frame in the other's, per hypothesis
+    va, vb, a_in_b, b_in_a = lone_in_view(a, b, allowed, rs, ts, inlier, (fov_a, fov_b), rng)
     out["lone_in_view"] = (va.sum(1) + vb.sum(1)).astype(np.float64)
     cam_b = (-ts[:, None] @ rs)[:, 0]  # b's camera, -t @ R, in a's frame
     # the shadows of what each camera saw, and of the other vehicle itself

@@ -314,19 +314,41 @@ def prior_bonus(a, rs, ts, prior, weight: float, sigma: float) -> np.ndarray:
     return weight * np.exp(-0.5 * (d / sigma) ** 2)
 
 
-def unexplained_in_view(a, b, allowed, r, t, inlier: float, fov_deg,
-                        max_range: float) -> int:
-    """Objects that the pose (R, t) puts inside the other sensor's view (within its field of
-    view and max_range metres) but with no allowed partner there within ``inlier`` metres,
-    counted on both sides. A true pose leaves few (occlusion and misses only); a chance alignment
-    of a few objects usually puts others where the other vehicle would have seen them.
-    ``fov_deg``: one field of view for both, or (a's sensor's, b's) as ``view_fovs`` gives."""
+def lone(a, b, allowed, moved, inlier: float) -> tuple[np.ndarray, np.ndarray]:
+    """([H, n], [H, m] bool): a's objects that each hypothesis, moving a to ``moved``
+    [H, n, 2] in b's frame, leaves with no allowed partner within ``inlier``; and b's."""
+    h, n, m = len(moved), len(a), len(b)
+    if n == 0 or m == 0:
+        return np.ones((h, n), bool), np.ones((h, m), bool)
+    diff = moved[:, :, None, :] - b[None, None]
+    res = np.where(allowed, np.sqrt(np.einsum("hnmk,hnmk->hnm", diff, diff)), np.inf)
+    return res.min(2) > inlier, res.min(1) > inlier
+
+
+def lone_in_view(a, b, allowed, rs, ts, inlier: float, fov_deg, max_range: float):
+    """(va [H, n], vb [H, m], a_in_b [H, n, 2], b_in_a [H, m, 2]): the objects that each pose
+    (R [H, 2, 2], t [H, 2]) puts inside the other sensor's view (within its field of view and
+    max_range metres) with no allowed partner there within ``inlier`` metres, each side's, and
+    each side moved into the other's frame. ``fov_deg``: one for both, or (a's, b's)."""
     fov_a, fov_b = per_side(fov_deg)
-    res = np.where(allowed, residuals(a, b, r, t), np.inf)
-    lone_a = res.min(1) > inlier if res.shape[1] else np.ones(len(a), bool)
-    lone_b = res.min(0) > inlier if res.shape[0] else np.ones(len(b), bool)
-    return int((in_view(a @ r.T + t, fov_b, max_range) & lone_a).sum()
-               + (in_view((b - t) @ r, fov_a, max_range) & lone_b).sum())
+    a_in_b = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]
+    b_in_a = (b[None] - ts[:, None]) @ rs
+    lone_a, lone_b = lone(a, b, allowed, a_in_b, inlier)
+    va = in_view(a_in_b.reshape(-1, 2), fov_b, max_range).reshape(lone_a.shape) & lone_a
+    vb = in_view(b_in_a.reshape(-1, 2), fov_a, max_range).reshape(lone_b.shape) & lone_b
+    return va, vb, a_in_b, b_in_a
+
+
+def unexplained_in_view(a, b, allowed, r, t, inlier: float, fov_deg, max_range: float):
+    """Objects that the pose (R [2, 2], t [2]) puts inside the other sensor's view with no
+    partner there, counted on both sides (``lone_in_view``): an int; [H] for poses R [H, 2, 2],
+    t [H, 2]. A true pose leaves few (occlusion and misses only); a chance alignment of a few
+    objects usually puts others where the other vehicle would have seen them."""
+    one = np.ndim(r) == 2
+    va, vb, _, _ = lone_in_view(a, b, allowed, r[None] if one else r, t[None] if one else t,
+                                inlier, fov_deg, max_range)
+    count = va.sum(1) + vb.sum(1)
+    return int(count[0]) if one else count
 
 
 def in_view(p, fov_deg: float, max_range: float) -> np.ndarray:
