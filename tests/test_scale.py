@@ -82,12 +82,12 @@ def test_coid_finds_what_gnss_consensus_finds_beyond_its_training_range():
 def test_the_size_guard_refuses_a_larger_scene_in_one_line(tmp_path, capsys, monkeypatch):
     import json
 
-    from coid.bench import observation_dict
     from coid.cli import main
+    from coid.data.packed import observation_to_dict
 
     pair = crowd_pair(12, seed=0, features=False)
     for side, obs in (("a", pair.a), ("b", pair.b)):
-        (tmp_path / f"{side}.json").write_text(json.dumps(observation_dict(obs)))
+        (tmp_path / f"{side}.json").write_text(json.dumps(observation_to_dict(obs)))
     monkeypatch.setenv("COID_MAX_OBJECTS", "10")
     assert main(["match", str(tmp_path / "a.json"), str(tmp_path / "b.json")]) == 2
     err = capsys.readouterr().err.strip()

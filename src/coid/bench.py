@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from coid.data.jsonio import dumps
+from coid.data.packed import WIRES, observation_to_dict
 from coid.data.types import Observation, Pair
 from coid.matchers.cli import method_help
 
@@ -132,13 +133,6 @@ def torch_threads() -> int | None:
     return sys.modules["torch"].get_num_threads() if "torch" in sys.modules else None
 
 
-def observation_dict(obs: Observation, wire: str = "json") -> dict:
-    """An observation in the JSON form ``coid match`` reads (``coid.data.packed``)."""
-    from coid.data.packed import observation_to_dict
-
-    return observation_to_dict(obs, wire)
-
-
 def latencies(matcher, pairs: list[Pair], method: str, single: bool,
               checkpoint=None, wire: str = "json", cpu_ms: list | None = None,
               options: dict | None = None) -> np.ndarray:
@@ -172,7 +166,8 @@ def latencies(matcher, pairs: list[Pair], method: str, single: bool,
 def wire_texts(pairs: list[Pair], wire: str = "json") -> list[tuple[str, str]]:
     """Each pair's two observations as ``coid match`` reads them, float arrays as nested lists
     (``json``) or packed (``base64``, ``coid.data.packed``)."""
-    return [(json.dumps(observation_dict(p.a, wire)), json.dumps(observation_dict(p.b, wire)))
+    return [(json.dumps(observation_to_dict(p.a, wire)),
+             json.dumps(observation_to_dict(p.b, wire)))
             for p in pairs]
 
 
@@ -446,7 +441,7 @@ def add_parser(subparsers):
                    "default 1)")
     p.add_argument("--single", action="store_true", help="time coid match's path: each pair's "
                    "two observations as JSON, parsed, matched, answered (no process start-up)")
-    p.add_argument("--wire", choices=("json", "base64"), default="json", help="--single: the "
+    p.add_argument("--wire", choices=WIRES, default="json", help="--single: the "
                    "observations' float arrays as nested lists (default) or packed base64")
     p.add_argument("--objects", type=object_list, metavar="N,N,...",
                    help="seconds and peak RSS of one crowd pair of N objects a side, per method "
