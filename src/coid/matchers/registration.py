@@ -17,9 +17,9 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from coid.data.types import Pair, horizontal_fov
-from coid.matchers.assign import assign
 from coid.matchers.scale import (
     DENSE_ELEMENTS,
     DENSE_PAIRS,
@@ -33,18 +33,37 @@ from coid.matchers.scale import (
     sparse_candidates,
 )
 
+try:  # np.linalg.svd's own LAPACK gufunc (the same numbers), for ``_svd``
+    from numpy.linalg._umath_linalg import svd_f as _SVD_F
+except ImportError:  # pragma: no cover - another numpy's layout
+    _SVD_F = None
+
 
 def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
     """Rotation R [2, 2] (det +1) and t [2] minimising sum w |R a + t - b|^2."""
-    w = np.ones(len(a)) if w is None else w
-    w = w / w.sum()
+    # the same operations as ever, with less around them: the refits call this ~11 times a pair
+    w = np.full(len(a), 1.0 / len(a)) if w is None else w / w.sum()  # ones / n, exactly
     ca, cb = w @ a, w @ b
     h = ((a - ca) * w[:, None]).T @ (b - cb)
-    u, _, vt = np.linalg.svd(h)
+    u, vt = _svd(h)
     m = vt.T @ u.T  # orthogonal: its determinant is +-1, the 2 x 2 formula exact in sign
-    d = np.sign(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]) or 1.0
-    r = m if d == 1.0 else vt.T @ np.diag([1.0, d]) @ u.T
+    (m00, m01), (m10, m11) = m.tolist()
+    if m00 * m11 - m01 * m10 >= 0.0:  # np.sign(det) or 1.0 is 1.0
+        return m, cb - m @ ca
+    r = vt.T @ np.diag([1.0, -1.0]) @ u.T
     return r, cb - r @ ca
+
+
+def _svd(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(U, V^T) of ``np.linalg.svd(h)``: of a float64 matrix, from the LAPACK gufunc that it
+    calls, without its wrapper (4 of its 13 µs); the wrapper's error (non-convergence: a NaN
+    in h) by calling it."""
+    if _SVD_F is not None and h.dtype == np.float64:
+        u, s, vt = _SVD_F(h)
+        if s[0] == s[0]:
+            return u, vt
+    u, _, vt = np.linalg.svd(h)
+    return u, vt
 
 
 def soft_support(res2: np.ndarray, allowed: np.ndarray, inlier: float) -> np.ndarray:
@@ -58,8 +77,25 @@ def soft_support(res2: np.ndarray, allowed: np.ndarray, inlier: float) -> np.nda
 
 def residuals(a, b, r, t) -> np.ndarray:
     """[n, m] distances |R a_i + t - b_j|."""
-    diff = (a @ r.T + t)[:, None, :] - b[None]
+    return _distances(a @ r.T + t, b)
+
+
+def _distances(moved, b) -> np.ndarray:
+    """[n, m] distances between a's objects moved into b's frame [n, 2] and b's [m, 2]."""
+    diff = moved[:, None, :] - b[None]
     return np.sqrt(np.einsum("nmk,nmk->nm", diff, diff))
+
+
+def _gated(res, allowed, inlier: float) -> tuple[np.ndarray, np.ndarray]:
+    """``assign(np.where(allowed, res, inf), inlier)`` with two fewer array passes: the matrix
+    it solves is the same, min(res, inlier) where allowed and inlier elsewhere, and a pair is
+    kept where that is under ``inlier``."""
+    if res.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    solve = np.where(allowed, np.minimum(res, inlier), inlier)
+    i, j = linear_sum_assignment(solve)
+    keep = solve[i, j] < inlier
+    return i[keep].astype(np.int64, copy=False), j[keep].astype(np.int64, copy=False)
 
 
 def refit(a, b, allowed, r, t, inlier: float, rotate: bool, iters: int = 3, first=None):
@@ -68,12 +104,19 @@ def refit(a, b, allowed, r, t, inlier: float, rotate: bool, iters: int = 3, firs
     Stops early once the inlier assignment no longer changes (then neither would the fit).
     ``first``: the current hypothesis's assignment (i, j), where the caller has solved it.
     """
-    n_in, previous = 0, None
+    return _refit(a, b, allowed, r, t, inlier, rotate, iters, first)[:3]
+
+
+def _refit(a, b, allowed, r, t, inlier, rotate, iters=3, first=None):
+    """``refit``'s (R, t, n_inliers) and a moved by that pose [n, 2], where the last
+    assignment computed it (else None)."""
+    n_in, previous, moved = 0, None, None
     for it in range(iters):
         if it == 0 and first is not None:
             i, j = first
         else:
-            i, j = assign(np.where(allowed, residuals(a, b, r, t), np.inf), inlier)
+            moved = a @ r.T + t
+            i, j = _gated(_distances(moved, b), allowed, inlier)
         n_in = len(i)
         if n_in == 0:
             break
@@ -85,7 +128,8 @@ def refit(a, b, allowed, r, t, inlier: float, rotate: bool, iters: int = 3, firs
             r, t = kabsch_2d(a[i], b[j])
         else:
             t = (b[j] - a[i] @ r.T).mean(0)
-    return r, t, n_in
+        moved = None
+    return r, t, n_in, moved
 
 
 def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
@@ -275,31 +319,36 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
 
     A pose whose raw form moves every object of a within ``distinct`` metres of a pose tried
     before (raw or refit) is skipped, its refit being already known; a refit within that of an
-    earlier kept one is a duplicate. The skip test runs over all remaining poses at once, and a
-    refit is a function of its first assignment (``refit``), so one seen before is reused.
+    earlier kept one is a duplicate. The skip test runs over the poses still left at once, and
+    a refit is a function of its first assignment (``refit``), so one seen before is reused.
     """
-    # [H, 2n]: a @ R^T + t of each pose, flat, so that one pose's test against all is one max
-    raw = (a[None] @ rs.transpose(0, 2, 1) + ts[:, None]).reshape(len(rs), -1)
-    left = np.ones(len(rs), bool)
-    poses, known, kept = [], {}, np.empty((k, raw.shape[1]))  # kept: the poses' moved a, flat
-    while len(poses) < k and left.any():
-        h = int(np.argmax(left))  # the best left; those before it are all decided
+    raw = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]  # [H, n, 2]: a moved by each pose
+    flat = raw.reshape(len(rs), -1)  # flat, so that one pose's test against all is one max
+    both = np.empty((2, flat.shape[1]))  # a pose tried, raw and refit
+    poses, known, kept = [], {}, np.empty((k, flat.shape[1]))  # kept: the poses' moved a, flat
+    left = np.arange(len(rs))  # the poses not yet tried or skipped, in order
+    while len(poses) < k and len(left):
+        h = left[0]
         g = allowed(h) if callable(allowed) else allowed
-        i, j = assign(np.where(g, residuals(a, b, rs[h], ts[h]), np.inf), inlier)
+        i, j = _gated(_distances(raw[h], b), g, inlier)
         key = (i.tobytes(), j.tobytes(), g.tobytes()) if len(i) >= 2 else None
         if key in known:
-            r, t, n_in = known[key]
+            r, t, n_in, moved = known[key]
         else:
-            r, t, n_in = refit(a, b, g, rs[h], ts[h], inlier, rotate=True, first=(i, j))
+            r, t, n_in, moved = _refit(a, b, g, rs[h], ts[h], inlier, True, first=(i, j))
+            moved = (a @ r.T + t if moved is None else moved).ravel()
             if key is not None:
-                known[key] = r, t, n_in
-        moved = (a @ r.T + t).ravel()
-        if not _near(kept[:len(poses)], moved, distinct).any():
+                known[key] = r, t, n_in, moved
+        if not poses or not _near(kept[:len(poses)], moved, distinct).any():
             kept[len(poses)] = moved
             poses.append((r, t, n_in))
-        left[h] = False
-        rest = raw[h + 1:]
-        left[h + 1:] &= ~(_near(rest, raw[h], distinct) | _near(rest, moved, distinct))
+        left = left[1:]
+        if len(left) and flat.shape[1]:
+            both[0], both[1] = flat[h], moved
+            d = np.subtract(flat[left][:, None], both)
+            left = left[~(np.abs(d, out=d).max(2) < distinct).any(1)]
+        else:  # a has no objects: every pose moves them alike
+            left = left[:0]
     return poses
 
 
