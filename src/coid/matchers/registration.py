@@ -75,6 +75,11 @@ def soft_support(res2: np.ndarray, allowed: np.ndarray, inlier: float) -> np.nda
     return np.minimum(s.max(2).sum(1), s.max(1).sum(1))
 
 
+def lengths(v: np.ndarray, axis: int = -1) -> np.ndarray:
+    """``np.linalg.norm(v, axis=axis)`` of a real array, the same numbers without its wrapper."""
+    return np.sqrt(np.add.reduce(v * v, axis=axis))
+
+
 def residuals(a, b, r, t) -> np.ndarray:
     """[n, m] distances |R a_i + t - b_j|."""
     return _distances(a @ r.T + t, b)
@@ -160,7 +165,7 @@ def translation_candidates(a, b, allowed, candidate_radius: float, inlier: float
     ``candidate_radius``, and its soft support less the prior's penalty (as
     ``translation_consensus`` scores them; the dense path)."""
     d = b[None] - a[:, None]  # [n, m, 2]: the translation each pair implies
-    ts = d[allowed & (np.linalg.norm(d, axis=2) < candidate_radius)]  # [H, 2]
+    ts = d[allowed & (lengths(d) < candidate_radius)]  # [H, 2]
     if len(ts) == 0:
         return ts, np.zeros(0)
     # |a_i + t - b_j|^2 = |d_ij|^2 - 2 d_ij . t + |t|^2, without an [H, n, m, 2] tensor
@@ -214,14 +219,16 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
     if exact:
         p, q = _upper_pairs(len(ci)) if len(ci) <= 512 else np.triu_indices(len(ci), 1)
         ip, jp, iq, jq = ci[p], cj[p], ci[q], cj[q]
-        ok = (ip != iq) & (jp != jq)
-        ip, jp, iq, jq = ip[ok], jp[ok], iq[ok], jq[ok]
+        distinct = (ip != iq) & (jp != jq)  # filtered with the spans below, in one pass
     else:
         ip, jp, iq, jq = local_spans(a, b, allowed, 16 * max_hypotheses, seed)
+        distinct = None
     va = a[iq] - a[ip]
     vb = b[jq] - b[jp]
-    la, lb = np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1)
+    la, lb = lengths(va), lengths(vb)
     ok = (np.abs(la - lb) < length_tol + 0.05 * la) & (la > min_span)
+    if distinct is not None:
+        ok &= distinct
     ip, jp, iq, jq, va, vb = ip[ok], jp[ok], iq[ok], jq[ok], va[ok], vb[ok]
     if len(ip) > max_hypotheses:
         pick = (np.random.default_rng(seed).choice(len(ip), max_hypotheses, replace=False)
@@ -248,17 +255,28 @@ def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
     ``weight`` [n, m] scales each candidate's contribution (an appearance likelihood, say)."""
     if len(a) * len(b) > DENSE_PAIRS:
         return nearest_support(a, b, allowed, rs, ts, inlier, weight)
-    allowed = allowed if weight is None else allowed * weight
-    b2 = (b ** 2).sum(1)[None, None]
+    allowed = (allowed if weight is None else allowed * weight)[:, :, None]
+    b2 = (b ** 2).sum(1)[None, :, None]
     out = []
     for h in blocks(len(rs), len(a) * len(b)):
-        moved = np.einsum("hij,nj->hni", rs[h], a) + ts[h][:, None, :]  # a in b's frame
-        # |moved|² - 2 moved·b + |b|², in place: x - 2y is x + (-2y) exactly
-        res2 = np.einsum("hnk,mk->hnm", moved, b)
+        # a in b's frame, x and z [n, H]: the products and sums of np.einsum("hij,nj->hni")
+        # + t in its order (no fused multiply-add), laid out so that the support's maxima over
+        # a's and b's objects run along whole rows of hypotheses
+        r, t = rs[h], ts[h]
+        mx = a[:, :1] * r[:, 0, 0] + a[:, 1:] * r[:, 0, 1] + t[:, 0]
+        mz = a[:, :1] * r[:, 1, 0] + a[:, 1:] * r[:, 1, 1] + t[:, 1]
+        # [n, m, H] |moved|² - 2 moved·b + |b|², in place: x - 2y is x + (-2y) exactly
+        res2 = mx[:, None] * b[:, :1] + mz[:, None] * b[:, 1:]
         res2 *= -2.0
-        res2 += (moved ** 2).sum(2)[:, :, None]
+        res2 += (mx * mx + mz * mz)[:, None]
         res2 += b2
-        out.append(soft_support(res2, allowed, inlier))
+        s = res2 / inlier ** 2  # soft_support's values, over the other layout
+        np.subtract(1.0, s, out=s)
+        np.maximum(s, 0.0, out=s)
+        s *= allowed
+        # [H, n] and [H, m] in rows, as soft_support sums them
+        out.append(np.minimum(np.ascontiguousarray(s.max(1).T).sum(1),
+                              np.ascontiguousarray(s.max(0).T).sum(1)))
     return np.concatenate(out) if out else np.zeros(0)
 
 
@@ -359,7 +377,7 @@ def prior_bonus(a, rs, ts, prior, weight: float, sigma: float) -> np.ndarray:
         return np.full(len(rs), float(weight))
     moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]
     ref = a @ np.asarray(prior[0], np.float64).T + np.asarray(prior[1], np.float64)
-    d = np.linalg.norm(moved - ref[None], axis=2).max(1)
+    d = lengths(moved - ref[None]).max(1)
     return weight * np.exp(-0.5 * (d / sigma) ** 2)
 
 
