@@ -95,11 +95,16 @@ def _gated(res, allowed, inlier: float) -> tuple[np.ndarray, np.ndarray]:
     """``assign(np.where(allowed, res, inf), inlier)`` with two fewer array passes: the matrix
     it solves is the same, min(res, inlier) where allowed and inlier elsewhere, and a pair is
     kept where that is under ``inlier``."""
-    if res.size == 0:
+    return _solve(np.where(allowed, np.minimum(res, inlier), inlier), inlier)
+
+
+def _solve(clipped, inlier: float) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs under ``inlier`` of the Hungarian assignment of ``clipped`` [n, m] (costs
+    clipped at ``inlier``), as ``assign`` gives them."""
+    if clipped.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    solve = np.where(allowed, np.minimum(res, inlier), inlier)
-    i, j = linear_sum_assignment(solve)
-    keep = solve[i, j] < inlier
+    i, j = linear_sum_assignment(clipped)
+    keep = clipped[i, j] < inlier
     return i[keep].astype(np.int64, copy=False), j[keep].astype(np.int64, copy=False)
 
 
@@ -331,6 +336,9 @@ def rigid_two_point_poses(a, b, allowed, inlier: float, length_tol: float = 1.0,
                            ts[top], inlier, k, distinct)
 
 
+FIRST_BLOCK = 16  # poses whose first assignments' matrices are computed together
+
+
 def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: float) -> list:
     """The first k distinct refits [(R, t, n_inliers), ...] of the poses (R [H, 2, 2], t [H, 2])
     in their order; ``allowed``: the candidates [n, m] bool, or a function of h giving pose h's.
@@ -345,10 +353,21 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
     both = np.empty((2, flat.shape[1]))  # a pose tried, raw and refit
     poses, known, kept = [], {}, np.empty((k, flat.shape[1]))  # kept: the poses' moved a, flat
     left = np.arange(len(rs))  # the poses not yet tried or skipped, in order
+    clipped = {}  # pose -> the matrix of its first assignment, found for a few poses at once
     while len(poses) < k and len(left):
         h = left[0]
-        g = allowed(h) if callable(allowed) else allowed
-        i, j = _gated(_distances(raw[h], b), g, inlier)
+        if callable(allowed):
+            g = allowed(h)
+            i, j = _gated(_distances(raw[h], b), g, inlier)
+        else:
+            g = allowed
+            if h not in clipped:  # the next poses left (elementwise: the same numbers)
+                ahead = left[:FIRST_BLOCK]
+                diff = raw[ahead][:, :, None, :] - b[None, None]
+                dist = np.sqrt(np.einsum("hnmk,hnmk->hnm", diff, diff))
+                clipped = dict(zip(ahead.tolist(),
+                                   np.where(g, np.minimum(dist, inlier), inlier)))
+            i, j = _solve(clipped[h], inlier)
         key = (i.tobytes(), j.tobytes(), g.tobytes()) if len(i) >= 2 else None
         if key in known:
             r, t, n_in, moved = known[key]
