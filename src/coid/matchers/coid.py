@@ -321,6 +321,8 @@ class CoidMatcher(Matcher):
         if self.options["track"]:  # each pair starts from the answer before it: one at a time
             return [self.prepare_one(*job) for job in jobs]
         posed = [self.pose_stage(*job) for job in jobs]
+        if len(posed) == 1:  # coid match's one pair: the same MLP products, less stacking
+            return [self.finish(posed[0])]
         return [self.finish(q, p) for q, p in zip(posed, self.stacked_probabilities(posed))]
 
     def prepare_one(self, pair: Pair, s_app: np.ndarray | None, hog: np.ndarray | None,

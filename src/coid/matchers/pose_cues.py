@@ -29,6 +29,7 @@ import numpy as np
 from coid.matchers.assign import assign
 from coid.matchers.registration import (
     in_view,
+    lengths,
     lone_in_view,
     residuals,
     score_poses,
@@ -54,7 +55,7 @@ def _vehicle(points, labels, cameras, fov_deg):
     each of ``cameras`` [H, 2] by the hypotheses."""
     seen = in_view(cameras, fov_deg, VEHICLE_RANGE)
     cars = points[(labels[:, None] == VEHICLES).any(1)] if labels is not None else points
-    d = (np.linalg.norm(cars[None] - cameras[:, None], axis=2).min(1) if len(cars)
+    d = (lengths(cars[None] - cameras[:, None]).min(1) if len(cars)
          else np.full(len(cameras), np.inf))
     hit = seen & (d < VEHICLE_NEAR)
     miss = (~hit & in_view(cameras, fov_deg, VEHICLE_MISS_RANGE)
@@ -69,7 +70,7 @@ def shadowed(p, occluders, width: float = CAR_WIDTH) -> np.ndarray:
     lead = np.broadcast_shapes(p.shape[:-2], occluders.shape[:-2])
     if p.shape[-2] == 0 or occluders.shape[-2] == 0:
         return np.zeros((*lead, p.shape[-2]), bool)
-    rp, ro = np.linalg.norm(p, axis=-1), np.linalg.norm(occluders, axis=-1)
+    rp, ro = lengths(p), lengths(occluders)
     ang = (np.arctan2(p[..., 0], p[..., 1])[..., :, None]
            - np.arctan2(occluders[..., 0], occluders[..., 1])[..., None, :])
     ang = np.abs((ang + np.pi) % (2 * np.pi) - np.pi)

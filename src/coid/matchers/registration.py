@@ -221,20 +221,23 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
     """
     ci, cj = np.nonzero(allowed)
     exact = len(ci) * (len(ci) - 1) // 2 <= EXACT_SPANS
-    if exact:
-        p, q = _upper_pairs(len(ci)) if len(ci) <= 512 else np.triu_indices(len(ci), 1)
+    if exact and len(ci) <= 512:
+        ip, jp, iq, jq, va, vb = _agreeing_spans(a, b, ci, cj, length_tol, min_span)
+    elif exact:
+        p, q = np.triu_indices(len(ci), 1)
         ip, jp, iq, jq = ci[p], cj[p], ci[q], cj[q]
         distinct = (ip != iq) & (jp != jq)  # filtered with the spans below, in one pass
     else:
         ip, jp, iq, jq = local_spans(a, b, allowed, 16 * max_hypotheses, seed)
         distinct = None
-    va = a[iq] - a[ip]
-    vb = b[jq] - b[jp]
-    la, lb = lengths(va), lengths(vb)
-    ok = (np.abs(la - lb) < length_tol + 0.05 * la) & (la > min_span)
-    if distinct is not None:
-        ok &= distinct
-    ip, jp, iq, jq, va, vb = ip[ok], jp[ok], iq[ok], jq[ok], va[ok], vb[ok]
+    if not exact or len(ci) > 512:
+        va = a[iq] - a[ip]
+        vb = b[jq] - b[jp]
+        la, lb = lengths(va), lengths(vb)
+        ok = (np.abs(la - lb) < length_tol + 0.05 * la) & (la > min_span)
+        if distinct is not None:
+            ok &= distinct
+        ip, jp, iq, jq, va, vb = ip[ok], jp[ok], iq[ok], jq[ok], va[ok], vb[ok]
     if len(ip) > max_hypotheses:
         pick = (np.random.default_rng(seed).choice(len(ip), max_hypotheses, replace=False)
                 if exact else slice(max_hypotheses))
@@ -245,6 +248,32 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
     mid_a = 0.5 * (a[ip] + a[iq])
     mid_b = 0.5 * (b[jp] + b[jq])
     return rs, mid_b - np.einsum("hij,hj->hi", rs, mid_a)
+
+
+def _agreeing_spans(a, b, ci, cj, length_tol: float, min_span: float):
+    """(ip, jp, iq, jq, va [K, 2], vb [K, 2]) of every pair of the k candidates (ci, cj),
+    p < q, that share neither object and whose spans agree (``two_point_hypotheses``' test),
+    in ``np.triu_indices(k, 1)``'s order; the spans' vectors and lengths read from tables of
+    each side's objects (the same subtractions and sums), not computed per pair."""
+    da, db = a[None] - a[:, None], b[None] - b[:, None]  # [n, n, 2]: da[p, q] = a[q] - a[p]
+    la, lb = lengths(da), lengths(db)
+    up = _upper_mask(len(ci))
+    span_a, span_b = la[ci[:, None], ci][up], lb[cj[:, None], cj][up]
+    ok = (np.abs(span_a - span_b) < length_tol + 0.05 * span_a) & (span_a > min_span)
+    ok &= ((ci[:, None] != ci) & (cj[:, None] != cj))[up]
+    p, q = _upper_pairs(len(ci))
+    p, q = p[ok], q[ok]
+    ip, jp, iq, jq = ci[p], cj[p], ci[q], cj[q]
+    return ip, jp, iq, jq, da[ip, iq], db[jp, jq]
+
+
+@lru_cache(maxsize=32)
+def _upper_mask(k: int) -> np.ndarray:
+    """[k, k] bool, True above the diagonal (read-only): its True in row-major order are
+    ``np.triu_indices(k, 1)``."""
+    up = np.triu(np.ones((k, k), bool), 1)
+    up.flags.writeable = False
+    return up
 
 
 @lru_cache(maxsize=32)
