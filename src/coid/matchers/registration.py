@@ -33,6 +33,8 @@ from coid.matchers.scale import (
     sparse_candidates,
 )
 
+_INTP_64 = np.dtype(np.intp) == np.dtype(np.int64)
+
 try:  # np.linalg.svd's own LAPACK gufunc (the same numbers), for ``_svd``
     from numpy.linalg._umath_linalg import svd_f as _SVD_F
 except ImportError:  # pragma: no cover - another numpy's layout
@@ -42,9 +44,13 @@ except ImportError:  # pragma: no cover - another numpy's layout
 def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
     """Rotation R [2, 2] (det +1) and t [2] minimising sum w |R a + t - b|^2."""
     # the same operations as ever, with less around them: the refits call this ~11 times a pair
-    w = np.full(len(a), 1.0 / len(a)) if w is None else w / w.sum()  # ones / n, exactly
+    if w is None:
+        w, column = _uniform(len(a))
+    else:
+        w = w / w.sum()
+        column = w[:, None]
     ca, cb = w @ a, w @ b
-    h = ((a - ca) * w[:, None]).T @ (b - cb)
+    h = ((a - ca) * column).T @ (b - cb)
     u, vt = _svd(h)
     m = vt.T @ u.T  # orthogonal: its determinant is +-1, the 2 x 2 formula exact in sign
     (m00, m01), (m10, m11) = m.tolist()
@@ -52,6 +58,14 @@ def kabsch_2d(a: np.ndarray, b: np.ndarray, w: np.ndarray | None = None):
         return m, cb - m @ ca
     r = vt.T @ np.diag([1.0, -1.0]) @ u.T
     return r, cb - r @ ca
+
+
+@lru_cache(maxsize=64)
+def _uniform(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(w [n], w [n, 1]) of equal weights, ones / n exactly (read-only, kept per n)."""
+    w = np.full(n, 1.0 / n)
+    w.flags.writeable = False
+    return w, w[:, None]
 
 
 def _svd(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -87,7 +101,7 @@ def residuals(a, b, r, t) -> np.ndarray:
 
 def _distances(moved, b) -> np.ndarray:
     """[n, m] distances between a's objects moved into b's frame [n, 2] and b's [m, 2]."""
-    diff = moved[:, None, :] - b[None]
+    diff = moved[:, None, :] - b
     return np.sqrt(np.einsum("nmk,nmk->nm", diff, diff))
 
 
@@ -105,7 +119,9 @@ def _solve(clipped, inlier: float) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     i, j = linear_sum_assignment(clipped)
     keep = clipped[i, j] < inlier
-    return i[keep].astype(np.int64, copy=False), j[keep].astype(np.int64, copy=False)
+    if _INTP_64:  # scipy's indices are np.intp: int64 already
+        return i[keep], j[keep]
+    return i[keep].astype(np.int64), j[keep].astype(np.int64)
 
 
 def refit(a, b, allowed, r, t, inlier: float, rotate: bool, iters: int = 3, first=None):
