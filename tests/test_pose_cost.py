@@ -167,7 +167,8 @@ def test_dense_support_is_the_einsum_layouts_bit_for_bit(seed):
         a, b = rng.normal(0.0, 10.0, (n, 2)), rng.normal(0.0, 10.0, (m, 2))
         rs, ts = _rotations(rng, h)
         allowed = rng.random((n, m)) < 0.7
-        weight = rng.random((n, m)) if k % 2 else None
+        weight = (rng.random((n, m)) if k % 3 == 1 else None if k % 3 == 0
+                  else rng.random((h, n, m)) < 0.8)  # one per hypothesis, as the box gate's
         got = score_poses(a, b, allowed, rs, ts, 3.0, weight)
         assert np.array_equal(got, _support_reference(a, b, allowed, rs, ts, 3.0, weight))
 

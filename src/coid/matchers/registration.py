@@ -302,10 +302,14 @@ def _upper_pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
 
 def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
     """[H] soft one-to-one inlier count of each pose (R [H, 2, 2], t [H, 2]) mapping a onto b;
-    ``weight`` [n, m] scales each candidate's contribution (an appearance likelihood, say)."""
+    ``weight`` [n, m] (or [H, n, m], one per pose) scales each candidate's contribution (an
+    appearance likelihood, say)."""
     if len(a) * len(b) > DENSE_PAIRS:
         return nearest_support(a, b, allowed, rs, ts, inlier, weight)
-    allowed = (allowed if weight is None else allowed * weight)[:, :, None]
+    allowed = allowed if weight is None else allowed * weight
+    per_pose = np.ndim(allowed) == 3  # [H, n, m]: one per hypothesis (the box cues' gate)
+    if not per_pose:
+        allowed = allowed[:, :, None]
     b2 = (b ** 2).sum(1)[None, :, None]
     out = []
     for h in blocks(len(rs), len(a) * len(b)):
@@ -323,7 +327,7 @@ def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
         s = res2 / inlier ** 2  # soft_support's values, over the other layout
         np.subtract(1.0, s, out=s)
         np.maximum(s, 0.0, out=s)
-        s *= allowed
+        s *= allowed[h].transpose(1, 2, 0) if per_pose else allowed
         # [H, n] and [H, m] in rows, as soft_support sums them
         out.append(np.minimum(np.ascontiguousarray(s.max(1).T).sum(1),
                               np.ascontiguousarray(s.max(0).T).sum(1)))
