@@ -26,6 +26,10 @@ def add_parser(sub) -> None:
     p.add_argument("--joint", action="store_true", help="a multi-agent set: joint matching of "
                    "each scene's agents (coid.match_many) as the headline, not pairwise")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--pose-truth", choices=("fit", "clean"), default="fit",
+                   help="what the pose figures and the spread's cover are measured against: "
+                   "fit, the pose fit on the true pairs (default); clean, the one the sensors' "
+                   "clean poses give (simulated data)")
     _add_protocol_arg(p)
     add_executor_args(p)
     p.set_defaults(func=on_executor(run_evaluate))
@@ -109,9 +113,14 @@ def _evaluate(args, name, data, calib, **kw):
     from coid.eval.protocol import evaluate, evaluate_authors
 
     show = not getattr(args, "no_progress", False)
+    truth = getattr(args, "pose_truth", "fit")
+    if truth == "clean" and not data.has("clean_pose"):
+        raise DataError(f"{data.source}: --pose-truth clean needs the sensors' clean poses "
+                        "('clean_pose', which coid simulate writes); this data has none")
     if _authors(args):  # refused before any network loads
-        return evaluate_authors(matcher_from_args(name, args), data, show=show)
-    return evaluate(matcher_from_args(name, args), data, calib, args.threshold, show=show, **kw)
+        return evaluate_authors(matcher_from_args(name, args), data, show=show, pose_truth=truth)
+    return evaluate(matcher_from_args(name, args), data, calib, args.threshold, show=show,
+                    pose_truth=truth, **kw)
 
 
 def run_evaluate(args) -> int:

@@ -21,7 +21,16 @@ The errors:
 - success at (1 m, 1 deg), (2 m, 2 deg), (3 m, 3 deg): both errors within the bounds (<=), and
   each bound alone.
 
-A truth needs ``MIN_TRUE`` (2) true correspondences; pairs with fewer are left out of every pose
+The truth is either the fit above (``--pose-truth fit``, the default) or, where the data has the
+sensors' noise-free poses (``clean_pose``, simulated data), the relative pose those give
+(``--pose-truth clean``: a -> b from the two cameras' clean poses; with GNSS, the correction that
+takes a's GNSS-placed world points onto b's). The fit is exactly the estimate wherever that was
+refit on exactly the true pairs, so only the clean truth can say whether a spread is too narrow.
+Either way the spread's cover is reported: per axis, the share of pairs whose |error| (at the
+RTE's reference point; yaw in degrees) lies within ``t_std`` and ``yaw_std_deg``.
+
+A truth needs ``MIN_TRUE`` (2) true correspondences (the clean one too, so that both truths
+judge the same pairs); pairs with fewer are left out of every pose
 figure and counted (``n_undefined``). A pair with a defined truth for which the method returns no
 pose (an empty side, no hypothesis) counts as a failure at every bound and as an infinite error
 in the medians (``n_no_pose``). The true pose carries the detections' own noise (depth, and GNSS
@@ -35,12 +44,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from coid.data.encounter import camera_pose
-from coid.data.types import CLASS_NAMES, Pair, yaw_of
+from coid.data.types import CLASS_NAMES, DataError, Pair, bev_basis, yaw_of
 from coid.matchers.coid import pose_matrix
 from coid.matchers.registration import kabsch_2d
 
 MIN_TRUE = 2
 BOUNDS = ((1.0, 1.0), (2.0, 2.0), (3.0, 3.0))  # (metres, degrees)
+TRUTHS = {"fit": "fit on the true pairs", "clean": "the sensors' clean poses"}
 
 
 @dataclass
@@ -52,6 +62,10 @@ class PoseError:
     object_m: np.ndarray  # [g] displacement at each of a's truly matched objects, metres
     true_yaw_deg: float = np.nan  # |yaw| and |t| of the true pose (which scenario a run is)
     true_t_m: float = np.nan
+    axis_err: np.ndarray | None = None  # [3] |error| per translation axis (at the RTE's
+    # reference point) and of yaw (degrees)
+    spread: np.ndarray | None = None  # [3] the answer's t_std and yaw_std_deg, where it has them
+    truth: str = "fit"  # a key of TRUTHS
 
 
 def is_world(pose: dict) -> bool:
@@ -72,6 +86,28 @@ def true_pose(pair: Pair, world: bool):
     return r, t, a
 
 
+def clean_true_pose(pair: Pair, world: bool):
+    """(R [2, 2], t [2]) of the true relative pose from the sensors' clean camera-to-world
+    poses: bird's-eye a -> b, or with GNSS (``world``) the correction that takes a's GNSS-placed
+    world x-y onto b's. DataError where a side lacks a clean pose (or, with GNSS, a GNSS one)."""
+    need = ("clean_pose", "gnss_pose") if world else ("clean_pose",)
+    obs = (pair.a, pair.b)
+    if any(getattr(o, k) is None for o in obs for k in need):
+        raise DataError(f"pair {pair.pair_id}: --pose-truth clean needs {' and '.join(need)} "
+                        "on both sides (simulated data has them); use --pose-truth fit")
+    ca, cb = (np.asarray(o.clean_pose, np.float64) for o in obs)
+    if world:  # b's GNSS frame of a point that a's GNSS frame places at w
+        ga, gb = (np.asarray(o.gnss_pose, np.float64) for o in obs)
+        k = gb @ np.linalg.inv(cb) @ ca @ np.linalg.inv(ga)
+        q, t = k[:3, :3], k[:3, 3]
+    else:  # a's sensor frame to b's, in each one's (u right, v forward, up) axes
+        m = np.linalg.inv(cb) @ ca
+        ba, bb = bev_basis(pair.a.frame), bev_basis(pair.b.frame)
+        q, t = bb @ m[:3, :3] @ ba.T, bb @ m[:3, 3]
+    y = yaw_of(q)  # level sensors: q turns about the vertical only
+    return np.array([[np.cos(y), -np.sin(y)], [np.sin(y), np.cos(y)]]), t[:2].copy()
+
+
 def reference_point(pair: Pair, world: bool, fallback: np.ndarray) -> np.ndarray:
     """[2] where RTE is measured: a's camera (the bird's-eye origin; its map position with GNSS,
     else the centroid of ``fallback`` where no camera pose can be had)."""
@@ -85,23 +121,45 @@ def rotation_deg(r: np.ndarray) -> float:
     return abs(float(np.degrees(yaw_of(r))))
 
 
-def pose_error(pair: Pair, pose: dict | None) -> PoseError | None:
-    """The error of ``pose`` (None: the method returned none) on ``pair``; None where the truth
-    defines no pose."""
+def pose_error(pair: Pair, pose: dict | None, truth: str = "fit") -> PoseError | None:
+    """The error of ``pose`` (None: the method returned none) on ``pair`` against ``truth``
+    (a key of ``TRUTHS``); None where the pair's true pairs define no pose."""
+    if truth not in TRUTHS:
+        raise ValueError(f"pose truth {truth!r}: expected one of {', '.join(TRUTHS)}")
     if pose is None:  # the truth's frame does not matter: only whether it is defined
         g = len(pair.ground_truth())
-        return PoseError(np.inf, np.inf, np.full(g, np.inf)) if g >= MIN_TRUE else None
+        return PoseError(np.inf, np.inf, np.full(g, np.inf), axis_err=np.full(3, np.inf),
+                         truth=truth) if g >= MIN_TRUE else None
     world = is_world(pose)
-    truth = true_pose(pair, world)
-    if truth is None:
+    fitted = true_pose(pair, world)
+    if fitted is None:
         return None
-    rt, tt, a = truth
+    rt, tt, a = fitted
+    if truth == "clean":
+        rt, tt = clean_true_pose(pair, world)
     r, t = pose_matrix(pose)
     p = reference_point(pair, world, a)
-    rte = float(np.linalg.norm((r @ p + t) - (rt @ p + tt)))
+    e = (r @ p + t) - (rt @ p + tt)
     moved = np.linalg.norm((a @ r.T + t) - (a @ rt.T + tt), axis=1)
-    return PoseError(rotation_deg(r @ rt.T), rte, moved, rotation_deg(rt),
-                     float(np.linalg.norm(tt)))
+    rre = rotation_deg(r @ rt.T)
+    spread = (np.array([*pose["t_std"], pose["yaw_std_deg"]], np.float64)
+              if "t_std" in pose and "yaw_std_deg" in pose else None)
+    return PoseError(rre, float(np.linalg.norm(e)), moved, rotation_deg(rt),
+                     float(np.linalg.norm(tt)), np.array([*np.abs(e), rre]), spread, truth)
+
+
+def spread_cover(errors: list[PoseError | None], world: bool) -> dict:
+    """``pose.spread`` of ``coid evaluate --json``: per axis, the share of the pairs with a
+    defined truth and a spread whose |error| lies within it (``n_pairs`` of them;
+    ``n_no_spread`` had a truth but no spread: no pose, or under two matches)."""
+    defined = [e for e in errors if e is not None]
+    both = [e for e in defined if e.spread is not None and e.axis_err is not None]
+    out = {"truth": TRUTHS[defined[0].truth] if defined else TRUTHS["fit"],
+           "n_pairs": len(both), "n_no_spread": len(defined) - len(both)}
+    if both:
+        hit = np.array([e.axis_err <= e.spread for e in both]).mean(0)
+        out["cover"] = dict(zip(("x", "y" if world else "z", "yaw"), map(float, hit)))
+    return out
 
 
 def success_key(m: float, deg: float) -> str:
@@ -115,7 +173,8 @@ def summary(errors: list[PoseError | None], n_no_pose: int, frame: str) -> dict:
     rre = np.array([e.rre_deg for e in defined])
     rte = np.array([e.rte_m for e in defined])
     out = {"frame": frame, "n_pairs": len(defined), "n_undefined": len(errors) - len(defined),
-           "n_no_pose": n_no_pose}
+           "n_no_pose": n_no_pose,
+           "truth": TRUTHS[defined[0].truth] if defined else TRUTHS["fit"]}
     if not defined:
         return out
     success = {}
@@ -128,7 +187,8 @@ def summary(errors: list[PoseError | None], n_no_pose: int, frame: str) -> dict:
     out.update({"rre_deg_median": float(np.median(rre)), "rte_m_median": float(np.median(rte)),
                 # an order statistic: a failure's inf must not be interpolated with
                 "rre_deg_p90": float(np.quantile(rre, 0.9, method="higher")),
-                "rte_m_p90": float(np.quantile(rte, 0.9, method="higher")), "success": success})
+                "rte_m_p90": float(np.quantile(rte, 0.9, method="higher")), "success": success,
+                "spread": spread_cover(errors, frame.startswith("world"))})
     return out
 
 
@@ -162,7 +222,16 @@ def describe(p: dict) -> list[str]:
             + f": RRE median {p['rre_deg_median']:.2f}° (90th percentile "
             f"{p['rre_deg_p90']:.2f}°), RTE median {p['rte_m_median']:.2f} m "
             f"({p['rte_m_p90']:.2f} m)",
-            f"success     {joint}; alone: {alone}"]
+            f"success     {joint}; alone: {alone}"] + spread_lines(p.get("spread"))
+
+
+def spread_lines(c: dict | None) -> list[str]:
+    if not c or "cover" not in c:
+        return []
+    axes = ", ".join(f"{k} {v:.1%}" for k, v in c["cover"].items())
+    left = f"; {c['n_no_spread']} without a spread left out" if c["n_no_spread"] else ""
+    return [f"spread      |error| ≤ spread: {axes} of {c['n_pairs']} pairs (68 % asked; "
+            f"truth: {c['truth']}{left})"]
 
 
 BY = ("run", "class", "range", "covisible", "encounter")

@@ -61,13 +61,13 @@ class Evaluation:
     fit: dict | None = None  # fit_threshold's answer on the calibration data
 
 
-def outcome(pair: Pair, m, with_encounter: bool = True) -> Outcome:
+def outcome(pair: Pair, m, with_encounter: bool = True, pose_truth: str = "fit") -> Outcome:
     gt = pair.ground_truth()
     return Outcome(pair.pair_id, pair.run, gt, m.pairs, m.confidence,
                    metrics.correct_flags(m.pairs, gt), m.scores, pair.gt_matrix(),
                    pair.a.labels_or_zeros(), np.linalg.norm(pair.a.bev, axis=1), m.extra,
                    encounter(pair) if with_encounter else "",
-                   pose.pose_error(pair, m.extra.get("relative_pose")))
+                   pose.pose_error(pair, m.extra.get("relative_pose"), pose_truth))
 
 
 def counts_of(outcomes: list[Outcome]) -> np.ndarray:
@@ -181,13 +181,14 @@ def _fingerprints(ps: PairSet, runs: set) -> set[bytes]:
 def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None = None,
              threshold: float | None = None, *, batch_average: bool = False, n_boot: int = 1000,
              breakdown: bool = True, seed: int = 0, show: bool = True, bar=None,
-             keep: bool = False, prepared: list | None = None) -> Evaluation:
+             keep: bool = False, prepared: list | None = None,
+             pose_truth: str = "fit") -> Evaluation:
     """Fit (or take) the threshold, run the matcher on ``data`` and summarise it.
 
     ``n_boot`` 0 skips the intervals (drawn with ``seed``) and ``breakdown`` False the
     per-class, per-range and per-encounter rates (a training loop's quick check); ``keep`` keeps
     the prepared outputs; ``prepared`` gives them for ``data`` (a list of pairs then), computed
-    by the caller.
+    by the caller. ``pose_truth``: what the pose figures are measured against (``pose.TRUTHS``).
     """
     fit = None
     if not len(data):
@@ -217,7 +218,8 @@ def evaluate(matcher: Matcher, data: PairSet | list[Pair], calib: PairSet | None
         t0 = time.perf_counter()
         decided = [matcher.decide(p, threshold) for p in prep]
         spent += seconds + time.perf_counter() - t0
-        outcomes.extend(outcome(pair, m, breakdown) for pair, m in zip(block, decided))
+        outcomes.extend(outcome(pair, m, breakdown, pose_truth)
+                        for pair, m in zip(block, decided))
         if keep:
             pairs.extend(block)
             kept.extend(prep)
@@ -240,7 +242,8 @@ PROTOCOLS = ("coid", "authors")
 
 def evaluate_authors(matcher: Matcher, data: PairSet | list[Pair], *, batch: int = 500,
                      breakdown: bool = True, show: bool = True, bar=None,
-                     prepared: list | None = None, keep: bool = False) -> Evaluation:
+                     prepared: list | None = None, keep: bool = False,
+                     pose_truth: str = "fit") -> Evaluation:
     """The authors' protocol (``test_rural_ours.py``): P and R per batch of ``batch`` pairs in
     file order, averaged over batches, F1 = 2·P̄·R̄/(P̄+R̄); the threshold swept over
     ``matcher.authors_grid()`` on these same pairs and the best kept (the first on ties). Its
@@ -257,7 +260,7 @@ def evaluate_authors(matcher: Matcher, data: PairSet | list[Pair], *, batch: int
     bp, br, bf = metrics.batch_averaged(counts, batch)
     best = int(np.argmax(bf))
     ev = evaluate(matcher, pairs, threshold=float(grid[best]), n_boot=0, breakdown=breakdown,
-                  show=False, keep=keep, prepared=prepared)
+                  show=False, keep=keep, prepared=prepared, pose_truth=pose_truth)
     s = ev.summary
     s["pooled"] = {k: s[k] for k in ("precision", "recall", "f1")}
     s.update({"protocol": "authors", "precision": float(bp[best]), "recall": float(br[best]),

@@ -214,7 +214,8 @@ def score_poses(a, b, allowed, rs, ts, inlier: float, weight=None):
         res2 *= -2.0
         res2 += (moved ** 2).sum(2)[:, :, None]
         res2 += b2
-        out.append(soft_support(res2, allowed, inlier))
+        # a per-hypothesis weight (the box cues' gate, [H, n, m]) goes with its block
+        out.append(soft_support(res2, allowed[h] if allowed.ndim == 3 else allowed, inlier))
     return np.concatenate(out) if out else np.zeros(0)
 
 
