@@ -16,11 +16,11 @@ import numpy as np
 METHODS = ("gnss-consensus", "geometric-nognss", "coid", "coid-nognss")
 
 
-def answers(data: str, methods=METHODS) -> dict[str, np.ndarray]:
+def answers(data: str, methods=METHODS, runs: str | None = None) -> dict[str, np.ndarray]:
     from coid.data.npz import load
     from coid.matchers.registry import get_matcher
 
-    pairs = list(load(data).pairs())
+    pairs = list(load(data).select(runs).pairs())
     out = {}
     for name in methods:
         m = get_matcher(name)
@@ -37,6 +37,7 @@ def main() -> int:
     p.add_argument("paths", nargs=2, help="DATA OUT.npz, or with --compare two answer files")
     p.add_argument("--compare", action="store_true")
     p.add_argument("--methods", nargs="+", default=list(METHODS), help="matchers to answer with")
+    p.add_argument("--runs", help="these runs only, e.g. 069-083 (default: all)")
     args = p.parse_args()
     if args.compare:
         a, b = (np.load(x) for x in args.paths)
@@ -45,7 +46,7 @@ def main() -> int:
         shown = f": {differ[:5]}" if differ else ""
         print(f"{len(a.files)} arrays, {len(differ)} differ{shown}")
         return 1 if differ else 0
-    out = answers(args.paths[0], tuple(args.methods))
+    out = answers(args.paths[0], tuple(args.methods), args.runs)
     np.savez(args.paths[1], **out)
     print(f"wrote {args.paths[1]} ({len(out)} arrays)")
     return 0

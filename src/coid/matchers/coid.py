@@ -401,7 +401,7 @@ class CoidMatcher(Matcher):
         if self.options["class_p_min"]:
             p = class_shifted(p, pair.a.labels_or_zeros(), self.options["class_p_min"],
                               float(scorer.p_min))
-        pose = pose_estimate(a, b, p, r, t, self.variant, scorer)
+        pose = pose_estimate(a, b, p, r, t, self.variant, scorer, q.poses, q.p_rank)
         if q.p_rank is not None:
             pose["ambiguous"] = q.ambiguous
             pose["rank_probability"] = float(q.p_rank[0])
@@ -512,11 +512,15 @@ def pose_matrix(pose: dict):
             np.asarray(pose["t"], np.float64).reshape(2))
 
 
-def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None) -> dict:
+def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None,
+                  poses=None, p_rank=None) -> dict:
     """The relative pose (a's frame onto b's; world-frame correction with GNSS) and its
-    uncertainty from the weighted residuals of the probable matches: ``t_std`` [x, z] (world
-    [x, y] with GNSS) and ``yaw_std_deg``, scaled by the scorer's factors (fit on training runs
-    to hold 68 % of errors, never below 1)."""
+    uncertainty: ``t_std`` [x, z] (world [x, y] with GNSS) and ``yaw_std_deg``, per axis
+    sqrt((s * residual spread)^2 + (s_rank^2 * disagreement)), with the scorer's factors s
+    and s_rank (``fit_spread_scales``: 68 % of held-out simulated errors against the clean
+    poses). The residual spread comes from the weighted residuals of the probable matches; the
+    disagreement is the ranking-probability-weighted squared offset of the other ranked
+    hypotheses (``poses``, ``p_rank``) from (R, t), 0 where there are none."""
     i, j = assign(-_logit(p), 0.0)
     w = p[i, j]
     out = {"frame": "world x-y correction" if variant == "gnss" else "bird's-eye a -> b",
@@ -526,8 +530,26 @@ def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None)
         res = b[j] - (a[i] @ r.T + t)
         var = float((w * (res ** 2).sum(1)).sum() / (2 * w.sum()))  # per axis
         spread = float((w * ((a[i] - a[i].mean(0)) ** 2).sum(1)).sum())
-        scale_t = scorer.t_std_scale if scorer is not None else np.ones(2)
-        scale_yaw = scorer.yaw_std_scale if scorer is not None else 1.0
-        out["t_std"] = [float(f * np.sqrt(var / w.sum())) for f in scale_t]
-        out["yaw_std_deg"] = float(scale_yaw * np.degrees(np.sqrt(var / max(spread, 1e-9))))
+        sd = np.array([np.sqrt(var / w.sum())] * 2
+                      + [np.degrees(np.sqrt(var / max(spread, 1e-9)))])
+        scale = np.ones(3) if scorer is None else np.array([*scorer.t_std_scale,
+                                                            scorer.yaw_std_scale])
+        rank_scale = np.zeros(3) if scorer is None else scorer.rank_std_scale
+        std = np.sqrt((scale * sd) ** 2 + rank_scale ** 2 * rank_disagreement(r, t, poses,
+                                                                               p_rank))
+        out["t_std"] = [float(std[0]), float(std[1])]
+        out["yaw_std_deg"] = float(std[2])
     return out
+
+
+def rank_disagreement(r, t, poses, p_rank) -> np.ndarray:
+    """[3] sum_h p_h * (t_h - t)^2 per axis and p_h * (yaw_h - yaw)^2 (degrees^2) over the
+    ranked hypotheses (R_h, t_h, _) of ``poses`` with probabilities ``p_rank``; zeros where
+    none were ranked."""
+    if poses is None or p_rank is None or len(poses) < 2:
+        return np.zeros(3)
+    ts = np.array([q[1] for q in poses], np.float64)
+    yaw = np.degrees(np.array([yaw_of(q[0]) for q in poses]))
+    dyaw = (yaw - np.degrees(yaw_of(r)) + 180.0) % 360.0 - 180.0
+    d2 = np.concatenate([(ts - np.asarray(t, np.float64)) ** 2, dyaw[:, None] ** 2], 1)
+    return np.asarray(p_rank, np.float64) @ d2

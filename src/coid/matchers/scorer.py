@@ -181,6 +181,9 @@ class PairScorer:
                             if pre + "t_std_scale" in w else np.ones(2))
         self.yaw_std_scale = float(w[pre + "yaw_std_scale"]) if pre + "yaw_std_scale" in w \
             else 1.0
+        # [x, z, yaw] factors on the ranked hypotheses' disagreement (absent: 0, none)
+        self.rank_std_scale = (w[pre + "rank_std_scale"].astype(np.float64)
+                               if pre + "rank_std_scale" in w else np.zeros(3))
         self.meta = str(w["meta"]) if "meta" in w else ""
 
     def logit(self, feats: np.ndarray) -> np.ndarray:

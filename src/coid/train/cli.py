@@ -92,6 +92,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    choices=("view_out",),  # coid.matchers.scorer.OPTIONAL
                    help="an optional candidate feature the MLPs also read (repeatable): "
                    "view_out, degrees outside the other vehicle's view")
+    p.add_argument("--spread-data", metavar="DATA",
+                   help="simulated pairs with the sensors' clean poses (coid simulate): the pose "
+                   "spreads are calibrated on them, per axis, to hold 68 %% of the errors "
+                   "against the clean poses (default: on the training runs against the pose "
+                   "fit on their true pairs, never below 1)")
     p.set_defaults(func=run_fit_coid)
     return p
 
@@ -101,8 +106,9 @@ def run_fit_coid(args) -> int:
     from coid.train.coid_fit import fit
 
     drop = tuple(args.drop_feature or ())
+    spread = load(args.spread_data) if args.spread_data else None
     print(dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed, drop=drop,
-                    add=tuple(args.add_feature or ())), indent=1))
+                    add=tuple(args.add_feature or ()), spread=spread), indent=1))
     return 0
 
 

@@ -6,6 +6,9 @@
    MLP trained with binary cross-entropy on ground truth; then a second round on the features
    after one round of the matcher's refinement (which uses the first round's MLP).
 3. The decision threshold p_min, fit by pooled F1 on the same training runs.
+4. The pose spreads' factors per axis: with ``spread`` (simulated pairs with clean poses), fit
+   there against the clean poses (``spread.fit_spread_scales``), the matcher at its defaults;
+   else on the training runs against the pose fit on their true pairs, never below 1.
 Needs torch (the ``nn`` extra); the result is a small ``.npz`` read by numpy alone.
 """
 
@@ -27,6 +30,7 @@ from coid.matchers.geometric import class_mask
 from coid.matchers.pose_cues import RANK_CUES
 from coid.matchers.scorer import APPEARANCE, FEATURES, OPTIONAL, cosine, embed
 from coid.train.pose_rank import cue_table, fit_ranker, fit_std_scales
+from coid.train.spread import fit_spread_scales, spread_parts
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
 RANK_HYPOTHESES = 8  # the learned re-ranking's hypotheses (checkpoints/coid.md)
@@ -132,8 +136,11 @@ def write(path, weights: dict):
     os.replace(tmp, path)
 
 
-def check_fit_inputs(data: PairSet, drop: tuple) -> None:
+def check_fit_inputs(data: PairSet, drop: tuple, spread: PairSet | None = None) -> None:
     """Refuse, in one line, what the fit cannot use, before any work."""
+    if spread is not None and not spread.has("clean_pose"):
+        raise DataError(f"--spread-data {spread.source}: has no clean poses ('clean_pose'); "
+                        "the spreads are calibrated against them (coid simulate writes them)")
     unknown = sorted(set(drop) - set(FEATURES))
     if unknown:
         raise DataError(f"--drop-feature {', '.join(unknown)}: no such candidate feature; "
@@ -147,13 +154,14 @@ def check_fit_inputs(data: PairSet, drop: tuple) -> None:
 
 
 def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple = (),
-        add: tuple = ()) -> dict:
+        add: tuple = (), spread: PairSet | None = None) -> dict:
     """Fit and write the weights to ``out``; the file appears only when complete (with its
     ``meta`` record, the completeness marker the loader checks). ``add``: optional features
-    (``scorer.OPTIONAL``) the MLPs read besides the others."""
+    (``scorer.OPTIONAL``) the MLPs read besides the others; ``spread``: the pairs the pose
+    spreads are calibrated on (above)."""
     import torch
 
-    check_fit_inputs(data, tuple(drop))
+    check_fit_inputs(data, tuple(drop), spread)
     torch.set_num_threads(1)  # the models are tiny: threads only add synchronisation
     t0 = time.time()
     pairs = list(data.pairs())
@@ -177,6 +185,8 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
         weights.update({f"{v}_{k}": val for k, val in init_mlp(len(names)).items()})
         weights[f"{v}_features"] = np.array(names)
     report = {"runs": runs, "n_pairs": len(pairs), "seed": seed}
+    if spread is not None:
+        report["spread_data"] = f"{spread.source} ({len(spread)} pairs)"
     if drop:
         report["dropped_features"] = list(drop)
     # no GNSS: the pose hypotheses' re-ranking, for `--option hypotheses=8` (the default ranks
@@ -207,7 +217,16 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
         weights[f"{v}_p_min"] = np.float64(fitted["threshold"])
         report[f"{v}_p_min"] = fitted["threshold"]
         report[f"{v}_train_f1"] = fitted["f1"]
-        t_scale, yaw_scale = fit_std_scales(matcher, seen, prepared)
+        if spread is None:
+            t_scale, yaw_scale = fit_std_scales(matcher, seen, prepared)
+        else:  # the matcher as it ships (coid-nognss re-ranks), its p_min the one just fit
+            shipped = cls(checkpoint=dict(weights))
+            parts = spread_parts(shipped, list(spread.pairs()), "clean", show)
+            scale, rank_scale = fit_spread_scales(parts)
+            t_scale, yaw_scale = scale[:2], float(scale[2])
+            weights[f"{v}_rank_std_scale"] = np.asarray(rank_scale, np.float64)
+            report[f"{v}_rank_std_scale"] = np.round(rank_scale, 3).tolist()
+            report[f"{v}_spread_pairs"] = int(len(parts["err"]))
         weights[f"{v}_t_std_scale"] = np.asarray(t_scale, np.float64)
         weights[f"{v}_yaw_std_scale"] = np.float64(yaw_scale)
         report[f"{v}_std_scale"] = [*np.round(t_scale, 3).tolist(), round(yaw_scale, 3)]
