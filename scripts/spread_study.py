@@ -31,22 +31,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from coid.data.npz import load  # noqa: E402
 from coid.matchers.registry import get_matcher  # noqa: E402
-from coid.train.spread import (  # noqa: E402
-    RANK_SCALES,
-    fit_spread_scales,
-    spread_parts,
-)
+from coid.train.spread import fit_spread_scales, spread_of, spread_parts  # noqa: E402
 
 METHODS = ("coid", "coid-nognss", "coid-nognss-track")
-RECIPES = {"residual alone": (0.0,), "+ disagreement (s_rank 1)": (1.0,),
-           "+ disagreement (s_rank chosen)": RANK_SCALES}
+RECIPES = {"residual alone": "none", "+ disagreement, s_rank 1 (mixture)": "mixture",
+           "+ disagreement, (s, s_rank) by interval score": "joint",
+           "+ disagreement, ambiguous covered as often (shipped)": "ambiguous"}
 
 
 def take(parts: dict, rows) -> dict:
     return {k: v[rows] for k, v in parts.items()}
 
 
-def held_out(fit_on: dict, judge: dict, ranks, folds: int = 3) -> dict:
+def held_out(fit_on: dict, judge: dict, rule: str, folds: int = 3) -> dict:
     """Every pair of ``judge`` scored with factors fit on ``fit_on``'s other folds' runs."""
     runs = sorted(set(judge["run"].tolist()))
     fold_of = {r: k % folds for k, r in enumerate(runs)}
@@ -55,10 +52,9 @@ def held_out(fit_on: dict, judge: dict, ranks, folds: int = 3) -> dict:
     for f in range(folds):
         train = np.array([fold_of.get(r, -1) != f for r in fit_on["run"]])
         test = np.array([fold_of[r] == f for r in judge["run"]])
-        scale, rank = fit_spread_scales(take(fit_on, train), rank_scales=ranks)
-        chosen.append((scale.round(2).tolist(), rank.tolist()))
-        t = take(judge, test)
-        spread[test] = np.sqrt((scale * t["sd"]) ** 2 + rank ** 2 * t["dis"])
+        factors = fit_spread_scales(take(fit_on, train), rule=rule)
+        chosen.append({k: v.round(2).tolist() for k, v in factors.items()})
+        spread[test] = spread_of(take(judge, test), factors)
     return row(judge, spread, chosen)
 
 
@@ -77,10 +73,10 @@ def row(parts: dict, spread: np.ndarray, chosen=None) -> dict:
     return out
 
 
-def shipped_spread(parts: dict, method: str) -> np.ndarray:
-    s = get_matcher(method).scorer
-    return np.sqrt((np.array([*s.t_std_scale, s.yaw_std_scale]) * parts["sd"]) ** 2
-                   + s.rank_std_scale ** 2 * parts["dis"])
+def factors_of(scorer) -> dict:
+    """The factors a scorer's weights carry, as ``fit_spread_scales`` gives them."""
+    return {"scale": np.array([*scorer.t_std_scale, scorer.yaw_std_scale]),
+            "ranked_scale": scorer.ranked_std_scale, "rank_scale": scorer.rank_std_scale}
 
 
 def fmt(r: dict) -> str:
@@ -101,16 +97,17 @@ def sim_study(path: str, out: Path, say) -> None:
             np.savez(f, **spread_parts(get_matcher(m), pairs, "clean", show=False))
         parts[m] = dict(np.load(f))
     say(f"\nsimulated {path}: held out by folds of whole runs, against the clean poses")
-    say(f"{'method / recipe':48} {'cover x/z/yaw':16} {'ambiguous':16} {'wrong pose':16} "
+    say(f"{'method / recipe':60} {'cover x/z/yaw':16} {'ambiguous':16} {'wrong pose':16} "
         f"{'interval score':18}")
     for m in METHODS:
         fit_on = parts["coid-nognss" if m == "coid-nognss-track" else m]
-        say(f"{m + ', shipped factors':48} {fmt(row(parts[m], shipped_spread(parts[m], m)))}")
-        say(f"{m + ', uncalibrated (1)':48} {fmt(row(parts[m], parts[m]['sd']))}")
-        for label, ranks in RECIPES.items():
-            r = held_out(fit_on, parts[m], ranks)
-            say(f"{m + ', ' + label:48} {fmt(r)}")
-            say(f"{'':48} factors per fold: {json.dumps(r['factors_per_fold'])}")
+        shipped = spread_of(parts[m], factors_of(get_matcher(m).scorer))
+        say(f"{m + ', shipped factors':60} {fmt(row(parts[m], shipped))}")
+        say(f"{m + ', uncalibrated (1)':60} {fmt(row(parts[m], parts[m]['sd']))}")
+        for label, rule in RECIPES.items():
+            r = held_out(fit_on, parts[m], rule)
+            say(f"{m + ', ' + label:60} {fmt(r)}")
+            say(f"{'':60} factors per fold: {json.dumps(r['factors_per_fold'])}")
 
 
 def cad_study(cad: str, sim: str, out: Path, say) -> None:
@@ -134,10 +131,8 @@ def cad_study(cad: str, sim: str, out: Path, say) -> None:
                 np.savez(f_parts, **spread_parts(get_matcher(m, checkpoint=str(weights)), test,
                                                  "fit", show=False))
             p = dict(np.load(f_parts))
-            s = get_matcher(m, checkpoint=str(weights)).scorer
-            scale = np.array([*s.t_std_scale, s.yaw_std_scale])
-            rows[m].append((p, np.sqrt((scale * p["sd"]) ** 2 + s.rank_std_scale ** 2
-                                       * p["dis"])))
+            factors = factors_of(get_matcher(m, checkpoint=str(weights)).scorer)
+            rows[m].append((p, spread_of(p, factors)))
     say(f"\nCAD {cad}, runs 069-083 out of fold (folds {', '.join(FOLDS)}), against the pose "
         "fit on the true pairs")
     for m in METHODS:

@@ -92,28 +92,44 @@ def test_evaluate_reports_the_cover_against_the_truth_it_used(tmp_path, capsys, 
 
 def test_the_calibrated_spread_covers_held_out_pairs_nearer_68_percent(sim_pairs):
     parts = spread_parts(get_matcher("coid-nognss"), sim_pairs, "clean", show=False)
+    assert parts["ranked"].all() and parts["dis"].any()  # the re-ranking's alternatives
     runs = sorted(set(parts["run"].tolist()))
     train = np.isin(parts["run"], runs[:2])
     fit_on = {k: v[train] for k, v in parts.items()}
     held = {k: v[~train] for k, v in parts.items()}
-    scale, rank_scale = fit_spread_scales(fit_on)
-    assert (cover(fit_on, scale, rank_scale) >= 0.68).all()  # the least factors that cover
-    calibrated = np.abs(cover(held, scale, rank_scale) - 0.68)
-    uncalibrated = np.abs(cover(held, np.ones(3), np.zeros(3)) - 0.68)
+    factors = fit_spread_scales(fit_on)
+    assert (cover(fit_on, factors) >= 0.68 - 1e-9).all()  # all of the training pairs
+    calibrated = np.abs(cover(held, factors) - 0.68)
+    one = {"scale": np.ones(3), "ranked_scale": np.ones(3), "rank_scale": np.zeros(3)}
+    uncalibrated = np.abs(cover(held, one) - 0.68)
     assert calibrated.mean() < uncalibrated.mean()
     assert (calibrated < 0.2).all()
 
 
-def test_least_scale_and_the_disagreement_term():
+def test_least_scale_and_the_rules():
     err = np.array([0.5, 1.0, 2.0, 4.0])
     sd = np.ones(4)
     assert least_scale(err, sd, np.zeros(4), 0.0, 0.5) == 1.0  # half covered at s = 1
     # the disagreement alone covers the two largest errors: s covers the smaller ones
     dis = np.array([0.0, 0.0, 4.0, 16.0])
     assert least_scale(err, sd, dis, 1.0, 1.0) == 1.0
-    parts = {"err": err[:, None].repeat(3, 1), "sd": np.ones((4, 3)), "dis": np.zeros((4, 3))}
-    scale, rank_scale = fit_spread_scales(parts, coverage=0.75)
-    assert np.allclose(scale, 2.0) and not rank_scale.any()  # nothing ranked: s_rank stays 0
+    parts = {"err": err[:, None].repeat(3, 1), "sd": np.ones((4, 3)), "dis": np.zeros((4, 3)),
+             "ranked": np.zeros(4, bool), "ambiguous": np.zeros(4, bool)}
+    f = fit_spread_scales(parts, coverage=0.75)
+    assert np.allclose(f["scale"], 2.0) and not f["rank_scale"].any()  # nothing ranked
+    # ranked pairs: a quarter ambiguous, far off, by about as much as their alternatives disagree
+    rng = np.random.default_rng(0)
+    amb = np.arange(200) >= 150
+    err = np.abs(rng.normal(0, 1, 200)) + np.where(amb, 5.0, 0.0)
+    parts = {"err": err[:, None].repeat(3, 1), "sd": np.ones((200, 3)),
+             "dis": np.where(amb, err ** 2 * rng.uniform(0.5, 1.5, 200), 0.0)[:, None]
+             .repeat(3, 1), "ranked": np.ones(200, bool), "ambiguous": amb}
+    f, none = fit_spread_scales(parts, 0.68), fit_spread_scales(parts, 0.68, rule="none")
+    assert (f["rank_scale"] > 0).all() and not none["rank_scale"].any()
+    assert (cover(parts, f) >= 0.68).all() and (cover(parts, none) >= 0.68).all()
+    assert (np.abs(cover(parts, f, amb) - 0.68) < 0.1).all()
+    assert (cover(parts, none, amb) < 0.3).all()  # the residual alone misses them
+    assert (f["ranked_scale"] < none["ranked_scale"]).all()  # the others' spreads narrower
 
 
 def test_the_spreads_change_no_decision(sim_pairs):
@@ -121,6 +137,7 @@ def test_the_spreads_change_no_decision(sim_pairs):
     w = dict(read_weights(shipped_weights("coid-nognss")))
     wide = {**w, "nognss_t_std_scale": np.array([9.0, 7.0]),
             "nognss_yaw_std_scale": np.float64(5.0),
+            "nognss_ranked_std_scale": np.array([2.0, 2.0, 2.0]),
             "nognss_rank_std_scale": np.array([3.0, 3.0, 3.0])}
     base, other = get_matcher("coid-nognss"), get_matcher("coid-nognss", checkpoint=wide)
     changed = 0

@@ -516,11 +516,12 @@ def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None,
                   poses=None, p_rank=None) -> dict:
     """The relative pose (a's frame onto b's; world-frame correction with GNSS) and its
     uncertainty: ``t_std`` [x, z] (world [x, y] with GNSS) and ``yaw_std_deg``, per axis
-    sqrt((s * residual spread)^2 + (s_rank^2 * disagreement)), with the scorer's factors s
-    and s_rank (``fit_spread_scales``: 68 % of held-out simulated errors against the clean
-    poses). The residual spread comes from the weighted residuals of the probable matches; the
-    disagreement is the ranking-probability-weighted squared offset of the other ranked
-    hypotheses (``poses``, ``p_rank``) from (R, t), 0 where there are none."""
+    sqrt((s * residual spread)^2 + s_rank^2 * disagreement). The residual spread comes from the
+    weighted residuals of the probable matches; the disagreement is the ranking-probability-
+    weighted squared offset of the ranked hypotheses (``poses``, ``p_rank``) from (R, t). The
+    scorer's factors (``train.spread``: about 68 % of simulated errors against the clean
+    poses): s_rank 0 and s ``t_std_scale``, ``yaw_std_scale`` where no hypotheses were ranked,
+    else ``ranked_std_scale`` and ``rank_std_scale``."""
     i, j = assign(-_logit(p), 0.0)
     w = p[i, j]
     out = {"frame": "world x-y correction" if variant == "gnss" else "bird's-eye a -> b",
@@ -532,9 +533,11 @@ def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None,
         spread = float((w * ((a[i] - a[i].mean(0)) ** 2).sum(1)).sum())
         sd = np.array([np.sqrt(var / w.sum())] * 2
                       + [np.degrees(np.sqrt(var / max(spread, 1e-9)))])
-        scale = np.ones(3) if scorer is None else np.array([*scorer.t_std_scale,
-                                                            scorer.yaw_std_scale])
-        rank_scale = np.zeros(3) if scorer is None else scorer.rank_std_scale
+        scale, rank_scale = np.ones(3), np.zeros(3)
+        if scorer is not None and ranked(poses, p_rank):
+            scale, rank_scale = scorer.ranked_std_scale, scorer.rank_std_scale
+        elif scorer is not None:
+            scale = np.array([*scorer.t_std_scale, scorer.yaw_std_scale])
         std = np.sqrt((scale * sd) ** 2 + rank_scale ** 2 * rank_disagreement(r, t, poses,
                                                                                p_rank))
         out["t_std"] = [float(std[0]), float(std[1])]
@@ -542,11 +545,16 @@ def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None,
     return out
 
 
+def ranked(poses, p_rank) -> bool:
+    """Whether the pose was chosen among ranked hypotheses (the learned re-ranking)."""
+    return poses is not None and p_rank is not None and len(poses) > 1
+
+
 def rank_disagreement(r, t, poses, p_rank) -> np.ndarray:
     """[3] sum_h p_h * (t_h - t)^2 per axis and p_h * (yaw_h - yaw)^2 (degrees^2) over the
     ranked hypotheses (R_h, t_h, _) of ``poses`` with probabilities ``p_rank``; zeros where
     none were ranked."""
-    if poses is None or p_rank is None or len(poses) < 2:
+    if not ranked(poses, p_rank):
         return np.zeros(3)
     ts = np.array([q[1] for q in poses], np.float64)
     yaw = np.degrees(np.array([yaw_of(q[0]) for q in poses]))

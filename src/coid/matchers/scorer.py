@@ -181,7 +181,11 @@ class PairScorer:
                             if pre + "t_std_scale" in w else np.ones(2))
         self.yaw_std_scale = float(w[pre + "yaw_std_scale"]) if pre + "yaw_std_scale" in w \
             else 1.0
-        # [x, z, yaw] factors on the ranked hypotheses' disagreement (absent: 0, none)
+        # [x, z, yaw]: where the pose was chosen among ranked hypotheses, the residual spread's
+        # factors (absent: the ones above) and the hypotheses' disagreement's (absent: 0)
+        self.ranked_std_scale = (w[pre + "ranked_std_scale"].astype(np.float64)
+                                 if pre + "ranked_std_scale" in w
+                                 else np.array([*self.t_std_scale, self.yaw_std_scale]))
         self.rank_std_scale = (w[pre + "rank_std_scale"].astype(np.float64)
                                if pre + "rank_std_scale" in w else np.zeros(3))
         self.meta = str(w["meta"]) if "meta" in w else ""

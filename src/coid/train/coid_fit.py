@@ -222,10 +222,11 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
         else:  # the matcher as it ships (coid-nognss re-ranks), its p_min the one just fit
             shipped = cls(checkpoint=dict(weights))
             parts = spread_parts(shipped, list(spread.pairs()), "clean", show)
-            scale, rank_scale = fit_spread_scales(parts)
-            t_scale, yaw_scale = scale[:2], float(scale[2])
-            weights[f"{v}_rank_std_scale"] = np.asarray(rank_scale, np.float64)
-            report[f"{v}_rank_std_scale"] = np.round(rank_scale, 3).tolist()
+            factors = fit_spread_scales(parts)
+            t_scale, yaw_scale = factors["scale"][:2], float(factors["scale"][2])
+            for k in ("ranked_scale", "rank_scale"):
+                weights[f"{v}_{k.replace('scale', 'std_scale')}"] = factors[k]
+                report[f"{v}_{k.replace('scale', 'std_scale')}"] = factors[k].round(3).tolist()
             report[f"{v}_spread_pairs"] = int(len(parts["err"]))
         weights[f"{v}_t_std_scale"] = np.asarray(t_scale, np.float64)
         weights[f"{v}_yaw_std_scale"] = np.float64(yaw_scale)
