@@ -32,7 +32,8 @@ def test_coid_recovers_a_known_correction(seed):
     assert len(got & truth) >= len(truth) - 1 and len(got - truth) <= 1
     pose = m.extra["relative_pose"]
     assert pose["t"] == pytest.approx([2.2, -1.7], abs=0.3)
-    assert len(pose["t_std"]) == 2 and all(0 < s < 0.5 for s in pose["t_std"])
+    # 0.2 m of noise on 7 pairs, times the factors calibrated on simulated errors (about 4)
+    assert len(pose["t_std"]) == 2 and all(0 < s < 1.0 for s in pose["t_std"])
     assert one_to_one(m) and ((m.confidence > 0) & (m.confidence <= 1)).all()
 
 
