@@ -4,6 +4,7 @@ true pairs, the only truth CAD has). Never reads runs 084-087.
 
     coid simulate --pairs 1200 --pairs-per-run 50 --seed 151 --out out/sim-spread
     python scripts/spread_study.py out/sim-spread [--cad ../shared/data/cad/cad-val.npz]
+        [--by-encounter out/sim-judge]
 
 Simulated: the runs in three folds (every third run); per fold the factors are fit on the other
 two (``coid.train.spread``) and judged on it, each pair held out once. Recipes: the residual
@@ -140,12 +141,31 @@ def cad_study(cad: str, sim: str, out: Path, say) -> None:
         say(f"{m:48} {fmt(row(p, np.concatenate([r[1] for r in rows[m]])))}")
 
 
+def by_encounter(path: str, say) -> None:
+    """The shipped spreads' cover per encounter on a set, against its clean poses."""
+    from coid.eval.protocol import evaluate
+
+    data = load(path)
+    say(f"\n{path}: cover x / z (y) / yaw per encounter, shipped weights, clean poses")
+    for m in METHODS:
+        ev = evaluate(get_matcher(m), data, None, n_boot=0, show=False, pose_truth="clean")
+        hits: dict[str, list] = {}
+        for o in ev.outcomes:
+            e = o.pose_error
+            if e is not None and e.spread is not None:
+                hits.setdefault(o.encounter, []).append(e.axis_err <= e.spread)
+        say(f"{m:20} " + "   ".join(f"{k} ({len(v)}): " + "/".join(
+            f"{c:.2f}" for c in np.mean(v, 0)) for k, v in sorted(hits.items())))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("sim", help="simulated pairs with clean poses (coid simulate)")
     ap.add_argument("--cad", help="CAD's file: also the out-of-fold cover on runs 069-083")
     ap.add_argument("--out", default="out/spread-study")
     ap.add_argument("--skip-sim", action="store_true")
+    ap.add_argument("--by-encounter", metavar="DIR", help="also: the shipped spreads' cover per "
+                    "encounter on this simulated set (a fresh one)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -159,6 +179,8 @@ def main():
         sim_study(args.sim, out, say)
     if args.cad:
         cad_study(args.cad, args.sim, out, say)
+    if args.by_encounter:
+        by_encounter(args.by_encounter, say)
 
 
 if __name__ == "__main__":
