@@ -54,11 +54,11 @@ def test_the_clean_truth_is_the_motion_between_the_two_cameras():
     assert np.allclose(pair.a.bev @ r.T + t, pair.b.bev, atol=1e-9)
     r, t = clean_true_pose(pair, world=True)  # a's GNSS-placed world x-y onto b's
     assert np.allclose(pair.a.world_xy @ r.T + t, pair.b.world_xy, atol=1e-9)
-    # the estimate that is the clean truth has no error against it, and a shifted one its shift
-    pose = {"frame": "bird's-eye a -> b", "yaw_deg": float(np.degrees(np.arctan2(
-        *clean_true_pose(pair, False)[0][[1, 0], 0]))), "t": [0.0, 0.0],
-        "t_std": [0.1, 0.1], "yaw_std_deg": 0.1}
-    pose["t"] = (clean_true_pose(pair, False)[1] + [0.3, -0.05]).tolist()
+    # an estimate off the clean truth by (0.3, -0.05) m has that error per axis
+    r, t = clean_true_pose(pair, world=False)
+    pose = {"frame": "bird's-eye a -> b", "yaw_deg": float(np.degrees(np.arctan2(r[1, 0],
+                                                                                r[0, 0]))),
+            "t": (t + [0.3, -0.05]).tolist(), "t_std": [0.1, 0.1], "yaw_std_deg": 0.1}
     e = pose_error(pair, pose, "clean")
     assert e.truth == "clean" and np.allclose(e.axis_err, [0.3, 0.05, 0.0], atol=1e-6)
     assert (e.axis_err <= e.spread).tolist() == [False, True, True]
