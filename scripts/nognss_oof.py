@@ -45,6 +45,8 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
     ("coid-nognss-track learned always (track_rerank)", "coid-nognss-track",
      {"hypotheses": 8, "track_rerank": True}),
     ("geometric-nognss", "geometric-nognss", {}),
+    ("coid-nognss without the road-grid prior (grid_prior=false)", "coid-nognss",
+     {"grid_prior": False}),
     ("coid-nognss visibility (hypotheses=8, rerank=visibility)", "coid-nognss",
      {"rerank": "visibility"}),
 ]

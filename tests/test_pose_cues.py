@@ -28,7 +28,7 @@ def test_the_other_vehicle_as_a_detection_supports_the_true_pose_only():
     wrong = (np.eye(2), np.array([0.0, 0.0]))
     np.testing.assert_allclose(a[1:] @ true[0].T + true[1], b, atol=1e-9)
     cues = hypothesis_cues(pair, a, b, allowed, [(*true, 2), (*wrong, 0)], DEFAULTS)
-    assert set(cues) == set(CUES)
+    assert set(cues) == set(CUES)  # the inlier and scorer cues only where asked for
     # each camera lies in the other's view; only a's detections hold a car, 1.5 m from b's
     assert cues["veh_in_view"][0] == 2 and cues["veh_hit"][0] == 1
     assert cues["veh_dist"][0] == pytest.approx(1.5 + 20.0)  # no car near a's camera: 20 m
@@ -118,3 +118,45 @@ def test_a_track_re_ranks_only_where_it_has_no_prior():
         prior = fresh[0][:2]
         kept, p_kept = m.ranked_poses(a, b, allowed, None, prior, pair)
         assert (len(kept) > 1) == many_with_prior and (p_kept is not None) == many_with_prior
+
+
+def test_the_inliers_appearance_and_the_scorer_tell_two_equal_supports_apart():
+    # two hypotheses each align two of a's objects onto b's; the HOG cosine and the scorer
+    # favour the first one's pairs
+    from coid.matchers.pose_cues import inlier_cues, scorer_cues
+
+    a = np.array([[0.0, 10.0], [4.0, 10.0], [0.0, 20.0], [4.0, 20.0]])
+    b = a[:2].copy()
+    allowed = np.ones((4, 2), bool)
+    rs = np.stack([np.eye(2), np.eye(2)])
+    ts = np.array([[0.0, 0.0], [0.0, -10.0]])  # the first maps a0, a1 onto b; the second a2, a3
+    hog = np.array([[0.9, 0.1], [0.1, 0.9], [0.2, 0.1], [0.1, 0.2]])
+    got = inlier_cues(a, b, allowed, rs, ts, 3.0, hog=hog)
+    assert got["hog_inlier"][0] > got["hog_inlier"][1]
+    assert got["rms"].tolist() == [0.0, 0.0] and got["tight"].tolist() == [2.0, 2.0]
+    probs = {0: np.where(hog > 0.5, 0.9, 0.05), 1: np.full((4, 2), 0.3)}
+    poses = [(rs[0], ts[0], 2), (rs[1], ts[1], 2)]
+    sc = scorer_cues(poses, lambda r, t, n: probs[int(t[1] != 0)], p_min=0.5)
+    assert sc["n_probable"].tolist() == [2.0, 0.0] and sc["gain"][0] > 0 == sc["gain"][1]
+
+
+def test_the_mlp_ranker_learns_a_cue_that_matters_only_against_the_pairs_best():
+    from coid.train.pose_rank import fit_mlp_ranker, mlp_scores
+
+    rng = np.random.default_rng(1)
+    x, right, group = [], [], []
+    for g in range(150):
+        cue = rng.normal(0, 1, (5, 2))
+        k = rng.integers(5)
+        cue[k, 0] = cue[:, 0].max() + 1.0  # right: the pair's largest first cue, by a margin
+        x.append(cue)
+        right.append(np.arange(5) == k)
+        group.append(np.full(5, g))
+    x, right, group = np.concatenate(x), np.concatenate(right), np.concatenate(group)
+    model = fit_mlp_ranker(x[:500], right[:500], group[:500], hidden=4)
+    again = fit_mlp_ranker(x[:500], right[:500], group[:500], hidden=4)
+    assert all(np.array_equal(model[k], again[k]) for k in model)  # seeded: reproducible
+    s = mlp_scores(model, x[500:], group[500:])
+    top = [np.flatnonzero(group[500:] == g)[np.argmax(s[group[500:] == g])]
+           for g in np.unique(group[500:])]
+    assert right[500:][top].mean() > 0.9  # held-out pairs

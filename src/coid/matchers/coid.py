@@ -30,7 +30,7 @@ from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
 from coid.matchers.gnss_pose import best_by_assignment, translation_hypotheses
-from coid.matchers.pose_cues import hypothesis_cues, rank_scores
+from coid.matchers.pose_cues import GRID_CUES, hypothesis_cues, rank_scores
 from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
@@ -84,6 +84,10 @@ DEFAULTS = {
     # best poses (off: it cost 0.001 F1 out of fold, the model card)
     "ambiguity": 0.5,
     "prune_ambiguous": False,
+    # learned re-ranking: read the road-layout prior (pose_cues.GRID_CUES: relative yaws near
+    # a multiple of 90 degrees, as on CAD's and the simulator's street grids); False where
+    # streets meet at other angles
+    "grid_prior": True,
     "visibility_weight": 0.5,
     "visibility_range": 30.0,  # m
     "fov_deg": 120.0,  # the cameras' horizontal field of view (CAD's)
@@ -194,9 +198,11 @@ class CoidMatcher(Matcher):
     def initial_pose(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None, gate=None):
         return self.ranked_poses(a, b, allowed, s_app, prior, pair, scorer, gate)[0][0]
 
-    def ranked_poses(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None, gate=None):
+    def ranked_poses(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None, gate=None,
+                     hog=None):
         """(poses [(R, t, n_inliers), ...] best first, their ranking probabilities [H] or None):
-        the learned re-ranking where the scorer has one, else ``pose_hypotheses``' order."""
+        the learned re-ranking where the scorer has one, else ``pose_hypotheses``' order;
+        ``hog``: the pair's HOG cosines [n, m], which the appearance cues read."""
         k = int(self.options["hypotheses"])
         if prior is not None and self.options["track"] and not self.options["track_rerank"]:
             k = 1  # the track's own last pose outranks the cues (out of fold, the model card)
@@ -207,8 +213,10 @@ class CoidMatcher(Matcher):
                                      fov=self.fovs(pair) if pair else None)
         if not learned or len(poses) == 1:
             return poses, None
-        score = rank_scores(hypothesis_cues(pair, a, b, allowed, poses, self.options, tuple(rank)),
-                            rank)
+        cues = hypothesis_cues(pair, a, b, allowed, poses, self.options, tuple(rank), s_app, hog)
+        if not self.options["grid_prior"]:  # a constant within the pair ranks nothing
+            cues.update({c: np.zeros(len(poses)) for c in GRID_CUES})
+        score = rank_scores(cues, rank)
         if prior is not None and self.options["pose_prior_weight"]:
             rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
             score = score + prior_bonus(a, rs, ts, prior, self.options["pose_prior_weight"],
@@ -341,7 +349,8 @@ class CoidMatcher(Matcher):
             allowed = allowed & (cues.gate() if self.variant == "gnss" else cues.size_ok)
             gate = None if self.variant == "gnss" else cues.hypothesis_gate
         prior = self.prior(pair)
-        q.poses, q.p_rank = self.ranked_poses(a, b, allowed, s_app, prior, pair, q.scorer, gate)
+        q.poses, q.p_rank = self.ranked_poses(a, b, allowed, s_app, prior, pair, q.scorer, gate,
+                                              q.hog)
         q.r, q.t, q.n_in = q.poses[0]
         q.ambiguous = bool(q.p_rank is not None and q.p_rank[0] < self.options["ambiguity"])
         if self.options["pose"] == "truth":

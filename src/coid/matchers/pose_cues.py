@@ -15,6 +15,20 @@ at what else each hypothesis (R, t) (a's bird's-eye frame onto b's) implies:
   but not counting those in the shadow of a nearer object (or of the observing vehicle).
 - ``first``, ``vis_first``: the hypothesis the support (and any prior) ranked first, and the one
   the visibility re-ranking (support - visibility_weight * lone objects in view) would choose.
+- ``gain``, ``n_probable``, ``p_mean``: what the learned scorer makes of the candidates after
+  each hypothesis: the summed log-odds beyond p_min of its one-to-one assignment (what the
+  decision maximises), how many matches it decides, and their mean probability. Appearance and
+  classes enter here; they need the scorer (``probabilities``), so only where it is given.
+- ``app_inlier``, ``hog_inlier``: the learned appearance similarity (s_app) and the HOG cosine of
+  the hypothesis's inlier assignment, less the pair's mean (no scorer needed, only s_app/hog).
+- ``rms``, ``tight``: the inliers' root-mean-square residual, and how many lie within a metre.
+- ``near_lone``: ``occluded_lone`` within ``NEAR_RANGE`` of its viewer, where a miss is surest.
+- ``grid_dev``, ``off_grid``: a road-layout prior, not evidence: on a grid of streets (CAD's
+  town, the simulator's crossings) two vehicles' headings differ by about a multiple of 90
+  degrees, a chance alignment's by anything. ``grid_dev`` is the hypothesis's relative yaw's
+  distance to the nearest multiple (degrees), ``off_grid`` whether it exceeds ``GRID_TOL_DEG``.
+  Where streets meet at other angles it is wrong: the option ``grid_prior`` False makes both
+  cues the same for every hypothesis of a pair, so that they no longer rank.
 - ``height``: both sensors sit at about the same height above the road, so matched objects
   have about the same height in their sensor frames (``Observation.height``).
 
@@ -40,12 +54,21 @@ VEHICLE_NEAR = 4.0  # m, camera to its vehicle's detected centre (mounting offse
 VEHICLE_RANGE = 100.0  # m: the two vehicles are 28-60 m apart in most of CAD's pairs
 VEHICLE_MISS_RANGE = 40.0  # m: nearer than this, an unoccluded vehicle is expected detected
 CAR_WIDTH = 2.0  # m, the shadow an occluder casts
+NEAR_RANGE = 15.0  # m: an unoccluded object nearer than this is seldom missed
+GRID_TOL_DEG = 10.0  # the true relative yaw of 95 % of CAD's pairs 069-083 lies this near k * 90
 CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone",
-        "veh_in_view", "veh_hit", "veh_dist", "veh_miss", "height", "height_bad")
+        "veh_in_view", "veh_hit", "veh_dist", "veh_miss", "grid_dev", "off_grid", "height",
+        "height_bad")
+INLIER_CUES = ("rms", "tight", "near_lone")  # geometry of each hypothesis's inliers
+APPEARANCE_CUES = ("app_inlier", "hog_inlier")  # need s_app / hog
+SCORER_CUES = ("gain", "n_probable", "p_mean")  # need the scorer's probabilities
 # the ones the learned re-ranking reads: chosen out of fold over three folds of whole runs
-# 069-083 and on simulated follow-the-leader pairs (the model card, checkpoints/coid.md)
+# 069-083 and on simulated follow-the-leader pairs (the model card, checkpoints/coid.md); a
+# ranker fit without appearance (coid-noapp.npz) reads GEOMETRY_RANK_CUES
 RANK_CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone",
-             "veh_hit", "veh_miss")
+             "veh_hit", "veh_miss", "grid_dev", "off_grid")
+GRID_CUES = ("grid_dev", "off_grid")  # the road-layout prior, which the option grid_prior drops
+GEOMETRY_RANK_CUES = tuple(c for c in RANK_CUES if c not in APPEARANCE_CUES)
 
 
 def _vehicle(points, labels, cameras, fov_deg):
@@ -77,10 +100,12 @@ def shadowed(p, occluders, width: float = CAR_WIDTH) -> np.ndarray:
     return ((ro[..., None, :] < rp[..., :, None] - 1.0) & (ang < half)).any(-1)
 
 
-def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str, np.ndarray]:
+def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES, s_app=None, hog=None,
+                    probabilities=None, p_min: float = 0.5) -> dict[str, np.ndarray]:
     """{cue: [H]} for the poses [(R, t, n_inliers), ...] of a pair (a, b: [n, 2], [m, 2]), all
-    hypotheses at once; the height cues (an assignment per pose) only where ``names`` holds
-    them."""
+    hypotheses at once; the height, inlier, appearance and scorer cues (an assignment per pose)
+    only where ``names`` holds them; ``s_app``, ``hog`` [n, m]; ``probabilities(R, t, n_in)``
+    -> p [n, m], the scorer's after a pose."""
     inlier, rng = options["inlier"], options["visibility_range"]
     fov_a, fov_b = view_fovs(pair, options["fov_deg"], options["lidar_fov_deg"])
     rs = np.stack([q[0] for q in poses])
@@ -104,6 +129,9 @@ def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str
     out["veh_hit"] = (ha.astype(np.float64) + hb)
     out["veh_dist"] = da + db
     out["veh_miss"] = (ma.astype(np.float64) + mb)
+    yaw = np.degrees(np.arctan2(rs[:, 1, 0], rs[:, 0, 0]))
+    out["grid_dev"] = np.abs(yaw - 90.0 * np.round(yaw / 90.0))
+    out["off_grid"] = (out["grid_dev"] > GRID_TOL_DEG).astype(np.float64)
     if "height" in names:
         ya, yb = pair.a.height, pair.b.height
         for h, r, t in zip(range(len(poses)), rs, ts):
@@ -112,8 +140,51 @@ def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES) -> dict[str
                 dy = np.abs(ya[i] - yb[j])
                 out["height"][h] = float(dy.mean())
                 out["height_bad"][h] = float((dy > 1.0).sum())
+    if set(names) & {*INLIER_CUES, *APPEARANCE_CUES}:
+        near = ((va & ~shadowed(a_in_b, occ_b) & (np.linalg.norm(a_in_b, axis=-1) < NEAR_RANGE))
+                .sum(1) + (vb & ~shadowed(b_in_a, occ_a)
+                           & (np.linalg.norm(b_in_a, axis=-1) < NEAR_RANGE)).sum(1))
+        out.update(inlier_cues(a, b, allowed, rs, ts, inlier, s_app, hog))
+        out["near_lone"] = near.astype(np.float64)
+    if probabilities is not None and set(names) & set(SCORER_CUES):
+        out.update(scorer_cues(poses, probabilities, p_min))
     vis = out["support"] - options["visibility_weight"] * out["lone_in_view"]
     out["vis_first"][int(np.argmax(vis))] = 1.0
+    return out
+
+
+def inlier_cues(a, b, allowed, rs, ts, inlier: float, s_app=None, hog=None) -> dict:
+    """{rms, tight, app_inlier, hog_inlier: [H]} of each pose's one-to-one inlier assignment."""
+    out = {c: np.zeros(len(rs)) for c in (*INLIER_CUES[:2], *APPEARANCE_CUES)}
+    mean_app = float(s_app[allowed].mean()) if s_app is not None and allowed.any() else 0.0
+    mean_hog = float(hog[allowed].mean()) if hog is not None and allowed.any() else 0.0
+    for h, (r, t) in enumerate(zip(rs, ts)):
+        d = residuals(a, b, r, t)
+        i, j = assign(np.where(allowed, d, np.inf), inlier)
+        if not len(i):
+            out["rms"][h] = inlier
+            continue
+        out["rms"][h] = float(np.sqrt((d[i, j] ** 2).mean()))
+        out["tight"][h] = float((d[i, j] < 1.0).sum())
+        if s_app is not None:
+            out["app_inlier"][h] = float((s_app[i, j] - mean_app).sum())
+        if hog is not None:
+            out["hog_inlier"][h] = float((hog[i, j] - mean_hog).sum())
+    return out
+
+
+def scorer_cues(poses, probabilities, p_min: float) -> dict:
+    """{gain, n_probable, p_mean: [H]}: the scorer's one-to-one assignment beyond p_min after each
+    pose (``gnss_pose.assignment_gain``'s sum, its size, its mean probability)."""
+    out = {c: np.zeros(len(poses)) for c in SCORER_CUES}
+    z0 = float(np.log(p_min / (1 - p_min)))
+    for h, (r, t, n_in) in enumerate(poses):
+        p = probabilities(r, t, n_in)
+        z = np.log(np.clip(p, 1e-6, 1 - 1e-6) / np.clip(1 - p, 1e-6, None))
+        i, j = assign(-z, -z0)
+        out["gain"][h] = float((z[i, j] - z0).sum())
+        out["n_probable"][h] = float(len(i))
+        out["p_mean"][h] = float(p[i, j].mean()) if len(i) else 0.0
     return out
 
 

@@ -24,7 +24,7 @@ from coid.data.types import DataError
 from coid.eval.protocol import fit_threshold, prepare_all
 from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import RANK_CUES
+from coid.matchers.pose_cues import GEOMETRY_RANK_CUES, RANK_CUES
 from coid.matchers.scorer import APPEARANCE, FEATURES, OPTIONAL, cosine, embed
 from coid.train.pose_rank import cue_table, fit_ranker, fit_std_scales
 
@@ -132,6 +132,18 @@ def write(path, weights: dict):
     os.replace(tmp, path)
 
 
+def fit_rank(weights: dict, pairs, appearance: bool, show: bool = True) -> dict:
+    """Fit coid-nognss's pose re-ranking into ``weights`` (``nognss_rank_cues``, ``_w``) at
+    ``RANK_HYPOTHESES``: the cues ``RANK_CUES``, or ``GEOMETRY_RANK_CUES`` for weights that read
+    no appearance. It reads no MLP, so it can be refit on its own. Returns {cue: weight}."""
+    names = RANK_CUES if appearance else GEOMETRY_RANK_CUES
+    x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights),
+                                                  hypotheses=RANK_HYPOTHESES), pairs, show, names)
+    weights["nognss_rank_cues"] = np.array(names)
+    weights["nognss_rank_w"] = fit_ranker(x, right, group)
+    return dict(zip(names, weights["nognss_rank_w"].round(4).tolist()))
+
+
 def check_fit_inputs(data: PairSet, drop: tuple) -> None:
     """Refuse, in one line, what the fit cannot use, before any work."""
     unknown = sorted(set(drop) - set(FEATURES))
@@ -179,13 +191,7 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
     report = {"runs": runs, "n_pairs": len(pairs), "seed": seed}
     if drop:
         report["dropped_features"] = list(drop)
-    # no GNSS: the pose hypotheses' re-ranking, for `--option hypotheses=8` (the default ranks
-    # no hypotheses, so the ranker is fit at the option's value)
-    x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights),
-                                                  hypotheses=RANK_HYPOTHESES), pairs, show)
-    weights["nognss_rank_cues"] = np.array(RANK_CUES)
-    weights["nognss_rank_w"] = fit_ranker(x, right, group)
-    report["nognss_rank_w"] = dict(zip(RANK_CUES, weights["nognss_rank_w"].round(4).tolist()))
+    report["nognss_rank_w"] = fit_rank(weights, pairs, "hog_cos" in names, show)
     for v, cls in VARIANTS.items():
         for rnd, use_scorer in enumerate((False, True)):
             xs, ys = [], []

@@ -15,8 +15,9 @@ import numpy as np
 from coid.data.progress import progress
 from coid.data.types import yaw_of
 from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import RANK_CUES, hypothesis_cues
+from coid.matchers.pose_cues import APPEARANCE_CUES, RANK_CUES, hypothesis_cues
 from coid.matchers.registration import kabsch_2d
+from coid.matchers.scorer import cosine
 
 GOOD_M, GOOD_DEG = 2.0, 2.0  # a hypothesis this close to the true pose counts as right
 
@@ -42,7 +43,9 @@ def cue_table(matcher, pairs, show=True, names=RANK_CUES):
         r0, t0 = kabsch_2d(a[gt[:, 0]], b[gt[:, 1]])
         allowed = class_mask(pair)
         poses = matcher.pose_hypotheses(a, b, allowed, None, None, k, rerank=False)
-        cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, names)
+        hog = (cosine(pair.a.features, pair.b.features)
+               if set(names) & set(APPEARANCE_CUES) else None)
+        cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, names, hog=hog)
         xs.append(np.stack([cues[c] for c in names], 1))
         ys.append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
                    and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
@@ -114,3 +117,72 @@ def fit_std_scales(matcher, pairs, prepared, coverage: float = 0.68):
     if matcher.variant == "gnss":  # its yaw is not estimated (GNSS's own, 0.2 deg)
         yaw_scale = 1.0
     return t_scale, yaw_scale
+
+
+def _softmax_groups(s, inv, right, n_groups):
+    """(loss, d loss / d s) of the within-group softmax putting its mass on the right rows."""
+    top = np.full(n_groups, -np.inf)
+    np.maximum.at(top, inv, s)
+    e = np.exp(s - top[inv])
+    z, hit = np.zeros(n_groups), np.zeros(n_groups)
+    np.add.at(z, inv, e)
+    np.add.at(hit, inv, e * right)
+    return (-(np.log(hit) - np.log(z)).mean(),
+            (e / z[inv] - e * right / hit[inv]) / n_groups)
+
+
+def relative_cues(x, group) -> np.ndarray:
+    """[N, 2C]: the cues and each less its group's largest (what a hypothesis has against the
+    best rival of its own pair), the input of ``fit_mlp_ranker``."""
+    _, inv = np.unique(group, return_inverse=True)
+    top = np.full((inv.max() + 1, x.shape[1]), -np.inf)
+    np.maximum.at(top, inv, x)
+    return np.concatenate([x, x - top[inv]], 1)
+
+
+L2_LINEAR = 1e-3  # fit_ranker's
+
+
+def fit_mlp_ranker(x, right, group, hidden: int = 8, l2: float = 1e-2, seed: int = 0) -> dict:
+    """A one-hidden-layer ranker, score = w . z + v . tanh(W z + c), z the standardised
+    ``relative_cues``, fit by the same within-pair softmax as ``fit_ranker`` (L-BFGS from a
+    seeded start: the same data gives the same weights); ``l2`` on the hidden layer's weights,
+    ``fit_ranker``'s on the linear part. Returns {mu, sd, w, W, c, v}."""
+    from scipy.optimize import minimize
+
+    x = relative_cues(x, group)
+    _, inv = np.unique(group, return_inverse=True)
+    has = np.zeros(inv.max() + 1, bool)
+    np.logical_or.at(has, inv, right)
+    keep = has[inv]
+    x, right = x[keep], right[keep]
+    inv = np.unique(inv[keep], return_inverse=True)[1]
+    n_groups, d = inv.max() + 1, x.shape[1]
+    mu, sd = x.mean(0), x.std(0) + 1e-9
+    z = (x - mu) / sd
+    shapes = [(d,), (hidden, d), (hidden,), (hidden,)]
+    sizes = [int(np.prod(s)) for s in shapes]
+
+    def unpack(theta):
+        return [p.reshape(s) for p, s in zip(np.split(theta, np.cumsum(sizes)[:-1]), shapes)]
+
+    def loss(theta):
+        w, wh, c, v = unpack(theta)
+        h = np.tanh(z @ wh.T + c)
+        value, ds = _softmax_groups(z @ w + h @ v, inv, right, n_groups)
+        dh = ds[:, None] * v[None] * (1 - h ** 2)
+        grads = [z.T @ ds + 2 * L2_LINEAR * w, dh.T @ z + 2 * l2 * wh, dh.sum(0),
+                 h.T @ ds + 2 * l2 * v]
+        return (value + L2_LINEAR * w @ w + l2 * ((wh ** 2).sum() + v @ v),
+                np.concatenate([g.ravel() for g in grads]))
+
+    theta0 = np.random.default_rng(seed).normal(0.0, 0.1, sum(sizes))
+    w, wh, c, v = unpack(minimize(loss, theta0, jac=True, method="L-BFGS-B",
+                                  options={"maxiter": 500}).x)
+    return {"mu": mu, "sd": sd, "w": w, "W": wh, "c": c, "v": v}
+
+
+def mlp_scores(model: dict, x, group) -> np.ndarray:
+    """[N] scores of ``fit_mlp_ranker``'s model on the cues x [N, C] grouped by pair."""
+    z = (relative_cues(x, group) - model["mu"]) / model["sd"]
+    return z @ model["w"] + np.tanh(z @ model["W"].T + model["c"]) @ model["v"]
