@@ -29,6 +29,7 @@ from coid.matchers.pose_cues import (
     RANK_CUES,
     SCORER_CUES,
     hypothesis_cues,
+    mlp_scores,
 )
 from coid.matchers.registration import kabsch_2d
 from coid.train.pose_rank import (
@@ -37,16 +38,17 @@ from coid.train.pose_rank import (
     angle_diff,
     fit_mlp_ranker,
     fit_ranker,
-    mlp_scores,
     yaw_deg,
 )
 
 FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
 TABLED = (*(c for c in CUES if not c.startswith("height")), *INLIER_CUES, *APPEARANCE_CUES,
           *SCORER_CUES)
-SHIPPED = tuple(c for c in RANK_CUES if c != "hog_inlier")  # the third round's
+SHIPPED = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone",
+           "veh_hit", "veh_miss")  # the third round's RANK_CUES
 SETS = {
-    "shipped RANK_CUES": SHIPPED,
+    "round three's RANK_CUES": SHIPPED,
+    "RANK_CUES (this round's)": RANK_CUES,
     "+ gain": SHIPPED + ("gain",),
     "+ scorer cues": SHIPPED + SCORER_CUES,
     "+ appearance": SHIPPED + APPEARANCE_CUES,
@@ -57,12 +59,11 @@ SETS = {
     "+ hog_inlier": SHIPPED + ("hog_inlier",),
     "+ grid_dev": SHIPPED + ("grid_dev",),
     "+ off_grid": SHIPPED + ("off_grid",),
-    "+ grid_dev, off_grid": SHIPPED + ("grid_dev", "off_grid"),
-    "+ grid_dev, off_grid, gain": SHIPPED + ("grid_dev", "off_grid", "gain"),
-    "+ grid_dev, off_grid, hog_inlier": SHIPPED + ("grid_dev", "off_grid", "hog_inlier"),
-    "+ grid_dev, off_grid, hog_inlier, gain": SHIPPED + ("grid_dev", "off_grid", "hog_inlier",
-                                                         "gain"),
-    "+ grid_dev, off_grid, veh_in_view": SHIPPED + ("grid_dev", "off_grid", "veh_in_view"),
+    "+ grid_dev, off_grid (= RANK_CUES)": SHIPPED + ("grid_dev", "off_grid"),
+    "+ grid, gain": SHIPPED + ("grid_dev", "off_grid", "gain"),
+    "+ grid, hog_inlier": SHIPPED + ("grid_dev", "off_grid", "hog_inlier"),
+    "+ grid, hog_inlier, gain": SHIPPED + ("grid_dev", "off_grid", "hog_inlier", "gain"),
+    "+ grid, veh_in_view": SHIPPED + ("grid_dev", "off_grid", "veh_in_view"),
     "+ hog_inlier, gain": SHIPPED + ("hog_inlier", "gain"),
     "+ hog_inlier, gain, rms": SHIPPED + ("hog_inlier", "gain", "rms"),
     "+ hog_inlier, rms": SHIPPED + ("hog_inlier", "rms"),
@@ -128,7 +129,7 @@ def main():
     ap.add_argument("--ranker", choices=("logit", "mlp"), default="logit")
     ap.add_argument("--hidden", type=int, default=8)
     ap.add_argument("--l2", type=float, default=1e-2, help="the MLP ranker's hidden layer")
-    ap.add_argument("--logit-l2", type=float, default=1e-3)
+    ap.add_argument("--logit-l2", type=float, default=1e-3, help="also the MLP's linear part")
     ap.add_argument("--only", help="cue sets whose label contains this")
     ap.add_argument("--honest", action="store_true",
                     help="the ranker's training cues from scorers that never saw their pairs: "
@@ -169,7 +170,7 @@ def main():
                 yr = np.concatenate([q["right"] for q in parts])
                 gr = np.concatenate([parts[0]["group"], parts[1]["group"] + len(parts[0]["run"])])
             if args.ranker == "mlp":
-                model = fit_mlp_ranker(xr, yr, gr, args.hidden, args.l2)
+                model = fit_mlp_ranker(xr, yr, gr, args.hidden, args.l2, l2_linear=args.logit_l2)
                 score = mlp_scores(model, x, t["group"])
             else:
                 score = x @ fit_ranker(xr, yr, gr, args.logit_l2)

@@ -141,7 +141,8 @@ def test_the_inliers_appearance_and_the_scorer_tell_two_equal_supports_apart():
 
 
 def test_the_mlp_ranker_learns_a_cue_that_matters_only_against_the_pairs_best():
-    from coid.train.pose_rank import fit_mlp_ranker, mlp_scores
+    from coid.matchers.pose_cues import mlp_scores
+    from coid.train.pose_rank import fit_mlp_ranker
 
     rng = np.random.default_rng(1)
     x, right, group = [], [], []

@@ -30,7 +30,7 @@ from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
 from coid.matchers.gnss_pose import best_by_assignment, translation_hypotheses
-from coid.matchers.pose_cues import GRID_CUES, hypothesis_cues, rank_scores
+from coid.matchers.pose_cues import GRID_CUES, hypothesis_cues
 from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
@@ -213,10 +213,10 @@ class CoidMatcher(Matcher):
                                      fov=self.fovs(pair) if pair else None)
         if not learned or len(poses) == 1:
             return poses, None
-        cues = hypothesis_cues(pair, a, b, allowed, poses, self.options, tuple(rank), s_app, hog)
-        if not self.options["grid_prior"]:  # a constant within the pair ranks nothing
+        cues = hypothesis_cues(pair, a, b, allowed, poses, self.options, rank.names, s_app, hog)
+        if not self.options["grid_prior"]:  # the same for every hypothesis: no road grid
             cues.update({c: np.zeros(len(poses)) for c in GRID_CUES})
-        score = rank_scores(cues, rank)
+        score = rank.scores(cues)
         if prior is not None and self.options["pose_prior_weight"]:
             rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
             score = score + prior_bonus(a, rs, ts, prior, self.options["pose_prior_weight"],

@@ -32,8 +32,9 @@ at what else each hypothesis (R, t) (a's bird's-eye frame onto b's) implies:
 - ``height``: both sensors sit at about the same height above the road, so matched objects
   have about the same height in their sensor frames (``Observation.height``).
 
-``hypothesis_cues`` returns them as arrays over the hypotheses; ``rank_scores`` combines them
-with weights fit out of fold (``coid fit-coid``) into one score per hypothesis.
+``hypothesis_cues`` returns them as arrays over the hypotheses; a ``Ranker`` (fit by ``coid
+fit-coid``) combines them into one score per hypothesis: linearly (``rank_scores``), or by a
+small MLP on each cue and its difference to the pair's best (``relative_cues``).
 """
 
 from __future__ import annotations
@@ -191,3 +192,47 @@ def scorer_cues(poses, probabilities, p_min: float) -> dict:
 def rank_scores(cues: dict[str, np.ndarray], weights: dict[str, float]) -> np.ndarray:
     """[H] sum of weight * cue (the support's weight is among them)."""
     return sum(float(w) * np.asarray(cues[c], np.float64) for c, w in weights.items())
+
+
+def relative_cues(x, group) -> np.ndarray:
+    """[N, 2C]: the cues x [N, C] and each less its group's largest (what a hypothesis has
+    against the best rival of its own pair), the MLP ranker's input."""
+    _, inv = np.unique(group, return_inverse=True)
+    top = np.full((inv.max() + 1, x.shape[1]), -np.inf)
+    np.maximum.at(top, inv, x)
+    return np.concatenate([x, x - top[inv]], 1)
+
+
+class Ranker:
+    """The learned re-ranking a weights file holds: ``names`` (the cues read) and either linear
+    weights on them or an MLP {mu, sd, w, W, c, v} (``train.pose_rank.fit_mlp_ranker``):
+    score = w . z + v . tanh(W z + c), z the standardised ``relative_cues``."""
+
+    def __init__(self, names, linear=None, mlp: dict | None = None):
+        self.names = tuple(str(c) for c in names)
+        self.linear = None if linear is None else dict(zip(self.names, map(float, linear)))
+        self.mlp = mlp
+
+    @classmethod
+    def of(cls, w, pre: str):
+        """The ranker stored under ``pre`` (``nognss_``) in weights ``w``, or None."""
+        if pre + "rank_mlp_w" in w:
+            return cls(w[pre + "rank_cues"],
+                       mlp={k: np.asarray(w[f"{pre}rank_mlp_{k}"], np.float64)
+                            for k in ("mu", "sd", "w", "W", "c", "v")})
+        if pre + "rank_w" in w:
+            return cls(w[pre + "rank_cues"], linear=w[pre + "rank_w"])
+        return None
+
+    def scores(self, cues: dict[str, np.ndarray]) -> np.ndarray:
+        """[H] scores of one pair's hypotheses from their cues."""
+        if self.linear is not None:
+            return rank_scores(cues, self.linear)
+        x = np.stack([np.asarray(cues[c], np.float64) for c in self.names], 1)
+        return mlp_scores(self.mlp, x, np.zeros(len(x), np.int64))
+
+
+def mlp_scores(model: dict, x, group) -> np.ndarray:
+    """[N] the MLP ranker's scores of cues x [N, C] grouped by pair (``group`` [N])."""
+    z = (relative_cues(x, group) - model["mu"]) / model["sd"]
+    return z @ model["w"] + np.tanh(z @ model["W"].T + model["c"]) @ model["v"]

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from coid.data.types import DataError
+from coid.matchers.pose_cues import Ranker
 
 FEATURES = ("residual", "residual_norm", "row_margin", "col_margin", "s_app", "hog_cos",
             "same_class", "person_a", "large_a", "range_a", "range_b", "n_inliers", "n_a", "n_b")
@@ -174,8 +175,7 @@ class PairScorer:
         self.layers = [(w[f"{pre}w{i}"], w[f"{pre}b{i}"]) for i in range(int(w[pre + "n_layers"]))]
         self.p_min = float(w[pre + "p_min"]) if pre + "p_min" in w else 0.5
         # no GNSS: the learned re-ranking of pose hypotheses (``pose_cues``), where fit
-        self.rank = ({str(c): float(v) for c, v in zip(w[pre + "rank_cues"], w[pre + "rank_w"])}
-                     if pre + "rank_w" in w else None)
+        self.rank = Ranker.of(w, pre)
         # the factors that make the pose's residual-based spread cover ~68 % of held-out errors
         self.t_std_scale = (w[pre + "t_std_scale"].astype(np.float64)
                             if pre + "t_std_scale" in w else np.ones(2))

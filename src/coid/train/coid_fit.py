@@ -26,10 +26,11 @@ from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
 from coid.matchers.pose_cues import GEOMETRY_RANK_CUES, RANK_CUES
 from coid.matchers.scorer import APPEARANCE, FEATURES, OPTIONAL, cosine, embed
-from coid.train.pose_rank import cue_table, fit_ranker, fit_std_scales
+from coid.train.pose_rank import cue_table, fit_mlp_ranker, fit_std_scales
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
 RANK_HYPOTHESES = 8  # the learned re-ranking's hypotheses (checkpoints/coid.md)
+RANK_HIDDEN, RANK_L2 = 8, 3e-3  # its MLP, chosen out of fold (scripts/pose_cue_study.py)
 # the MLP, p_min and the spread scales are fit on the support's first pose, the recipe measured
 # out of fold (scripts/nognss_oof.py); coid-nognss then re-ranks with the ranker
 FIT_HYPOTHESES = 1
@@ -133,15 +134,21 @@ def write(path, weights: dict):
 
 
 def fit_rank(weights: dict, pairs, appearance: bool, show: bool = True) -> dict:
-    """Fit coid-nognss's pose re-ranking into ``weights`` (``nognss_rank_cues``, ``_w``) at
-    ``RANK_HYPOTHESES``: the cues ``RANK_CUES``, or ``GEOMETRY_RANK_CUES`` for weights that read
-    no appearance. It reads no MLP, so it can be refit on its own. Returns {cue: weight}."""
+    """Fit coid-nognss's pose re-ranking into ``weights`` (``nognss_rank_cues``,
+    ``nognss_rank_mlp_*``) at ``RANK_HYPOTHESES``: an MLP ranker (``RANK_HIDDEN`` units,
+    ``RANK_L2``) on the cues ``RANK_CUES``, or ``GEOMETRY_RANK_CUES`` for weights that read no
+    appearance. It reads no scorer, so it can be refit on its own. Returns its linear part
+    {cue: weight, cue - best: weight} (standardised), for the report."""
     names = RANK_CUES if appearance else GEOMETRY_RANK_CUES
     x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights),
                                                   hypotheses=RANK_HYPOTHESES), pairs, show, names)
+    for k in [k for k in weights if k.startswith("nognss_rank_")]:
+        del weights[k]
     weights["nognss_rank_cues"] = np.array(names)
-    weights["nognss_rank_w"] = fit_ranker(x, right, group)
-    return dict(zip(names, weights["nognss_rank_w"].round(4).tolist()))
+    model = fit_mlp_ranker(x, right, group, RANK_HIDDEN, RANK_L2, l2_linear=RANK_L2)
+    weights.update({f"nognss_rank_mlp_{k}": v for k, v in model.items()})
+    labels = [*names, *(f"{c} - best" for c in names)]
+    return dict(zip(labels, model["w"].round(4).tolist()))
 
 
 def check_fit_inputs(data: PairSet, drop: tuple) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 from coid.data.progress import progress
 from coid.data.types import yaw_of
 from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import APPEARANCE_CUES, RANK_CUES, hypothesis_cues
+from coid.matchers.pose_cues import APPEARANCE_CUES, RANK_CUES, hypothesis_cues, relative_cues
 from coid.matchers.registration import kabsch_2d
 from coid.matchers.scorer import cosine
 
@@ -131,23 +131,15 @@ def _softmax_groups(s, inv, right, n_groups):
             (e / z[inv] - e * right / hit[inv]) / n_groups)
 
 
-def relative_cues(x, group) -> np.ndarray:
-    """[N, 2C]: the cues and each less its group's largest (what a hypothesis has against the
-    best rival of its own pair), the input of ``fit_mlp_ranker``."""
-    _, inv = np.unique(group, return_inverse=True)
-    top = np.full((inv.max() + 1, x.shape[1]), -np.inf)
-    np.maximum.at(top, inv, x)
-    return np.concatenate([x, x - top[inv]], 1)
-
-
 L2_LINEAR = 1e-3  # fit_ranker's
 
 
-def fit_mlp_ranker(x, right, group, hidden: int = 8, l2: float = 1e-2, seed: int = 0) -> dict:
+def fit_mlp_ranker(x, right, group, hidden: int = 8, l2: float = 1e-2, seed: int = 0,
+                   l2_linear: float = L2_LINEAR) -> dict:
     """A one-hidden-layer ranker, score = w . z + v . tanh(W z + c), z the standardised
     ``relative_cues``, fit by the same within-pair softmax as ``fit_ranker`` (L-BFGS from a
     seeded start: the same data gives the same weights); ``l2`` on the hidden layer's weights,
-    ``fit_ranker``'s on the linear part. Returns {mu, sd, w, W, c, v}."""
+    ``l2_linear`` on the linear part. Returns {mu, sd, w, W, c, v}."""
     from scipy.optimize import minimize
 
     x = relative_cues(x, group)
@@ -171,18 +163,12 @@ def fit_mlp_ranker(x, right, group, hidden: int = 8, l2: float = 1e-2, seed: int
         h = np.tanh(z @ wh.T + c)
         value, ds = _softmax_groups(z @ w + h @ v, inv, right, n_groups)
         dh = ds[:, None] * v[None] * (1 - h ** 2)
-        grads = [z.T @ ds + 2 * L2_LINEAR * w, dh.T @ z + 2 * l2 * wh, dh.sum(0),
+        grads = [z.T @ ds + 2 * l2_linear * w, dh.T @ z + 2 * l2 * wh, dh.sum(0),
                  h.T @ ds + 2 * l2 * v]
-        return (value + L2_LINEAR * w @ w + l2 * ((wh ** 2).sum() + v @ v),
+        return (value + l2_linear * w @ w + l2 * ((wh ** 2).sum() + v @ v),
                 np.concatenate([g.ravel() for g in grads]))
 
     theta0 = np.random.default_rng(seed).normal(0.0, 0.1, sum(sizes))
     w, wh, c, v = unpack(minimize(loss, theta0, jac=True, method="L-BFGS-B",
                                   options={"maxiter": 500}).x)
     return {"mu": mu, "sd": sd, "w": w, "W": wh, "c": c, "v": v}
-
-
-def mlp_scores(model: dict, x, group) -> np.ndarray:
-    """[N] scores of ``fit_mlp_ranker``'s model on the cues x [N, C] grouped by pair."""
-    z = (relative_cues(x, group) - model["mu"]) / model["sd"]
-    return z @ model["w"] + np.tanh(z @ model["W"].T + model["c"]) @ model["v"]
