@@ -161,3 +161,45 @@ def test_the_mlp_ranker_learns_a_cue_that_matters_only_against_the_pairs_best():
     top = [np.flatnonzero(group[500:] == g)[np.argmax(s[group[500:] == g])]
            for g in np.unique(group[500:])]
     assert right[500:][top].mean() > 0.9  # held-out pairs
+
+
+def test_the_road_grid_cues_measure_the_relative_yaw_against_multiples_of_90_degrees():
+    pair = make_pair(n_common=4, n_only_a=2, n_only_b=2, seed=5)
+    m = CoidNoGnssMatcher(hypotheses=8)
+    a, b = m.planes(pair)
+    allowed = np.ones((len(a), len(b)), bool)
+    rot = [np.array([[np.cos(y), -np.sin(y)], [np.sin(y), np.cos(y)]])
+           for y in np.radians([90.0, 45.0, -183.0])]
+    cues = hypothesis_cues(pair, a, b, allowed, [(r, np.zeros(2), 0) for r in rot], m.options)
+    np.testing.assert_allclose(cues["grid_dev"], [0.0, 45.0, 3.0], atol=1e-9)
+    assert cues["off_grid"].tolist() == [0.0, 1.0, 0.0]
+
+
+def test_an_mlp_ranker_in_the_weights_file_ranks_and_the_grid_prior_can_be_dropped():
+    from coid.matchers.pose_cues import Ranker
+
+    names = ("support", "grid_dev")
+    # an MLP whose linear part alone reads: + support, - 10 per degree off the grid
+    mlp = {"mu": np.zeros(4), "sd": np.ones(4), "w": np.array([1.0, -10.0, 0.0, 0.0]),
+           "W": np.zeros((2, 4)), "c": np.zeros(2), "v": np.zeros(2)}
+    w = _with_rank({})
+    del w["nognss_rank_w"]
+    w["nognss_rank_cues"] = np.array(names)
+    w.update({f"nognss_rank_mlp_{k}": v for k, v in mlp.items()})
+    rank = Ranker.of(w, "nognss_")
+    assert rank.names == names and rank.linear is None
+    got = rank.scores({"support": np.array([3.0, 2.0]), "grid_dev": np.array([30.0, 0.0])})
+    assert got[1] > got[0]  # the grid outweighs one inlier
+    pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
+    with_grid = CoidNoGnssMatcher(checkpoint=w)
+    without = CoidNoGnssMatcher(checkpoint=w, grid_prior=False)
+    a, b = with_grid.planes(pair)
+    allowed = np.ones((len(a), len(b)), bool)
+    poses, _ = without.ranked_poses(a, b, allowed, None, None, pair)
+    support = [hypothesis_cues(pair, a, b, allowed, [q], without.options)["support"][0]
+               for q in poses]
+    assert support == sorted(support, reverse=True)  # without the grid: support alone ranks
+    ranked, _ = with_grid.ranked_poses(a, b, allowed, None, None, pair)
+    yaw = np.degrees([np.arctan2(q[0][1, 0], q[0][0, 0]) for q in ranked])
+    dev = np.abs(yaw - 90 * np.round(yaw / 90))
+    assert dev[0] == dev.min()  # with it, the hypothesis nearest the grid first
