@@ -26,7 +26,7 @@ from coid.matchers.pose_cues import (
     APPEARANCE_CUES,
     CUES,
     INLIER_CUES,
-    RANK_CUES,
+    MLP_RANK_CUES,
     SCORER_CUES,
     hypothesis_cues,
     mlp_scores,
@@ -48,7 +48,7 @@ SHIPPED = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occlud
            "veh_hit", "veh_miss")  # the third round's RANK_CUES
 SETS = {
     "round three's RANK_CUES": SHIPPED,
-    "RANK_CUES (this round's)": RANK_CUES,
+    "MLP_RANK_CUES (this round's MLP ranker)": MLP_RANK_CUES,
     "+ gain": SHIPPED + ("gain",),
     "+ scorer cues": SHIPPED + SCORER_CUES,
     "+ appearance": SHIPPED + APPEARANCE_CUES,

@@ -29,8 +29,7 @@ def main():
     report = json.loads(str(weights["meta"]))
     coid_fit.RANK_HYPOTHESES = args.hypotheses
     pairs = list(load(args.data).select(",".join(report["runs"])).pairs())
-    report["nognss_rank_w"] = coid_fit.fit_rank(weights, pairs, "hog_cos" in
-                                                weights["nognss_features"], show=False)
+    report["nognss_rank_w"] = coid_fit.fit_rank(weights, pairs, show=False)
     report["rank_hypotheses"] = args.hypotheses
     weights["meta"] = np.array(json.dumps(report))
     coid_fit.write(args.out, weights)

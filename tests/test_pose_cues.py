@@ -110,7 +110,7 @@ def test_a_track_re_ranks_only_where_it_has_no_prior():
     pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
     ck = _with_rank({"support": 1.0})
     for rerank, many_with_prior in ((False, False), (True, True)):
-        m = CoidNoGnssTrackMatcher(checkpoint=ck, track_rerank=rerank)
+        m = CoidNoGnssTrackMatcher(checkpoint=ck, track_rerank=rerank, ranker="linear")
         a, b = m.planes(pair)
         allowed = class_mask(pair)
         fresh, p_fresh = m.ranked_poses(a, b, allowed, None, None, pair)
@@ -182,17 +182,20 @@ def test_an_mlp_ranker_in_the_weights_file_ranks_and_the_grid_prior_can_be_dropp
     # an MLP whose linear part alone reads: + support, - 10 per degree off the grid
     mlp = {"mu": np.zeros(4), "sd": np.ones(4), "w": np.array([1.0, -10.0, 0.0, 0.0]),
            "W": np.zeros((2, 4)), "c": np.zeros(2), "v": np.zeros(2)}
-    w = _with_rank({})
-    del w["nognss_rank_w"]
-    w["nognss_rank_cues"] = np.array(names)
+    w = _with_rank({})  # the linear ranker's weights all 0: it would keep the support's order
+    w["nognss_rank_mlp_cues"] = np.array(names)
     w.update({f"nognss_rank_mlp_{k}": v for k, v in mlp.items()})
-    rank = Ranker.of(w, "nognss_")
+    rank = Ranker.of(w, "nognss_", "mlp")
     assert rank.names == names and rank.linear is None
     got = rank.scores({"support": np.array([3.0, 2.0]), "grid_dev": np.array([30.0, 0.0])})
     assert got[1] > got[0]  # the grid outweighs one inlier
     pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
-    with_grid = CoidNoGnssMatcher(checkpoint=w)
-    without = CoidNoGnssMatcher(checkpoint=w, grid_prior=False)
+    with_grid = CoidNoGnssMatcher(checkpoint=w, ranker="mlp")
+    without = CoidNoGnssMatcher(checkpoint=w, ranker="mlp", grid_prior=False)
+    assert CoidNoGnssMatcher().options["ranker"] == "linear"  # the defaults (the model card)
+    from coid.matchers.coid import CoidNoGnssTrackMatcher
+    track = CoidNoGnssTrackMatcher()
+    assert track.options["ranker"] == "mlp" and track.options["track_rerank"]
     a, b = with_grid.planes(pair)
     allowed = np.ones((len(a), len(b)), bool)
     poses, _ = without.ranked_poses(a, b, allowed, None, None, pair)

@@ -84,6 +84,9 @@ DEFAULTS = {
     # best poses (off: it cost 0.001 F1 out of fold, the model card)
     "ambiguity": 0.5,
     "prune_ambiguous": False,
+    # learned re-ranking: the weights file's linear ranker, or its MLP ranker (with the
+    # road-grid prior; coid-nognss-track's default, the model card)
+    "ranker": "linear",
     # learned re-ranking: read the road-layout prior (pose_cues.GRID_CUES: relative yaws near
     # a multiple of 90 degrees, as on CAD's and the simulator's street grids); False where
     # streets meet at other angles
@@ -134,6 +137,7 @@ class CoidMatcher(Matcher):
     DEFAULTS = DEFAULTS
     TYPES = {"prior_pose": dict, "class_p_min": dict}
     CHOICES = {"pose": ("estimate", "truth"), "rerank": ("learned", "visibility"),
+               "ranker": ("linear", "mlp"),
                **boxcues.CHOICES}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
@@ -206,7 +210,8 @@ class CoidMatcher(Matcher):
         k = int(self.options["hypotheses"])
         if prior is not None and self.options["track"] and not self.options["track_rerank"]:
             k = 1  # the track's own last pose outranks the cues (out of fold, the model card)
-        rank = (scorer or self.scorer).rank
+        scorer = scorer or self.scorer
+        rank = scorer.rank_mlp if self.options["ranker"] == "mlp" else scorer.rank
         learned = (self.variant != "gnss" and k > 1 and self.options["rerank"] == "learned"
                    and rank is not None and pair is not None)
         poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate, rerank=not learned,
@@ -483,7 +488,8 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
 
     name = "coid-nognss-track"
     # the learned re-ranking where a track starts, the previous frame's prior after (model card)
-    DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8}
+    DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8, "ranker": "mlp",
+                "track_rerank": True}
 
 
 def feature_inputs(pair: Pair, a, b, r, t, n_in, s_app, hog) -> tuple:

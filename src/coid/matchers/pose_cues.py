@@ -63,13 +63,14 @@ CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_
 INLIER_CUES = ("rms", "tight", "near_lone")  # geometry of each hypothesis's inliers
 APPEARANCE_CUES = ("app_inlier", "hog_inlier")  # need s_app / hog
 SCORER_CUES = ("gain", "n_probable", "p_mean")  # need the scorer's probabilities
-# the ones the learned re-ranking reads: chosen out of fold over three folds of whole runs
-# 069-083 and on simulated follow-the-leader pairs (the model card, checkpoints/coid.md); a
-# ranker fit without appearance (coid-noapp.npz) reads GEOMETRY_RANK_CUES
-RANK_CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone",
-             "veh_hit", "veh_miss", "grid_dev", "off_grid")
+# the ones the learned re-rankings read, chosen out of fold over three folds of whole runs
+# 069-083 and on simulated follow-the-leader pairs (the model card, checkpoints/coid.md): the
+# linear ranker (coid-nognss's default) RANK_CUES, the MLP ranker (coid-nognss-track's) those and
+# the road-grid prior
 GRID_CUES = ("grid_dev", "off_grid")  # the road-layout prior, which the option grid_prior drops
-GEOMETRY_RANK_CUES = tuple(c for c in RANK_CUES if c not in APPEARANCE_CUES)
+RANK_CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone",
+             "veh_hit", "veh_miss")
+MLP_RANK_CUES = RANK_CUES + GRID_CUES
 
 
 def _vehicle(points, labels, cameras, fov_deg):
@@ -214,13 +215,14 @@ class Ranker:
         self.mlp = mlp
 
     @classmethod
-    def of(cls, w, pre: str):
-        """The ranker stored under ``pre`` (``nognss_``) in weights ``w``, or None."""
-        if pre + "rank_mlp_w" in w:
-            return cls(w[pre + "rank_cues"],
+    def of(cls, w, pre: str, kind: str = "linear"):
+        """The ranker of ``kind`` ("linear": ``{pre}rank_cues``, ``_w``; "mlp":
+        ``{pre}rank_mlp_cues``, ``_mu`` ...) stored in weights ``w``, or None."""
+        if kind == "mlp" and pre + "rank_mlp_w" in w:
+            return cls(w[pre + "rank_mlp_cues"],
                        mlp={k: np.asarray(w[f"{pre}rank_mlp_{k}"], np.float64)
                             for k in ("mu", "sd", "w", "W", "c", "v")})
-        if pre + "rank_w" in w:
+        if kind == "linear" and pre + "rank_w" in w:
             return cls(w[pre + "rank_cues"], linear=w[pre + "rank_w"])
         return None
 

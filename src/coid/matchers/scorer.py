@@ -176,6 +176,7 @@ class PairScorer:
         self.p_min = float(w[pre + "p_min"]) if pre + "p_min" in w else 0.5
         # no GNSS: the learned re-ranking of pose hypotheses (``pose_cues``), where fit
         self.rank = Ranker.of(w, pre)
+        self.rank_mlp = Ranker.of(w, pre, "mlp")
         # the factors that make the pose's residual-based spread cover ~68 % of held-out errors
         self.t_std_scale = (w[pre + "t_std_scale"].astype(np.float64)
                             if pre + "t_std_scale" in w else np.ones(2))

@@ -24,9 +24,9 @@ from coid.data.types import DataError
 from coid.eval.protocol import fit_threshold, prepare_all
 from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import GEOMETRY_RANK_CUES, RANK_CUES
+from coid.matchers.pose_cues import MLP_RANK_CUES, RANK_CUES
 from coid.matchers.scorer import APPEARANCE, FEATURES, OPTIONAL, cosine, embed
-from coid.train.pose_rank import cue_table, fit_mlp_ranker, fit_std_scales
+from coid.train.pose_rank import cue_table, fit_mlp_ranker, fit_ranker, fit_std_scales
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
 RANK_HYPOTHESES = 8  # the learned re-ranking's hypotheses (checkpoints/coid.md)
@@ -133,22 +133,23 @@ def write(path, weights: dict):
     os.replace(tmp, path)
 
 
-def fit_rank(weights: dict, pairs, appearance: bool, show: bool = True) -> dict:
-    """Fit coid-nognss's pose re-ranking into ``weights`` (``nognss_rank_cues``,
-    ``nognss_rank_mlp_*``) at ``RANK_HYPOTHESES``: an MLP ranker (``RANK_HIDDEN`` units,
-    ``RANK_L2``) on the cues ``RANK_CUES``, or ``GEOMETRY_RANK_CUES`` for weights that read no
-    appearance. It reads no scorer, so it can be refit on its own. Returns its linear part
-    {cue: weight, cue - best: weight} (standardised), for the report."""
-    names = RANK_CUES if appearance else GEOMETRY_RANK_CUES
+def fit_rank(weights: dict, pairs, show: bool = True) -> dict:
+    """Fit coid-nognss's pose re-rankings into ``weights`` at ``RANK_HYPOTHESES``: the linear
+    one on ``RANK_CUES`` (``nognss_rank_cues``, ``_w``) and the MLP one (``RANK_HIDDEN`` units,
+    ``RANK_L2``) on ``MLP_RANK_CUES`` (``nognss_rank_mlp_cues``, ``_mu`` ...). They read no
+    scorer, so they can be refit on their own. Returns the linear weights {cue: weight}."""
     x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights),
-                                                  hypotheses=RANK_HYPOTHESES), pairs, show, names)
+                                                  hypotheses=RANK_HYPOTHESES), pairs, show,
+                                MLP_RANK_CUES)
     for k in [k for k in weights if k.startswith("nognss_rank_")]:
         del weights[k]
-    weights["nognss_rank_cues"] = np.array(names)
+    lin = [MLP_RANK_CUES.index(c) for c in RANK_CUES]
+    weights["nognss_rank_cues"] = np.array(RANK_CUES)
+    weights["nognss_rank_w"] = fit_ranker(x[:, lin], right, group)
+    weights["nognss_rank_mlp_cues"] = np.array(MLP_RANK_CUES)
     model = fit_mlp_ranker(x, right, group, RANK_HIDDEN, RANK_L2, l2_linear=RANK_L2)
     weights.update({f"nognss_rank_mlp_{k}": v for k, v in model.items()})
-    labels = [*names, *(f"{c} - best" for c in names)]
-    return dict(zip(labels, model["w"].round(4).tolist()))
+    return dict(zip(RANK_CUES, weights["nognss_rank_w"].round(4).tolist()))
 
 
 def check_fit_inputs(data: PairSet, drop: tuple) -> None:
@@ -198,7 +199,7 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
     report = {"runs": runs, "n_pairs": len(pairs), "seed": seed}
     if drop:
         report["dropped_features"] = list(drop)
-    report["nognss_rank_w"] = fit_rank(weights, pairs, "hog_cos" in names, show)
+    report["nognss_rank_w"] = fit_rank(weights, pairs, show)
     for v, cls in VARIANTS.items():
         for rnd, use_scorer in enumerate((False, True)):
             xs, ys = [], []
