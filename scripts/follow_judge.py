@@ -23,7 +23,10 @@ ROWS = [  # (method, options)
     ("coid-nognss", {"hypotheses": 1}),
     ("coid-nognss", {}),
     ("coid-nognss-track", {"hypotheses": 1}),
-    ("coid-nognss-track", {"track_rerank": True}),
+    ("coid-nognss", {"ranker": "mlp"}),
+    ("coid-nognss-track", {"ranker": "linear", "track_rerank": False}),  # round three's default
+    ("coid-nognss-track", {"ranker": "linear", "track_rerank": True}),
+    ("coid-nognss-track", {"track_rerank": False}),
     ("coid-nognss-track", {}),
 ]
 

@@ -487,7 +487,8 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     previous frame's own estimate (causal: never a later frame, never the ground truth)."""
 
     name = "coid-nognss-track"
-    # the learned re-ranking where a track starts, the previous frame's prior after (model card)
+    # every frame re-ranked by the MLP ranker, the previous frame's prior among its cues (the
+    # model card, issue 15's fourth round)
     DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8, "ranker": "mlp",
                 "track_rerank": True}
 
