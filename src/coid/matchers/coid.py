@@ -202,11 +202,9 @@ class CoidMatcher(Matcher):
     def initial_pose(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None, gate=None):
         return self.ranked_poses(a, b, allowed, s_app, prior, pair, scorer, gate)[0][0]
 
-    def ranked_poses(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None, gate=None,
-                     hog=None):
+    def ranked_poses(self, a, b, allowed, s_app, prior=None, pair=None, scorer=None, gate=None):
         """(poses [(R, t, n_inliers), ...] best first, their ranking probabilities [H] or None):
-        the learned re-ranking where the scorer has one, else ``pose_hypotheses``' order;
-        ``hog``: the pair's HOG cosines [n, m], which the appearance cues read."""
+        the learned re-ranking where the scorer has one, else ``pose_hypotheses``' order."""
         k = int(self.options["hypotheses"])
         if prior is not None and self.options["track"] and not self.options["track_rerank"]:
             k = 1  # the track's own last pose outranks the cues (out of fold, the model card)
@@ -218,7 +216,7 @@ class CoidMatcher(Matcher):
                                      fov=self.fovs(pair) if pair else None)
         if not learned or len(poses) == 1:
             return poses, None
-        cues = hypothesis_cues(pair, a, b, allowed, poses, self.options, rank.names, s_app, hog)
+        cues = hypothesis_cues(pair, a, b, allowed, poses, self.options, rank.names)
         if not self.options["grid_prior"]:  # the same for every hypothesis: no road grid
             cues.update({c: np.zeros(len(poses)) for c in GRID_CUES})
         score = rank.scores(cues)
@@ -354,8 +352,7 @@ class CoidMatcher(Matcher):
             allowed = allowed & (cues.gate() if self.variant == "gnss" else cues.size_ok)
             gate = None if self.variant == "gnss" else cues.hypothesis_gate
         prior = self.prior(pair)
-        q.poses, q.p_rank = self.ranked_poses(a, b, allowed, s_app, prior, pair, q.scorer, gate,
-                                              q.hog)
+        q.poses, q.p_rank = self.ranked_poses(a, b, allowed, s_app, prior, pair, q.scorer, gate)
         q.r, q.t, q.n_in = q.poses[0]
         q.ambiguous = bool(q.p_rank is not None and q.p_rank[0] < self.options["ambiguity"])
         if self.options["pose"] == "truth":

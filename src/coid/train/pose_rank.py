@@ -15,9 +15,8 @@ import numpy as np
 from coid.data.progress import progress
 from coid.data.types import yaw_of
 from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import APPEARANCE_CUES, RANK_CUES, hypothesis_cues, relative_cues
+from coid.matchers.pose_cues import RANK_CUES, hypothesis_cues, relative_cues
 from coid.matchers.registration import kabsch_2d
-from coid.matchers.scorer import cosine
 
 GOOD_M, GOOD_DEG = 2.0, 2.0  # a hypothesis this close to the true pose counts as right
 
@@ -43,9 +42,7 @@ def cue_table(matcher, pairs, show=True, names=RANK_CUES):
         r0, t0 = kabsch_2d(a[gt[:, 0]], b[gt[:, 1]])
         allowed = class_mask(pair)
         poses = matcher.pose_hypotheses(a, b, allowed, None, None, k, rerank=False)
-        hog = (cosine(pair.a.features, pair.b.features)
-               if set(names) & set(APPEARANCE_CUES) else None)
-        cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, names, hog=hog)
+        cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, names)
         xs.append(np.stack([cues[c] for c in names], 1))
         ys.append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
                    and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
