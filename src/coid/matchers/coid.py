@@ -30,7 +30,7 @@ from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
 from coid.matchers.gnss_pose import best_by_assignment, translation_hypotheses
-from coid.matchers.pose_cues import hypothesis_cues, rank_scores
+from coid.matchers.pose_cues import GRID_CUES, hypothesis_cues
 from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
@@ -84,6 +84,13 @@ DEFAULTS = {
     # best poses (off: it cost 0.001 F1 out of fold, the model card)
     "ambiguity": 0.5,
     "prune_ambiguous": False,
+    # learned re-ranking: the weights file's linear ranker, or its MLP ranker (with the
+    # road-grid prior; coid-nognss-track's default, the model card)
+    "ranker": "linear",
+    # learned re-ranking: read the road-layout prior (pose_cues.GRID_CUES: relative yaws near
+    # a multiple of 90 degrees, as on CAD's and the simulator's street grids); False where
+    # streets meet at other angles
+    "grid_prior": True,
     "visibility_weight": 0.5,
     "visibility_range": 30.0,  # m
     "fov_deg": 120.0,  # the cameras' horizontal field of view (CAD's)
@@ -130,6 +137,7 @@ class CoidMatcher(Matcher):
     DEFAULTS = DEFAULTS
     TYPES = {"prior_pose": dict, "class_p_min": dict}
     CHOICES = {"pose": ("estimate", "truth"), "rerank": ("learned", "visibility"),
+               "ranker": ("linear", "mlp"),
                **boxcues.CHOICES}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
@@ -200,15 +208,18 @@ class CoidMatcher(Matcher):
         k = int(self.options["hypotheses"])
         if prior is not None and self.options["track"] and not self.options["track_rerank"]:
             k = 1  # the track's own last pose outranks the cues (out of fold, the model card)
-        rank = (scorer or self.scorer).rank
+        scorer = scorer or self.scorer
+        rank = scorer.rank_mlp if self.options["ranker"] == "mlp" else scorer.rank
         learned = (self.variant != "gnss" and k > 1 and self.options["rerank"] == "learned"
                    and rank is not None and pair is not None)
         poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate, rerank=not learned,
                                      fov=self.fovs(pair) if pair else None)
         if not learned or len(poses) == 1:
             return poses, None
-        score = rank_scores(hypothesis_cues(pair, a, b, allowed, poses, self.options, tuple(rank)),
-                            rank)
+        cues = hypothesis_cues(pair, a, b, allowed, poses, self.options, rank.names)
+        if not self.options["grid_prior"]:  # the same for every hypothesis: no road grid
+            cues.update({c: np.zeros(len(poses)) for c in GRID_CUES})
+        score = rank.scores(cues)
         if prior is not None and self.options["pose_prior_weight"]:
             rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
             score = score + prior_bonus(a, rs, ts, prior, self.options["pose_prior_weight"],
@@ -475,8 +486,10 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     previous frame's own estimate (causal: never a later frame, never the ground truth)."""
 
     name = "coid-nognss-track"
-    # the learned re-ranking where a track starts, the previous frame's prior after (model card)
-    DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8}
+    # every frame re-ranked by the MLP ranker, the previous frame's prior among its cues (the
+    # model card, issue 15's fourth round)
+    DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8, "ranker": "mlp",
+                "track_rerank": True}
 
 
 def feature_inputs(pair: Pair, a, b, r, t, n_in, s_app, hog) -> tuple:

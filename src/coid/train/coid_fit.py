@@ -27,13 +27,14 @@ from coid.data.types import DataError
 from coid.eval.protocol import fit_threshold, prepare_all
 from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import RANK_CUES
+from coid.matchers.pose_cues import MLP_RANK_CUES, RANK_CUES
 from coid.matchers.scorer import APPEARANCE, FEATURES, OPTIONAL, cosine, embed
-from coid.train.pose_rank import cue_table, fit_ranker, fit_std_scales
+from coid.train.pose_rank import cue_table, fit_mlp_ranker, fit_ranker, fit_std_scales
 from coid.train.spread import fit_spread_scales, spread_parts
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
 RANK_HYPOTHESES = 8  # the learned re-ranking's hypotheses (checkpoints/coid.md)
+RANK_HIDDEN, RANK_L2 = 8, 3e-3  # its MLP, chosen out of fold (scripts/pose_cue_study.py)
 # the MLP, p_min and the spread scales are fit on the support's first pose, the recipe measured
 # out of fold (scripts/nognss_oof.py); coid-nognss then re-ranks with the ranker
 FIT_HYPOTHESES = 1
@@ -136,6 +137,25 @@ def write(path, weights: dict):
     os.replace(tmp, path)
 
 
+def fit_rank(weights: dict, pairs, show: bool = True) -> dict:
+    """Fit coid-nognss's pose re-rankings into ``weights`` at ``RANK_HYPOTHESES``: the linear
+    one on ``RANK_CUES`` (``nognss_rank_cues``, ``_w``) and the MLP one (``RANK_HIDDEN`` units,
+    ``RANK_L2``) on ``MLP_RANK_CUES`` (``nognss_rank_mlp_cues``, ``_mu`` ...). They read no
+    scorer, so they can be refit on their own. Returns the linear weights {cue: weight}."""
+    x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights),
+                                                  hypotheses=RANK_HYPOTHESES), pairs, show,
+                                MLP_RANK_CUES)
+    for k in [k for k in weights if k.startswith("nognss_rank_")]:
+        del weights[k]
+    lin = [MLP_RANK_CUES.index(c) for c in RANK_CUES]
+    weights["nognss_rank_cues"] = np.array(RANK_CUES)
+    weights["nognss_rank_w"] = fit_ranker(x[:, lin], right, group)
+    weights["nognss_rank_mlp_cues"] = np.array(MLP_RANK_CUES)
+    model = fit_mlp_ranker(x, right, group, RANK_HIDDEN, RANK_L2, l2_linear=RANK_L2)
+    weights.update({f"nognss_rank_mlp_{k}": v for k, v in model.items()})
+    return dict(zip(RANK_CUES, weights["nognss_rank_w"].round(4).tolist()))
+
+
 def check_fit_inputs(data: PairSet, drop: tuple, spread: PairSet | None = None) -> None:
     """Refuse, in one line, what the fit cannot use, before any work."""
     if spread is not None and not spread.has("clean_pose"):
@@ -189,13 +209,7 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
         report["spread_data"] = f"{spread.source} ({len(spread)} pairs)"
     if drop:
         report["dropped_features"] = list(drop)
-    # no GNSS: the pose hypotheses' re-ranking, for `--option hypotheses=8` (the default ranks
-    # no hypotheses, so the ranker is fit at the option's value)
-    x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights),
-                                                  hypotheses=RANK_HYPOTHESES), pairs, show)
-    weights["nognss_rank_cues"] = np.array(RANK_CUES)
-    weights["nognss_rank_w"] = fit_ranker(x, right, group)
-    report["nognss_rank_w"] = dict(zip(RANK_CUES, weights["nognss_rank_w"].round(4).tolist()))
+    report["nognss_rank_w"] = fit_rank(weights, pairs, show)
     for v, cls in VARIANTS.items():
         for rnd, use_scorer in enumerate((False, True)):
             xs, ys = [], []

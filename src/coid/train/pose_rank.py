@@ -15,7 +15,7 @@ import numpy as np
 from coid.data.progress import progress
 from coid.data.types import yaw_of
 from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import RANK_CUES, hypothesis_cues
+from coid.matchers.pose_cues import RANK_CUES, hypothesis_cues, relative_cues
 from coid.matchers.registration import kabsch_2d
 
 GOOD_M, GOOD_DEG = 2.0, 2.0  # a hypothesis this close to the true pose counts as right
@@ -114,3 +114,58 @@ def fit_std_scales(matcher, pairs, prepared, coverage: float = 0.68):
     if matcher.variant == "gnss":  # its yaw is not estimated (GNSS's own, 0.2 deg)
         yaw_scale = 1.0
     return t_scale, yaw_scale
+
+
+def _softmax_groups(s, inv, right, n_groups):
+    """(loss, d loss / d s) of the within-group softmax putting its mass on the right rows."""
+    top = np.full(n_groups, -np.inf)
+    np.maximum.at(top, inv, s)
+    e = np.exp(s - top[inv])
+    z, hit = np.zeros(n_groups), np.zeros(n_groups)
+    np.add.at(z, inv, e)
+    np.add.at(hit, inv, e * right)
+    return (-(np.log(hit) - np.log(z)).mean(),
+            (e / z[inv] - e * right / hit[inv]) / n_groups)
+
+
+L2_LINEAR = 1e-3  # fit_ranker's
+
+
+def fit_mlp_ranker(x, right, group, hidden: int = 8, l2: float = 1e-2, seed: int = 0,
+                   l2_linear: float = L2_LINEAR) -> dict:
+    """A one-hidden-layer ranker, score = w . z + v . tanh(W z + c), z the standardised
+    ``relative_cues``, fit by the same within-pair softmax as ``fit_ranker`` (L-BFGS from a
+    seeded start: the same data gives the same weights); ``l2`` on the hidden layer's weights,
+    ``l2_linear`` on the linear part. Returns {mu, sd, w, W, c, v}."""
+    from scipy.optimize import minimize
+
+    x = relative_cues(x, group)
+    _, inv = np.unique(group, return_inverse=True)
+    has = np.zeros(inv.max() + 1, bool)
+    np.logical_or.at(has, inv, right)
+    keep = has[inv]
+    x, right = x[keep], right[keep]
+    inv = np.unique(inv[keep], return_inverse=True)[1]
+    n_groups, d = inv.max() + 1, x.shape[1]
+    mu, sd = x.mean(0), x.std(0) + 1e-9
+    z = (x - mu) / sd
+    shapes = [(d,), (hidden, d), (hidden,), (hidden,)]
+    sizes = [int(np.prod(s)) for s in shapes]
+
+    def unpack(theta):
+        return [p.reshape(s) for p, s in zip(np.split(theta, np.cumsum(sizes)[:-1]), shapes)]
+
+    def loss(theta):
+        w, wh, c, v = unpack(theta)
+        h = np.tanh(z @ wh.T + c)
+        value, ds = _softmax_groups(z @ w + h @ v, inv, right, n_groups)
+        dh = ds[:, None] * v[None] * (1 - h ** 2)
+        grads = [z.T @ ds + 2 * l2_linear * w, dh.T @ z + 2 * l2 * wh, dh.sum(0),
+                 h.T @ ds + 2 * l2 * v]
+        return (value + l2_linear * w @ w + l2 * ((wh ** 2).sum() + v @ v),
+                np.concatenate([g.ravel() for g in grads]))
+
+    theta0 = np.random.default_rng(seed).normal(0.0, 0.1, sum(sizes))
+    w, wh, c, v = unpack(minimize(loss, theta0, jac=True, method="L-BFGS-B",
+                                  options={"maxiter": 500}).x)
+    return {"mu": mu, "sd": sd, "w": w, "W": wh, "c": c, "v": v}
