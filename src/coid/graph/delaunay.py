@@ -41,33 +41,34 @@ def delaunay_edges(points: np.ndarray) -> np.ndarray:
     n = len(points)
     if n < 2:
         return np.zeros((2, 0), np.int64)
-    pairs: set[tuple[int, int]] = set()
     tri = None
     if n > 3:
         try:
             tri = Delaunay(points)
         except (QhullError, ValueError):
             tri = None
-    if tri is not None:
-        # every triangle's three sides as (low, high), deduplicated in one numpy pass
+    if tri is not None:  # every triangle's three sides as (low, high)
         sides = np.sort(tri.simplices[:, [[0, 1], [1, 2], [0, 2]]].reshape(-1, 2), axis=1)
-        pairs.update(map(tuple, np.unique(sides, axis=0).tolist()))
     elif n <= 3:
-        pairs.update((i, j) for i in range(n) for j in range(i + 1, n))
+        sides = np.array([(i, j) for i in range(n) for j in range(i + 1, n)], np.int64)
     else:
         centred = points - points.mean(0)
         axis = np.linalg.svd(centred, full_matrices=False)[2][0]
         order = np.argsort(centred @ axis, kind="stable")
-        pairs.update((min(a, b), max(a, b)) for a, b in zip(order[:-1], order[1:]))
+        sides = np.sort(np.stack([order[:-1], order[1:]], 1), axis=1)
     touched = np.zeros(n, bool)
-    for i, j in pairs:
-        touched[i] = touched[j] = True
+    touched[sides.ravel()] = True
+    extra = []
     for i in np.flatnonzero(~touched):
         d = np.linalg.norm(points - points[i], axis=1)
         d[i] = np.inf
         j = int(np.argmin(d))
-        pairs.add((min(i, j), max(i, j)))
-    und = np.array(sorted(pairs), np.int64).T
+        extra.append((min(i, j), max(i, j)))
+    if extra:
+        sides = np.concatenate([sides, np.array(extra, np.int64)])
+    # one code a side, low·n + high: its sorted unique values are the sides in (low, high) order
+    codes = np.unique(sides[:, 0].astype(np.int64) * n + sides[:, 1])
+    und = np.stack([codes // n, codes % n])
     return np.concatenate([und, und[::-1]], axis=1)
 
 
