@@ -55,42 +55,71 @@ def median_seconds(fn, repeat: int, clock=time.perf_counter) -> float:
     return float(np.median(times))
 
 
-def matmul_floor(model, pairs: list[Pair]) -> float:
-    """Seconds for the dense matrix products of one forward pass over ``pairs``: every
-    attention layer's query, key, value and root projections at its own input and output widths
-    (read off the network), the final Linear layers, H H'ᵀ and, per consensus step, φ's first
-    Linear on every candidate pair's difference."""
+def median_times(fn, repeat: int) -> tuple[float, float]:
+    """Median (wall, process CPU) seconds of ``fn`` over ``repeat`` calls, after one warm-up."""
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(wall)), float(np.median(cpu))
+
+
+def matmul_floor(model, batches: list[list[Pair]], cpu: list | None = None) -> float:
+    """Seconds for the dense matrix products of one forward pass over each of ``batches`` (the
+    pairs as the matcher's network runs them, ``network_batches``): every attention layer's
+    query, key, value and root projections at its own input and output widths (read off the
+    network) on the batch's objects, the final Linear layers, H H'ᵀ and, per consensus step,
+    φ's first Linear on every candidate pair's difference, at the batch's padded sizes. Wall
+    seconds; ``cpu`` collects the CPU seconds too."""
     import torch
 
     cfg = model.cfg
-    N = sum(len(p.a) + len(p.b) for p in pairs)
-    B = len(pairs)
-    n = max(len(p.a) for p in pairs)
-    m = max(len(p.b) for p in pairs)
 
-    def products(net):  # (input, weight) of each layer's projections, then its final Linear
+    def widths(net):  # (input, output) of each layer's projections, then its final Linear
         lins = [(c.lin_query, c.lin_key, c.lin_value, c.lin_skip) for c in net.convs]
         lins += [(net.final,)] if net.final_linear else []
-        shapes = [(ls[0].weight.shape[1], sum(lin.weight.shape[0] for lin in ls)) for ls in lins]
-        return [(torch.randn(N, i), torch.randn(i, o)) for i, o in shapes]
+        return [(ls[0].weight.shape[1], sum(lin.weight.shape[0] for lin in ls)) for ls in lins]
 
-    psi = products(model.psi)
-    psi2 = products(model.psi2) if cfg.steps else []
-    H, Hp = torch.randn(B, n, cfg.hidden), torch.randn(B, m, cfg.hidden)
-    D = torch.randn(B * n * m, cfg.r)
+    # one set of weights for every batch, as the network has
+    w_psi = [torch.randn(i, o) for i, o in widths(model.psi)]
+    w_psi2 = [torch.randn(i, o) for i, o in widths(model.psi2)] if cfg.steps else []
     wphi = torch.randn(cfg.r, cfg.r)
+    shapes = []
+    for pairs in batches:
+        N = sum(len(p.a) + len(p.b) for p in pairs)
+        B, n, m = len(pairs), max(len(p.a) for p in pairs), max(len(p.b) for p in pairs)
+        shapes.append(([(torch.randn(N, w.shape[0]), w) for w in w_psi],
+                       [(torch.randn(N, w.shape[0]), w) for w in w_psi2],
+                       torch.randn(B, n, cfg.hidden), torch.randn(B, m, cfg.hidden),
+                       torch.randn(B * n * m, cfg.r)))
 
     def run():
-        for x, w in psi:
-            x @ w
-        H @ Hp.transpose(1, 2)
-        for _ in range(cfg.steps):
-            D @ wphi
-            for x, w in psi2:
+        for psi, psi2, H, Hp, D in shapes:
+            for x, w in psi:
                 x @ w
+            H @ Hp.transpose(1, 2)
+            for _ in range(cfg.steps):
+                D @ wphi
+                for x, w in psi2:
+                    x @ w
 
     with torch.no_grad():
-        return median_seconds(run, 5)
+        wall, cpu_s = median_times(run, 5)
+    if cpu is not None:
+        cpu.append(cpu_s)
+    return wall
+
+
+def network_batches(matcher, pairs: list[Pair]) -> list[list[Pair]]:
+    """``pairs`` as the matcher's network runs them: oriented and grouped into its padded
+    batches (``DmgmMatcher.network_batches``), or one batch where the matcher does not say."""
+    if not hasattr(matcher, "network_batches"):
+        return [pairs]
+    views, _ = matcher.oriented(pairs)
+    return [[views[k] for k in idx] for idx in matcher.network_batches(views)]
 
 
 def cpu_text() -> str:
@@ -209,12 +238,15 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
     pairs = load_pairs(data, max(n_batch, SINGLE_PAIRS))
     batch = pairs[:n_batch]
     floor_fn = FLOORS.get(getattr(matcher, "arch", None)) if hasattr(matcher, "model") else None
-    floor = [floor_fn(matcher.model, batch)] if floor_fn else []
+    batches = network_batches(matcher, batch)
+    floor_cpu: list = []
+    floor = [floor_fn(matcher.model, batches, floor_cpu)] if floor_fn else []
     cpu_ms = []
     ms = latencies(matcher, pairs[:SINGLE_PAIRS], method, single, checkpoint, wire, cpu_ms)
-    batched = batched_seconds(matcher, batch)
-    if floor_fn:
-        floor.append(floor_fn(matcher.model, batch))  # right after too: the cores may be shared
+    batched, batched_cpu = median_times(lambda: [matcher.decide(p, matcher.threshold)
+                                                 for p in matcher.prepare_many(batch)], 3)
+    if floor_fn:  # right after too: the cores may be shared
+        floor.append(floor_fn(matcher.model, batches, floor_cpu))
     gnss = None
     if all(p.a.pos_world is not None and p.b.pos_world is not None for p in batch):
         # gnss takes milliseconds a batch: more repeats keep its median steady on shared cores
@@ -222,12 +254,16 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
     json_ms = float(np.median(parse_latencies(pairs[:SINGLE_PAIRS], wire))) if single else None
     floor_ps = len(batch) / min(floor) if floor else None
     rate = len(batch) / batched
+    # CPU time: the figures to read where other jobs share the cores (they inflate wall time)
+    cpu_rates = (len(batch) / batched_cpu, len(batch) / min(floor_cpu) if floor_cpu else None)
     out = {"method": method, "runtime": runtime, "batch": len(batch), "single": single,
             "wire": wire if single else None,
             "single_ms_median": float(np.median(ms)), "single_ms_p95": float(np.percentile(ms, 95)),
             "json_parse_ms_median": json_ms, "single_cpu_ms_median": float(np.median(cpu_ms)),
             "batched_pairs_per_s": rate, "floor_pairs_per_s": floor_ps,
             "ratio_to_floor": rate / floor_ps if floor_ps else None,
+            "batched_cpu_pairs_per_s": cpu_rates[0], "floor_cpu_pairs_per_s": cpu_rates[1],
+            "ratio_to_floor_cpu": cpu_rates[0] / cpu_rates[1] if cpu_rates[1] else None,
             "gnss_pairs_per_s": gnss, "ratio_to_gnss": rate / gnss if gnss else None,
             "torch_threads": torch_threads(),
             "cpu_flags": sorted(f for f in cpu_flags() if f.startswith(("amx", "avx512"))),
@@ -500,7 +536,9 @@ def run_one(args, method: str) -> None:
         print(dumps(r))
         return
     floor = ("" if r["floor_pairs_per_s"] is None else
-             f" (floor {r['floor_pairs_per_s']:.0f} pairs/s: {r['ratio_to_floor']:.2f} of it)")
+             f" (floor {r['floor_pairs_per_s']:.0f} pairs/s: {r['ratio_to_floor']:.2f} of it; "
+             f"CPU time {r['batched_cpu_pairs_per_s']:.0f} against "
+             f"{r['floor_cpu_pairs_per_s']:.0f}: {r['ratio_to_floor_cpu']:.2f})")
     path = (f"coid match's path, {r['wire']} wire (of it, JSON parsing alone "
             f"{r['json_parse_ms_median']:.2f} ms)" if r["single"] else "one pair")
     print(f"{r['method']}: {path} {r['single_ms_median']:.2f} ms median, "

@@ -21,13 +21,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from coid.data.types import DataError, Matches, Pair
 from coid.matchers.assign import hungarian
 from coid.matchers.base import OptionError
 from coid.matchers.network import NetworkMatcher
 from coid.models.common import Batch, unpad
-from coid.models.padded import int8_available, padded_pairs
+from coid.models.padded import int8_available, padded_batch, padded_pairs
 
 DECISIONS = ("paper", "authors")
 
@@ -61,8 +62,10 @@ class DmgmMatcher(NetworkMatcher):
     threshold_label = "θ (SoftMax row std)"
     default_threshold = 0.11
     needs_world = True
-    DEFAULTS = {**NetworkMatcher.DEFAULTS, "steps": None, "decision": "authors",
-                "gnss_prior": True, "precision": "fp32", "runtime": "torch"}
+    # batch_size: the pairs of one padded batch, after sorting by size (``network_views``)
+    DEFAULTS = {**NetworkMatcher.DEFAULTS, "batch_size": 32, "steps": None,
+                "decision": "authors", "gnss_prior": True, "precision": "fp32",
+                "runtime": "torch"}
     TYPES = {**NetworkMatcher.TYPES, "steps": int}
     CHOICES = {**NetworkMatcher.CHOICES, "decision": DECISIONS,
                "precision": ("fp32", "bf16", "int8"), "runtime": ("torch", "onnx")}
@@ -112,15 +115,42 @@ class DmgmMatcher(NetworkMatcher):
                             "(a GNSS pose) on both sides; use --option gnss_prior=false")
         super().check(pair)
 
-    def prepare_many(self, pairs: list[Pair]) -> list[Prepared]:
+    def oriented(self, pairs: list[Pair]) -> tuple[list[Pair], list[bool]]:
+        """Each pair as the network sees it (``decision=authors``: the graph with fewer objects
+        as the rows) and whether it was swapped."""
         swap = [self.options["decision"] == "authors" and len(p.a) > len(p.b) for p in pairs]
-        views = [Pair(p.b, p.a, p.pair_id, p.run, p.frame) if s else p
-                 for p, s in zip(pairs, swap)]
-        Ys = super().prepare_many(views)
+        return [Pair(p.b, p.a, p.pair_id, p.run, p.frame) if s else p
+                for p, s in zip(pairs, swap)], swap
+
+    def network_batches(self, views: list[Pair]) -> list[list[int]]:
+        """The indices of ``views`` that run as one padded batch: sorted by size (rows, then
+        columns) and cut into ``batch_size`` chunks, so that a batch pads little and its
+        intermediates stay in the cache. ``coid bench``'s floor counts these same batches."""
+        order = sorted(range(len(views)), key=lambda k: (len(views[k].a), len(views[k].b)))
+        size = self.options["batch_size"]
+        return [order[i:i + size] for i in range(0, len(order), size)]
+
+    def prepare_many(self, pairs: list[Pair]) -> list[Prepared]:
+        views, swap = self.oriented(pairs)
+        if self.options["runtime"] == "onnx":
+            Ys = super().prepare_many(views)
+        else:
+            Ys = self.network_outputs(views)
         eps = float(getattr(self.cfg, "gnss_eps", 0.1))
         return [Prepared(Y, gnss_prior(Y, v.a.pos_world, v.b.pos_world, eps)
                          if self.options["gnss_prior"] else None, s)
                 for Y, v, s in zip(Ys, views, swap)]
+
+    @torch.inference_mode()
+    def network_outputs(self, views: list[Pair]) -> list[np.ndarray]:
+        """[n, m] Y of every pair, in the input order, by ``network_batches``' batches."""
+        out: list = [None] * len(views)
+        for idx in self.network_batches(views):
+            pp = padded_batch([views[k] for k in idx], self.cfg)
+            Y = self.model.infer(pp, self.options["steps"], self.options["precision"])
+            for k, y, (n, m) in zip(idx, Y.float().numpy(), pp.sizes):
+                out[k] = y[:n, :m]
+        return out
 
     def outputs(self, b: Batch) -> list[np.ndarray]:
         """[n, m] SoftMax correspondence Y of every pair."""

@@ -61,6 +61,10 @@ class PairItem:
     y: torch.Tensor | None  # [n, m] ground truth Y*
 
 
+WORLD_NEEDED = ("DMGM with its GNSS term needs world positions (a GNSS pose) on both sides; "
+                "use dmgm-nognss without them")
+
+
 def pair_item(pair: Pair, cfg, need_world: bool | None = None) -> PairItem:
     """Tensors of one pair: features, Delaunay graphs (cfg.plane, cfg.edge_attr), world positions
     where the config uses GNSS (cfg.gnss), ground truth if known."""
@@ -75,8 +79,7 @@ def pair_item(pair: Pair, cfg, need_world: bool | None = None) -> PairItem:
         if not need_world:
             return None
         if obs.pos_world is None:
-            raise DataError("DMGM with its GNSS term needs world positions (a GNSS pose) on both "
-                            "sides; use dmgm-nognss without them")
+            raise DataError(WORLD_NEEDED)
         return torch.as_tensor(np.asarray(obs.pos_world, np.float32))
 
     y = None

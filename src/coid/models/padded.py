@@ -17,10 +17,13 @@ import math
 import warnings
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
-from coid.models.common import PairItem, masked_softmax
+from coid.data.types import DataError, Pair
+from coid.graph import build_graph
+from coid.models.common import WORLD_NEEDED, PairItem, masked_softmax
 from coid.models.consensus import INDICATOR_CHUNK
 from coid.models.dense import fused_projection
 
@@ -76,6 +79,40 @@ def padded_pairs(items: list[PairItem]) -> PaddedPairs:
             p_b[k, :len(it.p_b)] = it.p_b
     return PaddedPairs(xa, xb, atta, attb, adja, adjb, ma, mb, p_a, p_b,
                        [(len(it.x_a), len(it.x_b)) for it in items])
+
+
+def padded_batch(pairs: list[Pair], cfg) -> PaddedPairs:
+    """``padded_pairs([pair_item(p, cfg) for p in pairs])`` straight from the observations: each
+    graph's features, Delaunay edges and positions written once into the padded numpy blocks
+    (no per-pair tensors, no ground truth). World positions where ``cfg.gnss`` asks for them."""
+    B = len(pairs)
+    sizes = [(len(p.a), len(p.b)) for p in pairs]
+    n = max([s[0] for s in sizes] + [1])
+    m = max([s[1] for s in sizes] + [1])
+    d = pairs[0].a.features.shape[1] if B else 0
+    world = bool(getattr(cfg, "gnss", False))
+
+    def side(obs_list, rows):
+        x = np.zeros((B, rows, d), np.float32)
+        att = np.zeros((B, rows, rows), np.float32)
+        adj = np.zeros((B, rows, rows), bool)
+        p = np.zeros((B, rows, 3), np.float32) if world else None
+        for k, obs in enumerate(obs_list):
+            x[k, :len(obs)] = obs.features  # float16 -> float32 in the one copy
+            (src, dst), ea = build_graph(obs, cfg.plane, cfg.edge_attr)
+            att[k, dst, src] = ea[:, 0]
+            adj[k, dst, src] = True
+            if world:
+                if obs.pos_world is None:
+                    raise DataError(WORLD_NEEDED)
+                p[k, :len(obs)] = obs.pos_world
+        lens = np.array([len(o) for o in obs_list])
+        mask = np.arange(rows)[None] < lens[:, None]
+        return x, att, adj, mask, p
+
+    a, b = side([q.a for q in pairs], n), side([q.b for q in pairs], m)
+    t = [None if v is None else torch.from_numpy(v) for v in (*a, *b)]
+    return PaddedPairs(t[0], t[5], t[1], t[6], t[2], t[7], t[3], t[8], t[4], t[9], sizes)
 
 
 def tracing() -> bool:
