@@ -28,6 +28,8 @@ from coid.models.consensus import INDICATOR_CHUNK
 from coid.models.dense import fused_projection
 
 JOINT_ROWS = 256  # up to this many nodes, both sides' projections are one product
+PER_HEAD_PAIRS = 8  # from this many pairs, attention runs head by head (``attend_per_head``)
+SKIP_PADDING = 0.25  # Ψ's projections skip the padding rows above this fraction of a side's
 
 
 @dataclass
@@ -98,7 +100,8 @@ def padded_batch(pairs: list[Pair], cfg) -> PaddedPairs:
         adj = np.zeros((B, rows, rows), bool)
         p = np.zeros((B, rows, 3), np.float32) if world else None
         for k, obs in enumerate(obs_list):
-            x[k, :len(obs)] = obs.features  # float16 -> float32 in the one copy
+            # CAD's features are column-major: made row-major first, then widened to float32
+            x[k, :len(obs)] = np.ascontiguousarray(obs.features)
             (src, dst), ea = build_graph(obs, cfg.plane, cfg.edge_attr)
             att[k, dst, src] = ea[:, 0]
             adj[k, dst, src] = True
@@ -197,6 +200,8 @@ def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tenso
     H, C = conv.heads, conv.out_channels
     no_edge, a, has_nb = g
     B, n = no_edge.shape[0], qkvs.shape[1]  # qkvs may be one [1, n, ·] block every pair shares
+    if qkvs.shape[0] == B >= PER_HEAD_PAIRS and not conv.training and not tracing():
+        return attend_per_head(conv, qkvs, g)
     q, k, v = heads(qkvs, H, C)
     we = conv.lin_edge.weight.view(H, C).to(q.dtype)  # e_ij = a_ij w_e
     a = a.to(q.dtype)
@@ -214,6 +219,31 @@ def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tenso
     if conv.concat:
         return torch.add(qkvs[..., 3 * H * C:], out.transpose(1, 2).reshape(B, n, H * C))
     return torch.add(qkvs[..., 3 * H * C:], out.mean(1))
+
+
+def attend_per_head(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """``attend`` in eval mode, its products one head at a time on strided views of the
+    projections (a batched product reads a row stride): no per-head copy of q, k and v, which
+    costs more than the extra calls from about ``PER_HEAD_PAIRS`` pairs on."""
+    H, C = conv.heads, conv.out_channels
+    no_edge, a, has_nb = g
+    B, n = qkvs.shape[:2]
+    we = conv.lin_edge.weight.view(H, C).to(qkvs.dtype)
+    a = a.to(qkvs.dtype)
+
+    def part(p, h):  # [B, n, C] of q (p 0), k (1) or v (2), head h
+        return qkvs[..., (p * H + h) * C:(p * H + h + 1) * C]
+
+    logit = torch.stack([torch.bmm(part(0, h), part(1, h).transpose(1, 2)) for h in range(H)], 1)
+    flat = qkvs.flatten(0, 1)  # [B n, F], a view
+    qe = torch.stack([flat[:, h * C:(h + 1) * C] @ we[h] for h in range(H)], 1).view(B, n, H)
+    logit = torch.addcmul(logit, a, qe.transpose(1, 2)[..., None])
+    logit = logit.mul_(1 / math.sqrt(C)).masked_fill_(no_edge, torch.finfo(logit.dtype).min)
+    alpha = torch.softmax(logit, dim=-1).mul_(has_nb.to(logit.dtype))
+    ae = (alpha * a).sum(-1, keepdim=True)  # [B, H, n, 1]
+    out = [torch.bmm(alpha[:, h], part(2, h)).addcmul_(ae[:, h], we[h]) for h in range(H)]
+    root = qkvs[..., 3 * H * C:]
+    return torch.add(root, torch.cat(out, -1) if conv.concat else torch.stack(out, 1).mean(1))
 
 
 def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, final=True,
@@ -341,7 +371,10 @@ def infer_pairs(model, pp: PaddedPairs, steps: int | None = None,
     projections with int8 weights (``int8_projection``; everything else fp32)."""
     K = model.cfg.steps if steps is None else steps
     U = model.padded_indicators(K, pp.x_a.shape[1])
-    flat = [None if bool(mk.all()) else mk for mk in (pp.mask_a, pp.mask_b)]
+    # Ψ skips padding rows only where there are many: gathering the valid rows and scattering
+    # the projections back costs more than the products on a few (a batch sorted by size)
+    flat = [mk if float(mk.float().mean()) < 1 - SKIP_PADDING else None
+            for mk in (pp.mask_a, pp.mask_b)]
     args = (pp.x_a, pp.x_b, pp.adj_a, pp.adj_b, pp.att_a, pp.att_b, pp.mask_a, pp.mask_b,
             pp.p_a, pp.p_b, U, *flat)
     if precision == "bf16":
