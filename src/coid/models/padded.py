@@ -29,7 +29,8 @@ from coid.models.dense import fused_projection
 
 JOINT_ROWS = 256  # up to this many nodes, both sides' projections are one product
 PER_HEAD_PAIRS = 8  # from this many pairs, attention runs head by head (``attend_per_head``)
-SKIP_PADDING = 0.25  # Ψ's projections skip the padding rows above this fraction of a side's
+SKIP_PADDING = 0.25
+OWN_SOFTMAX = 2048  # from this many entries, ``softmax`` is written out  # Ψ's projections skip the padding rows above this fraction of a side's
 
 
 @dataclass
@@ -191,6 +192,26 @@ def heads(qkvs: torch.Tensor, H: int, C: int) -> tuple[torch.Tensor, ...]:
         .unbind(0)
 
 
+def softmax(x: torch.Tensor) -> torch.Tensor:
+    """``torch.softmax`` over the last dimension, written out for float32 where not traced:
+    torch's CPU kernel takes about 10× longer on rows whose length is not a multiple of its
+    vector width, as CoID's 5-20 objects are. Small tensors and bf16 (autocast's fp32 softmax)
+    keep torch's."""
+    if x.dtype != torch.float32 or x.numel() < OWN_SOFTMAX or tracing():
+        return torch.softmax(x, -1)
+    e = torch.sub(x, x.amax(-1, keepdim=True)).exp_()
+    return e.div_(e.sum(-1, keepdim=True))
+
+
+def column_softmax(s: torch.Tensor, mask_b: torch.Tensor) -> torch.Tensor:
+    """``common.masked_softmax`` by ``softmax``: the row SoftMax of [B, n, m] over the valid
+    columns, the invalid ones exactly 0."""
+    if s.dtype != torch.float32:
+        return masked_softmax(s, mask_b)
+    m = mask_b[:, None, :]
+    return softmax(s.masked_fill(~m, torch.finfo(s.dtype).min)) * m
+
+
 def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tensor:
     """``TransformerConv`` (edge_dim 1, root weight) on padded graphs from their projections,
     [B, n, 3HC + out] -> [B, n, out]: ``dense.dense_conv`` without the flat layout; g is
@@ -208,7 +229,7 @@ def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tenso
     logit = torch.addcmul(q @ k.transpose(-1, -2), a, q @ we[None, :, :, None])
     # a finite fill and a row mask, not -inf and nan_to_num: exports to ONNX without NaN tricks
     logit = logit.mul_(1 / math.sqrt(C)).masked_fill_(no_edge, torch.finfo(logit.dtype).min)
-    alpha = torch.softmax(logit, dim=-1).mul_(has_nb.to(logit.dtype))
+    alpha = softmax(logit).mul_(has_nb.to(logit.dtype))
     if conv.training:
         alpha = F.dropout(alpha, conv.dropout, True)
     if v.shape[0] == B:
@@ -239,7 +260,7 @@ def attend_per_head(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> to
     qe = torch.stack([flat[:, h * C:(h + 1) * C] @ we[h] for h in range(H)], 1).view(B, n, H)
     logit = torch.addcmul(logit, a, qe.transpose(1, 2)[..., None])
     logit = logit.mul_(1 / math.sqrt(C)).masked_fill_(no_edge, torch.finfo(logit.dtype).min)
-    alpha = torch.softmax(logit, dim=-1).mul_(has_nb.to(logit.dtype))
+    alpha = softmax(logit).mul_(has_nb.to(logit.dtype))
     ae = (alpha * a).sum(-1, keepdim=True)  # [B, H, n, 1]
     out = [torch.bmm(alpha[:, h], part(2, h)).addcmul_(ae[:, h], we[h]) for h in range(H)]
     root = qkvs[..., 3 * H * C:]
@@ -352,7 +373,7 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
     for k in range(U.shape[0]):
         # side a's first projections are the table's, one block for every pair (a padding row
         # carries junk no valid row attends to); side b's are Yᵀ P over a's valid rows
-        Yt = (masked_softmax(S, mask_b) * row).transpose(1, 2)  # [B, m, n]
+        Yt = (column_softmax(S, mask_b) * row).transpose(1, 2)  # [B, m, n]
         Pb = torch.addmm(b0, Yt.reshape(-1, n), P[k, :n]).view(Yt.shape[0], Yt.shape[1], -1)
         o, op = gnn_pair(model.psi2, None, None, g_a, g_b, first=((P[k, :n] + b0)[None], Pb),
                          final=False, int8=int8)
@@ -361,7 +382,7 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
         S = S + F.linear(d.relu_(), lin2.weight, lin2.bias).squeeze(-1) * valid
     if G is not None and not cfg.gnss_in_consensus:
         S = S + G
-    return masked_softmax(S, mask_b) * row
+    return column_softmax(S, mask_b) * row
 
 
 def infer_pairs(model, pp: PaddedPairs, steps: int | None = None,
