@@ -29,8 +29,8 @@ from coid.models.dense import fused_projection
 
 JOINT_ROWS = 256  # up to this many nodes, both sides' projections are one product
 PER_HEAD_PAIRS = 8  # from this many pairs, attention runs head by head (``attend_per_head``)
-SKIP_PADDING = 0.25
-OWN_SOFTMAX = 2048  # from this many entries, ``softmax`` is written out  # Ψ's projections skip the padding rows above this fraction of a side's
+SKIP_PADDING = 0.25  # Ψ's projections skip the padding rows above this fraction of a side's
+OWN_SOFTMAX = 2048  # from this many entries, ``softmax`` is written out
 
 
 @dataclass
@@ -125,14 +125,16 @@ def tracing() -> bool:
 
 
 def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None,
-            int8: bool = False):
+            int8: bool = False, bias: bool = True):
     """Query, key, value and root projections of both sides' nodes in one product (inference is
     bound by reading the weights: one read serves both graphs), [B, n, d], [B, m, d] ->
     [B, n, 3HC + out], [B, m, 3HC + out]. With masks [B, n], [B, m] the padding rows are
     skipped (they would double Ψ's flops in a batch of unequal graphs) and come back zero.
-    ``int8``: the product with int8 weights (``int8_projection``)."""
+    ``int8``: the product with int8 weights (``int8_projection``); ``bias`` False leaves the
+    bias out (``attend_per_head`` adds it where it is cheaper; fp32 only)."""
     w, b = fused_projection(conv)
     packed = int8_projection(conv, w, b) if int8 else None
+    b = b if bias else None
 
     def lin(x):
         return F.linear(x, w, b) if packed is None else \
@@ -212,17 +214,19 @@ def column_softmax(s: torch.Tensor, mask_b: torch.Tensor) -> torch.Tensor:
     return softmax(s.masked_fill(~m, torch.finfo(s.dtype).min)) * m
 
 
-def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tensor:
+def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...], bias=None) -> torch.Tensor:
     """``TransformerConv`` (edge_dim 1, root weight) on padded graphs from their projections,
     [B, n, 3HC + out] -> [B, n, out]: ``dense.dense_conv`` without the flat layout; g is
     ``graph_blocks``'. A node without neighbours gets its root term alone, as in PyG.
+    ``bias``: the projections' bias where ``qkvs`` lack it (``attend_per_head``).
 
     Not ``scaled_dot_product_attention``: the message α_ij (v_j + a_ij w_e) needs α itself."""
     H, C = conv.heads, conv.out_channels
     no_edge, a, has_nb = g
     B, n = no_edge.shape[0], qkvs.shape[1]  # qkvs may be one [1, n, ·] block every pair shares
-    if qkvs.shape[0] == B >= PER_HEAD_PAIRS and not conv.training and not tracing():
-        return attend_per_head(conv, qkvs, g)
+    if bias is not None or (qkvs.shape[0] == B >= PER_HEAD_PAIRS and not conv.training
+                            and not tracing()):
+        return attend_per_head(conv, qkvs, g, bias)
     q, k, v = heads(qkvs, H, C)
     we = conv.lin_edge.weight.view(H, C).to(q.dtype)  # e_ij = a_ij w_e
     a = a.to(q.dtype)
@@ -242,10 +246,16 @@ def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tenso
     return torch.add(qkvs[..., 3 * H * C:], out.mean(1))
 
 
-def attend_per_head(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tensor:
+def attend_per_head(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...],
+                    bias: torch.Tensor | None = None) -> torch.Tensor:
     """``attend`` in eval mode, its products one head at a time on strided views of the
     projections (a batched product reads a row stride): no per-head copy of q, k and v, which
-    costs more than the extra calls from about ``PER_HEAD_PAIRS`` pairs on."""
+    costs more than the extra calls from about ``PER_HEAD_PAIRS`` pairs on.
+
+    ``bias`` [3HC + out]: the projections' bias where ``qkvs`` lack it (the product then
+    writes its output once, not over a copy of the bias). q's enters as a column term b_q·k_j
+    of the logits, k's adds one value to a row's logits, which the SoftMax cancels, v's comes
+    through α's row sums (1 where a node has a neighbour), the root's is added at the end."""
     H, C = conv.heads, conv.out_channels
     no_edge, a, has_nb = g
     B, n = qkvs.shape[:2]
@@ -255,16 +265,26 @@ def attend_per_head(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> to
     def part(p, h):  # [B, n, C] of q (p 0), k (1) or v (2), head h
         return qkvs[..., (p * H + h) * C:(p * H + h + 1) * C]
 
-    logit = torch.stack([torch.bmm(part(0, h), part(1, h).transpose(1, 2)) for h in range(H)], 1)
     flat = qkvs.flatten(0, 1)  # [B n, F], a view
-    qe = torch.stack([flat[:, h * C:(h + 1) * C] @ we[h] for h in range(H)], 1).view(B, n, H)
-    logit = torch.addcmul(logit, a, qe.transpose(1, 2)[..., None])
+    qe = torch.stack([flat[:, h * C:(h + 1) * C] @ we[h] for h in range(H)], 1)  # [B n, H]
+    if bias is None:
+        logit = torch.stack([torch.bmm(part(0, h), part(1, h).transpose(1, 2))
+                             for h in range(H)], 1)
+    else:
+        bq, bv = bias[:H * C].view(H, C), bias[2 * H * C:3 * H * C].view(H, C)
+        logit = torch.stack([torch.baddbmm((part(1, h) @ bq[h])[:, None], part(0, h),
+                                           part(1, h).transpose(1, 2)) for h in range(H)], 1)
+        qe = qe + (bq * we).sum(-1)
+    logit = torch.addcmul(logit, a, qe.view(B, n, H).transpose(1, 2)[..., None])
     logit = logit.mul_(1 / math.sqrt(C)).masked_fill_(no_edge, torch.finfo(logit.dtype).min)
     alpha = softmax(logit).mul_(has_nb.to(logit.dtype))
     ae = (alpha * a).sum(-1, keepdim=True)  # [B, H, n, 1]
     out = [torch.bmm(alpha[:, h], part(2, h)).addcmul_(ae[:, h], we[h]) for h in range(H)]
+    if bias is not None:
+        out = [o.addcmul_(has_nb[:, 0], bv[h]) for h, o in enumerate(out)]
     root = qkvs[..., 3 * H * C:]
-    return torch.add(root, torch.cat(out, -1) if conv.concat else torch.stack(out, 1).mean(1))
+    out = torch.add(root, torch.cat(out, -1) if conv.concat else torch.stack(out, 1).mean(1))
+    return out if bias is None else out.add_(bias[3 * H * C:])
 
 
 def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, final=True,
@@ -275,10 +295,13 @@ def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, fina
     the final Linear (the caller folds it into what follows); ``int8`` as ``project``'s."""
     last = len(net.convs) - 1
     drop = net.training and net.dropout > 0  # F.dropout is a no-op in eval: skip its calls
+    # batched fp32 inference: the projections without their bias, which attention adds
+    late = not (int8 or net.training or tracing()) and g_a[0].shape[0] >= PER_HEAD_PAIRS
     for l, conv in enumerate(net.convs):  # noqa: E741
+        b = fused_projection(conv)[1] if late and not (l == 0 and first is not None) else None
         qa, qb = first if l == 0 and first is not None else project(conv, x_a, x_b, mask_a,
-                                                                    mask_b, int8)
-        x_a, x_b = attend(conv, qa, g_a), attend(conv, qb, g_b)
+                                                                    mask_b, int8, b is None)
+        x_a, x_b = attend(conv, qa, g_a, b), attend(conv, qb, g_b, b)
         if net.final_linear or l < last:
             x_a, x_b = x_a.relu_(), x_b.relu_()
         if drop and not net.final_linear:
