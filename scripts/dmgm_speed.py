@@ -30,7 +30,7 @@ def timed(fn, repeat: int) -> tuple[float, float]:
 
 
 def main() -> None:
-    from coid.bench import cpu_text, matmul_floor, synthetic_pairs
+    from coid.bench import cpu_text, matmul_floor, network_batches, synthetic_pairs
     from coid.matchers.registry import get_matcher
     from coid.models.common import collate, pair_item
 
@@ -70,7 +70,7 @@ def main() -> None:
         if name.startswith("floor"):
             # matmul_floor runs its products 6 times (a warm-up and 5) and returns wall seconds
             c = time.process_time()
-            wall = matmul_floor(m.model, fn)
+            wall = matmul_floor(m.model, network_batches(m, fn))  # the matcher's batches
             cpu = (time.process_time() - c) / 6
             floor[k] = k / cpu
         else:
