@@ -208,3 +208,32 @@ def test_int8_precision_is_opt_in_and_close_to_fp32():
         assert 0 < np.abs(a.Y - b.Y).max() < 0.05
     with pytest.raises(OptionError, match="precision=bf16 is torch's"):
         fp32.with_options(precision="bf16", runtime="onnx")
+
+
+def test_sorted_batches_keep_each_pairs_y_and_the_input_order():
+    """The matcher sorts pairs by size into padded batches built straight from the
+    observations (``padded_batch``) and runs attention head by head with the projections'
+    bias added late from 8 pairs a batch: each pair's Y is the one it gets alone (the plain
+    path, bias in the product), in the input order, and the floor's batches are the same."""
+    from coid.bench import network_batches
+    from coid.matchers.dmgm import DmgmMatcher
+    from coid.models.padded import padded_batch, padded_pairs
+
+    net = model(**AUTHORS)
+    pairs = [tiny_pair(20 + k, n_common=3 + k % 5, extra_a=k % 3, extra_b=(2 * k) % 4)
+             for k in range(14)]
+    got = padded_batch(pairs, net.cfg)
+    want = padded_pairs([pair_item(p, net.cfg) for p in pairs])
+    for f in ("x_a", "x_b", "att_a", "att_b", "adj_a", "adj_b", "mask_a", "mask_b", "p_a", "p_b"):
+        assert torch.equal(getattr(got, f), getattr(want, f)), f
+    assert got.sizes == want.sizes
+    m = DmgmMatcher(model=net, batch_size=10)
+    together = m.prepare_many(pairs)
+    for p, t in zip(pairs, together):
+        alone = m.prepare(p)
+        assert t.swapped == alone.swapped and t.Y.shape == alone.Y.shape
+        np.testing.assert_allclose(t.Y, alone.Y, rtol=0, atol=1e-6)
+    batches = network_batches(m, pairs)
+    assert [len(b) for b in batches] == [10, 4]
+    sizes = [(len(v.a), len(v.b)) for b in batches for v in b]
+    assert sizes == sorted(sizes) and len(sizes) == len(pairs)
