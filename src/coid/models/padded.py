@@ -296,7 +296,8 @@ def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, fina
     last = len(net.convs) - 1
     drop = net.training and net.dropout > 0  # F.dropout is a no-op in eval: skip its calls
     # batched fp32 inference: the projections without their bias, which attention adds
-    late = not (int8 or net.training or tracing()) and g_a[0].shape[0] >= PER_HEAD_PAIRS
+    late = not (int8 or net.training or tracing() or torch.is_autocast_enabled("cpu")) \
+        and g_a[0].shape[0] >= PER_HEAD_PAIRS
     for l, conv in enumerate(net.convs):  # noqa: E741
         b = fused_projection(conv)[1] if late and not (l == 0 and first is not None) else None
         qa, qb = first if l == 0 and first is not None else project(conv, x_a, x_b, mask_a,
