@@ -17,14 +17,20 @@ import math
 import warnings
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
-from coid.models.common import PairItem, masked_softmax
+from coid.data.types import DataError, Pair
+from coid.graph import build_graph
+from coid.models.common import WORLD_NEEDED, PairItem, masked_softmax
 from coid.models.consensus import INDICATOR_CHUNK
 from coid.models.dense import fused_projection
 
 JOINT_ROWS = 256  # up to this many nodes, both sides' projections are one product
+PER_HEAD_PAIRS = 8  # from this many pairs, attention runs head by head (``attend_per_head``)
+SKIP_PADDING = 0.25  # Ψ's projections skip the padding rows above this fraction of a side's
+OWN_SOFTMAX = 2048  # from this many entries, ``softmax`` is written out
 
 
 @dataclass
@@ -78,20 +84,57 @@ def padded_pairs(items: list[PairItem]) -> PaddedPairs:
                        [(len(it.x_a), len(it.x_b)) for it in items])
 
 
+def padded_batch(pairs: list[Pair], cfg) -> PaddedPairs:
+    """``padded_pairs([pair_item(p, cfg) for p in pairs])`` straight from the observations: each
+    graph's features, Delaunay edges and positions written once into the padded numpy blocks
+    (no per-pair tensors, no ground truth). World positions where ``cfg.gnss`` asks for them."""
+    B = len(pairs)
+    sizes = [(len(p.a), len(p.b)) for p in pairs]
+    n = max([s[0] for s in sizes] + [1])
+    m = max([s[1] for s in sizes] + [1])
+    d = pairs[0].a.features.shape[1] if B else 0
+    world = bool(getattr(cfg, "gnss", False))
+
+    def side(obs_list, rows):
+        x = np.zeros((B, rows, d), np.float32)
+        att = np.zeros((B, rows, rows), np.float32)
+        adj = np.zeros((B, rows, rows), bool)
+        p = np.zeros((B, rows, 3), np.float32) if world else None
+        for k, obs in enumerate(obs_list):
+            # CAD's features are column-major: made row-major first, then widened to float32
+            x[k, :len(obs)] = np.ascontiguousarray(obs.features)
+            (src, dst), ea = build_graph(obs, cfg.plane, cfg.edge_attr)
+            att[k, dst, src] = ea[:, 0]
+            adj[k, dst, src] = True
+            if world:
+                if obs.pos_world is None:
+                    raise DataError(WORLD_NEEDED)
+                p[k, :len(obs)] = obs.pos_world
+        lens = np.array([len(o) for o in obs_list])
+        mask = np.arange(rows)[None] < lens[:, None]
+        return x, att, adj, mask, p
+
+    a, b = side([q.a for q in pairs], n), side([q.b for q in pairs], m)
+    t = [None if v is None else torch.from_numpy(v) for v in (*a, *b)]
+    return PaddedPairs(t[0], t[5], t[1], t[6], t[2], t[7], t[3], t[8], t[4], t[9], sizes)
+
+
 def tracing() -> bool:
     """Under an exporter's trace (ONNX): one unpadded pair, no data-dependent branch."""
     return torch.jit.is_tracing() or torch.compiler.is_compiling()
 
 
 def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None,
-            int8: bool = False):
+            int8: bool = False, bias: bool = True):
     """Query, key, value and root projections of both sides' nodes in one product (inference is
     bound by reading the weights: one read serves both graphs), [B, n, d], [B, m, d] ->
     [B, n, 3HC + out], [B, m, 3HC + out]. With masks [B, n], [B, m] the padding rows are
     skipped (they would double Ψ's flops in a batch of unequal graphs) and come back zero.
-    ``int8``: the product with int8 weights (``int8_projection``)."""
+    ``int8``: the product with int8 weights (``int8_projection``); ``bias`` False leaves the
+    bias out (``attend_per_head`` adds it where it is cheaper; fp32 only)."""
     w, b = fused_projection(conv)
     packed = int8_projection(conv, w, b) if int8 else None
+    b = b if bias else None
 
     def lin(x):
         return F.linear(x, w, b) if packed is None else \
@@ -151,22 +194,46 @@ def heads(qkvs: torch.Tensor, H: int, C: int) -> tuple[torch.Tensor, ...]:
         .unbind(0)
 
 
-def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tensor:
+def softmax(x: torch.Tensor) -> torch.Tensor:
+    """``torch.softmax`` over the last dimension, written out for float32 where not traced:
+    torch's CPU kernel takes about 10× longer on rows whose length is not a multiple of its
+    vector width, as CoID's 5-20 objects are. Small tensors and bf16 (autocast's fp32 softmax)
+    keep torch's."""
+    if x.dtype != torch.float32 or x.numel() < OWN_SOFTMAX or tracing():
+        return torch.softmax(x, -1)
+    e = torch.sub(x, x.amax(-1, keepdim=True)).exp_()
+    return e.div_(e.sum(-1, keepdim=True))
+
+
+def column_softmax(s: torch.Tensor, mask_b: torch.Tensor) -> torch.Tensor:
+    """``common.masked_softmax`` by ``softmax``: the row SoftMax of [B, n, m] over the valid
+    columns, the invalid ones exactly 0."""
+    if s.dtype != torch.float32:
+        return masked_softmax(s, mask_b)
+    m = mask_b[:, None, :]
+    return softmax(s.masked_fill(~m, torch.finfo(s.dtype).min)) * m
+
+
+def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...], bias=None) -> torch.Tensor:
     """``TransformerConv`` (edge_dim 1, root weight) on padded graphs from their projections,
     [B, n, 3HC + out] -> [B, n, out]: ``dense.dense_conv`` without the flat layout; g is
     ``graph_blocks``'. A node without neighbours gets its root term alone, as in PyG.
+    ``bias``: the projections' bias where ``qkvs`` lack it (``attend_per_head``).
 
     Not ``scaled_dot_product_attention``: the message α_ij (v_j + a_ij w_e) needs α itself."""
     H, C = conv.heads, conv.out_channels
     no_edge, a, has_nb = g
     B, n = no_edge.shape[0], qkvs.shape[1]  # qkvs may be one [1, n, ·] block every pair shares
+    if bias is not None or (qkvs.shape[0] == B >= PER_HEAD_PAIRS and not conv.training
+                            and not tracing()):
+        return attend_per_head(conv, qkvs, g, bias)
     q, k, v = heads(qkvs, H, C)
     we = conv.lin_edge.weight.view(H, C).to(q.dtype)  # e_ij = a_ij w_e
     a = a.to(q.dtype)
     logit = torch.addcmul(q @ k.transpose(-1, -2), a, q @ we[None, :, :, None])
     # a finite fill and a row mask, not -inf and nan_to_num: exports to ONNX without NaN tricks
     logit = logit.mul_(1 / math.sqrt(C)).masked_fill_(no_edge, torch.finfo(logit.dtype).min)
-    alpha = torch.softmax(logit, dim=-1).mul_(has_nb.to(logit.dtype))
+    alpha = softmax(logit).mul_(has_nb.to(logit.dtype))
     if conv.training:
         alpha = F.dropout(alpha, conv.dropout, True)
     if v.shape[0] == B:
@@ -179,6 +246,47 @@ def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...]) -> torch.Tenso
     return torch.add(qkvs[..., 3 * H * C:], out.mean(1))
 
 
+def attend_per_head(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...],
+                    bias: torch.Tensor | None = None) -> torch.Tensor:
+    """``attend`` in eval mode, its products one head at a time on strided views of the
+    projections (a batched product reads a row stride): no per-head copy of q, k and v, which
+    costs more than the extra calls from about ``PER_HEAD_PAIRS`` pairs on.
+
+    ``bias`` [3HC + out]: the projections' bias where ``qkvs`` lack it (the product then
+    writes its output once, not over a copy of the bias). q's enters as a column term b_q·k_j
+    of the logits, k's adds one value to a row's logits, which the SoftMax cancels, v's comes
+    through α's row sums (1 where a node has a neighbour), the root's is added at the end."""
+    H, C = conv.heads, conv.out_channels
+    no_edge, a, has_nb = g
+    B, n = qkvs.shape[:2]
+    we = conv.lin_edge.weight.view(H, C).to(qkvs.dtype)
+    a = a.to(qkvs.dtype)
+
+    def part(p, h):  # [B, n, C] of q (p 0), k (1) or v (2), head h
+        return qkvs[..., (p * H + h) * C:(p * H + h + 1) * C]
+
+    flat = qkvs.flatten(0, 1)  # [B n, F], a view
+    qe = torch.stack([flat[:, h * C:(h + 1) * C] @ we[h] for h in range(H)], 1)  # [B n, H]
+    if bias is None:
+        logit = torch.stack([torch.bmm(part(0, h), part(1, h).transpose(1, 2))
+                             for h in range(H)], 1)
+    else:
+        bq, bv = bias[:H * C].view(H, C), bias[2 * H * C:3 * H * C].view(H, C)
+        logit = torch.stack([torch.baddbmm((part(1, h) @ bq[h])[:, None], part(0, h),
+                                           part(1, h).transpose(1, 2)) for h in range(H)], 1)
+        qe = qe + (bq * we).sum(-1)
+    logit = torch.addcmul(logit, a, qe.view(B, n, H).transpose(1, 2)[..., None])
+    logit = logit.mul_(1 / math.sqrt(C)).masked_fill_(no_edge, torch.finfo(logit.dtype).min)
+    alpha = softmax(logit).mul_(has_nb.to(logit.dtype))
+    ae = (alpha * a).sum(-1, keepdim=True)  # [B, H, n, 1]
+    out = [torch.bmm(alpha[:, h], part(2, h)).addcmul_(ae[:, h], we[h]) for h in range(H)]
+    if bias is not None:
+        out = [o.addcmul_(has_nb[:, 0], bv[h]) for h, o in enumerate(out)]
+    root = qkvs[..., 3 * H * C:]
+    out = torch.add(root, torch.cat(out, -1) if conv.concat else torch.stack(out, 1).mean(1))
+    return out if bias is None else out.add_(bias[3 * H * C:])
+
+
 def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, final=True,
              int8: bool = False):
     """``AttentionalGNN._run`` of Ψ or Ψ₂ on both sides at once: g_a, g_b the sides'
@@ -187,10 +295,14 @@ def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, fina
     the final Linear (the caller folds it into what follows); ``int8`` as ``project``'s."""
     last = len(net.convs) - 1
     drop = net.training and net.dropout > 0  # F.dropout is a no-op in eval: skip its calls
+    # batched fp32 inference: the projections without their bias, which attention adds
+    late = not (int8 or net.training or tracing() or torch.is_autocast_enabled("cpu")) \
+        and g_a[0].shape[0] >= PER_HEAD_PAIRS
     for l, conv in enumerate(net.convs):  # noqa: E741
+        b = fused_projection(conv)[1] if late and not (l == 0 and first is not None) else None
         qa, qb = first if l == 0 and first is not None else project(conv, x_a, x_b, mask_a,
-                                                                    mask_b, int8)
-        x_a, x_b = attend(conv, qa, g_a), attend(conv, qb, g_b)
+                                                                    mask_b, int8, b is None)
+        x_a, x_b = attend(conv, qa, g_a, b), attend(conv, qb, g_b, b)
         if net.final_linear or l < last:
             x_a, x_b = x_a.relu_(), x_b.relu_()
         if drop and not net.final_linear:
@@ -285,7 +397,7 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
     for k in range(U.shape[0]):
         # side a's first projections are the table's, one block for every pair (a padding row
         # carries junk no valid row attends to); side b's are Yᵀ P over a's valid rows
-        Yt = (masked_softmax(S, mask_b) * row).transpose(1, 2)  # [B, m, n]
+        Yt = (column_softmax(S, mask_b) * row).transpose(1, 2)  # [B, m, n]
         Pb = torch.addmm(b0, Yt.reshape(-1, n), P[k, :n]).view(Yt.shape[0], Yt.shape[1], -1)
         o, op = gnn_pair(model.psi2, None, None, g_a, g_b, first=((P[k, :n] + b0)[None], Pb),
                          final=False, int8=int8)
@@ -294,7 +406,7 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
         S = S + F.linear(d.relu_(), lin2.weight, lin2.bias).squeeze(-1) * valid
     if G is not None and not cfg.gnss_in_consensus:
         S = S + G
-    return masked_softmax(S, mask_b) * row
+    return column_softmax(S, mask_b) * row
 
 
 def infer_pairs(model, pp: PaddedPairs, steps: int | None = None,
@@ -304,7 +416,10 @@ def infer_pairs(model, pp: PaddedPairs, steps: int | None = None,
     projections with int8 weights (``int8_projection``; everything else fp32)."""
     K = model.cfg.steps if steps is None else steps
     U = model.padded_indicators(K, pp.x_a.shape[1])
-    flat = [None if bool(mk.all()) else mk for mk in (pp.mask_a, pp.mask_b)]
+    # Ψ skips padding rows only where there are many: gathering the valid rows and scattering
+    # the projections back costs more than the products on a few (a batch sorted by size)
+    flat = [mk if float(mk.float().mean()) < 1 - SKIP_PADDING else None
+            for mk in (pp.mask_a, pp.mask_b)]
     args = (pp.x_a, pp.x_b, pp.adj_a, pp.adj_b, pp.att_a, pp.att_b, pp.mask_a, pp.mask_b,
             pp.p_a, pp.p_b, U, *flat)
     if precision == "bf16":
