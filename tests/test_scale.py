@@ -49,6 +49,22 @@ def test_dense_and_nearest_support_agree_on_a_pair_under_the_dense_limit():
                                score_poses(a, b, allowed, rs, ts, 3.0), atol=1e-9)
 
 
+def test_a_per_pose_weight_beyond_the_dense_limit_is_each_poses_own():
+    """The box cues' gate gives one [n, m] weight per hypothesis; beyond ``DENSE_PAIRS``
+    score_poses takes the nearest-partner path, which must read pose h's weight for pose h."""
+    from coid.matchers.registration import score_poses, two_point_hypotheses
+
+    pair = crowd_pair(70, seed=5)  # n·m above DENSE_PAIRS
+    a, b = pair.a.bev.astype(np.float64), pair.b.bev.astype(np.float64)
+    allowed = np.ones((len(a), len(b)), bool)
+    rs, ts = two_point_hypotheses(a, b, allowed, 1.5, max_hypotheses=5)
+    weight = np.random.default_rng(0).uniform(size=(len(rs), len(a), len(b))) > 0.3
+    got = score_poses(a, b, allowed, rs, ts, 3.0, weight)
+    each = [score_poses(a, b, allowed, rs[h:h + 1], ts[h:h + 1], 3.0, weight[h])[0]
+            for h in range(len(rs))]
+    np.testing.assert_allclose(got, each, atol=1e-12)
+
+
 @pytest.mark.parametrize("method", ["gnss-consensus", "geometric-nognss", "coid",
                                     "coid-nognss"])
 def test_memory_of_a_300_object_pair_stays_bounded(method):

@@ -55,9 +55,13 @@ def nearest_support(a, b, allowed, rs, ts, inlier: float, weight=None) -> np.nda
     ``NEIGHBOURS`` nearest within ``inlier`` (exact unless more than that many lie there).
 
     Row sums query b's tree with a moved by each pose; column sums query a's tree with b moved
-    back (|R a + t - b| = |a - R^T (b - t)|), so no [H, n, m] array is built.
+    back (|R a + t - b| = |a - R^T (b - t)|), so no [H, n, m] array is built. ``weight``
+    [n, m], or [H, n, m] one per pose.
     """
     w = allowed.astype(np.float64) if weight is None else allowed * weight
+    if np.ndim(w) == 3:  # [H, n, m], one per pose (the box cues' gate): pose by pose
+        return np.array([nearest_support(a, b, w[h], rs[h:h + 1], ts[h:h + 1], inlier)[0]
+                         for h in range(len(rs))])
     rows = _best_partner_sums(a, b, w, rs, ts, inlier)
     back_t = -np.einsum("hji,hj->hi", rs, ts)  # R^T (b - t) = R^T b - R^T t
     cols = _best_partner_sums(b, a, w.T, np.transpose(rs, (0, 2, 1)), back_t, inlier)
