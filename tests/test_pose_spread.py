@@ -10,6 +10,7 @@ from fault_rules import refused, strict_json
 from coid.data.npz import from_pairs, save
 from coid.data.types import Observation, Pair
 from coid.eval.pose import clean_true_pose, pose_error
+from coid.matchers.coid import pose_estimate, rank_disagreement
 from coid.matchers.registry import get_matcher, shipped_weights
 from coid.matchers.scorer import read_weights
 from coid.sim.synthetic import generate_pairs
@@ -150,3 +151,27 @@ def test_the_spreads_change_no_decision(sim_pairs):
         assert a["t"] == b["t"] and a["yaw_deg"] == b["yaw_deg"]
         changed += "t_std" in a and a["t_std"] != b["t_std"]
     assert changed > 0
+
+
+def test_the_tracks_every_frame_answers_carry_the_ranked_factors_and_disagreement(sim_pairs):
+    """coid-nognss-track re-ranks every frame (its MLP ranker, the prior among its cues), so
+    every answer, the track's start or not, is a ranked one: its spread the ranked factors'."""
+    m = get_matcher("coid-nognss-track")
+    pairs = sim_pairs[:24]
+    scorer = m.scorer_for(pairs[0])
+    with_prior = 0
+    for pair in pairs:
+        with_prior += m.prior(pair) is not None
+        app = m.appearance([pair])[0] if scorer.uses_appearance else (None, None)
+        q = m.pose_stage(pair, *app, scorer)
+        p, extra = m.finish(q)
+        pose = extra["relative_pose"]
+        if "t_std" not in pose:
+            continue
+        assert q.p_rank is not None and len(q.poses) > 1
+        bare = pose_estimate(q.a, q.b, p, q.r, q.t, m.variant)  # factors 1, no disagreement
+        raw = np.array([*bare["t_std"], bare["yaw_std_deg"]])
+        want = np.sqrt((scorer.ranked_std_scale * raw) ** 2 + scorer.rank_std_scale ** 2
+                       * rank_disagreement(q.r, q.t, q.poses, q.p_rank))
+        np.testing.assert_allclose([*pose["t_std"], pose["yaw_std_deg"]], want, rtol=1e-9)
+    assert with_prior > len(pairs) // 2  # most frames had the previous frame's prior
