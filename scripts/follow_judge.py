@@ -22,11 +22,14 @@ from coid.matchers.registry import get_matcher
 ROWS = [  # (method, options)
     ("coid-nognss", {"hypotheses": 1}),
     ("coid-nognss", {}),
-    ("coid-nognss-track", {"hypotheses": 1}),
+    ("coid-nognss-track", {"hypotheses": 1, "pose_prior_weight": 2.0}),
     ("coid-nognss", {"ranker": "mlp"}),
-    ("coid-nognss-track", {"ranker": "linear", "track_rerank": False}),  # round three's default
-    ("coid-nognss-track", {"ranker": "linear", "track_rerank": True}),
-    ("coid-nognss-track", {"track_rerank": False}),
+    ("coid-nognss-track", {"ranker": "linear", "track_rerank": False,  # round three's default
+                           "pose_prior_weight": 2.0}),
+    ("coid-nognss-track", {"ranker": "linear", "track_rerank": True, "pose_prior_weight": 2.0}),
+    ("coid-nognss-track", {"track_rerank": False, "pose_prior_weight": 2.0}),
+    ("coid-nognss-track", {"pose_prior_weight": 2.0}),  # the fourth round's first default
+    ("coid-nognss-track", {"pose_prior_weight": 8.0}),
     ("coid-nognss-track", {}),
 ]
 

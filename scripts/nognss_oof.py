@@ -41,20 +41,23 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
     ("coid (defaults)", "coid", {}),
     ("coid pose=truth (bound)", "coid", {"pose": "truth"}),
     ("coid-nognss-track (defaults)", "coid-nognss-track", {}),
-    ("coid-nognss-track hypotheses=1", "coid-nognss-track", {"hypotheses": 1}),
+    ("coid-nognss-track hypotheses=1", "coid-nognss-track",
+     {"hypotheses": 1, "pose_prior_weight": 2.0}),
     ("coid-nognss-track linear ranker every frame", "coid-nognss-track",
-     {"ranker": "linear", "track_rerank": True}),
+     {"ranker": "linear", "track_rerank": True, "pose_prior_weight": 2.0}),
     ("geometric-nognss", "geometric-nognss", {}),
     ("coid-nognss MLP ranker (ranker=mlp)", "coid-nognss", {"ranker": "mlp"}),
     ("coid-nognss MLP ranker without the road-grid prior", "coid-nognss",
      {"ranker": "mlp", "grid_prior": False}),
     ("coid-nognss-track round three (linear ranker, re-ranked where a track starts)",
-     "coid-nognss-track", {"ranker": "linear", "track_rerank": False}),
+     "coid-nognss-track", {"ranker": "linear", "track_rerank": False, "pose_prior_weight": 2.0}),
     ("coid-nognss-track MLP ranker where a track starts", "coid-nognss-track",
-     {"track_rerank": False}),
+     {"track_rerank": False, "pose_prior_weight": 2.0}),
     ("coid-nognss visibility (hypotheses=8, rerank=visibility)", "coid-nognss",
      {"rerank": "visibility"}),
-]
+] + [  # the track's prior weight under the MLP ranker (the fourth stop chose 4; it was 2)
+    (f"coid-nognss-track pose_prior_weight={w}", "coid-nognss-track", {"pose_prior_weight": w})
+    for w in (1.0, 2.0, 8.0, 16.0, 32.0)]
 
 
 def pose_figures(pairs, prepared) -> dict:

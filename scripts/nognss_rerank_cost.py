@@ -23,7 +23,8 @@ def main():
     print("cpu flags:", " ".join(f for f in ("avx512f", "amx_tile") if f in flags) or "neither")
     rows = [("coid-nognss", "hypotheses 1", {"hypotheses": 1}), ("coid-nognss", "default", {})]
     if "--track" in sys.argv:  # the track's default (every frame re-ranked) against round three's
-        rows += [("coid-nognss-track", "round three", {"ranker": "linear", "track_rerank": False}),
+        rows += [("coid-nognss-track", "round three", {"ranker": "linear", "track_rerank": False,
+                                                        "pose_prior_weight": 2.0}),
                  ("coid-nognss-track", "default", {})]
     for rep in range(2):
         for method, label, opts in rows:

@@ -489,7 +489,7 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     # every frame re-ranked by the MLP ranker, the previous frame's prior among its cues (the
     # model card, issue 15's fourth round)
     DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8, "ranker": "mlp",
-                "track_rerank": True}
+                "track_rerank": True, "pose_prior_weight": 4.0}
 
 
 def feature_inputs(pair: Pair, a, b, r, t, n_in, s_app, hog) -> tuple:
