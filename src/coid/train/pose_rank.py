@@ -54,30 +54,27 @@ def fit_ranker(x, right, group, l2: float = 1e-3) -> np.ndarray:
     """[C] weights on the raw cues (a softmax within each group)."""
     from scipy.optimize import minimize
 
-    _, inv = np.unique(group, return_inverse=True)
-    has = np.zeros(inv.max() + 1, bool)
-    np.logical_or.at(has, inv, right)
-    keep = has[inv]
-    x, right = x[keep], right[keep]
-    inv = np.unique(inv[keep], return_inverse=True)[1]
-    n_groups = inv.max() + 1
+    x, right, inv, n_groups = _groups_with_a_right(x, right, group)
     mu, sd = x.mean(0), x.std(0) + 1e-9
     xs = (x - mu) / sd
 
     def loss(w):
-        s = xs @ w
-        top = np.full(n_groups, -np.inf)
-        np.maximum.at(top, inv, s)
-        e = np.exp(s - top[inv])
-        z, hit = np.zeros(n_groups), np.zeros(n_groups)
-        np.add.at(z, inv, e)
-        np.add.at(hit, inv, e * right)
-        value = -(np.log(hit) - np.log(z)).mean() + l2 * w @ w
-        grad = xs.T @ (e / z[inv] - e * right / hit[inv]) / n_groups + 2 * l2 * w
-        return value, grad
+        value, ds = _softmax_groups(xs @ w, inv, right, n_groups)
+        return value + l2 * w @ w, xs.T @ ds + 2 * l2 * w
 
     w = minimize(loss, np.zeros(x.shape[1]), jac=True, method="L-BFGS-B").x
     return w / sd
+
+
+def _groups_with_a_right(x, right, group):
+    """(x, right, group index [N] from 0, number of groups) over the groups (pairs) that hold
+    at least one right row: a pair with none teaches the ranker nothing."""
+    _, inv = np.unique(group, return_inverse=True)
+    has = np.zeros(inv.max() + 1, bool)
+    np.logical_or.at(has, inv, right)
+    keep = has[inv]
+    inv = np.unique(inv[keep], return_inverse=True)[1]
+    return x[keep], right[keep], inv, inv.max() + 1
 
 
 def pose_errors(matcher, pairs, prepared):
@@ -139,14 +136,8 @@ def fit_mlp_ranker(x, right, group, hidden: int = 8, l2: float = 1e-2, seed: int
     ``l2_linear`` on the linear part. Returns {mu, sd, w, W, c, v}."""
     from scipy.optimize import minimize
 
-    x = relative_cues(x, group)
-    _, inv = np.unique(group, return_inverse=True)
-    has = np.zeros(inv.max() + 1, bool)
-    np.logical_or.at(has, inv, right)
-    keep = has[inv]
-    x, right = x[keep], right[keep]
-    inv = np.unique(inv[keep], return_inverse=True)[1]
-    n_groups, d = inv.max() + 1, x.shape[1]
+    x, right, inv, n_groups = _groups_with_a_right(relative_cues(x, group), right, group)
+    d = x.shape[1]
     mu, sd = x.mean(0), x.std(0) + 1e-9
     z = (x - mu) / sd
     shapes = [(d,), (hidden, d), (hidden,), (hidden,)]
