@@ -553,11 +553,16 @@ def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None,
             scale, rank_scale = scorer.ranked_std_scale, scorer.rank_std_scale
         elif scorer is not None:
             scale = np.array([*scorer.t_std_scale, scorer.yaw_std_scale])
-        std = np.sqrt((scale * sd) ** 2 + rank_scale ** 2 * rank_disagreement(r, t, poses,
-                                                                               p_rank))
+        std = combined_spread(sd, rank_disagreement(r, t, poses, p_rank), scale, rank_scale)
         out["t_std"] = [float(std[0]), float(std[1])]
         out["yaw_std_deg"] = float(std[2])
     return out
+
+
+def combined_spread(sd, disagreement, scale, rank_scale):
+    """[..., 3] sqrt((scale * sd)^2 + rank_scale^2 * disagreement): the residual spread ``sd``
+    and the ranked hypotheses' ``disagreement`` (x, z or y, yaw) under their factors."""
+    return np.sqrt((scale * sd) ** 2 + rank_scale ** 2 * disagreement)
 
 
 def ranked(poses, p_rank) -> bool:

@@ -124,8 +124,8 @@ def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES, s_app=None,
     # the shadows of what each camera saw, and of the other vehicle itself
     occ_b = np.concatenate([np.broadcast_to(b, (len(ts), *b.shape)), ts[:, None]], 1)
     occ_a = np.concatenate([np.broadcast_to(a, (len(ts), *a.shape)), cam_b[:, None]], 1)
-    out["occluded_lone"] = ((va & ~shadowed(a_in_b, occ_b)).sum(1)
-                            + (vb & ~shadowed(b_in_a, occ_a)).sum(1)).astype(np.float64)
+    seen_a, seen_b = va & ~shadowed(a_in_b, occ_b), vb & ~shadowed(b_in_a, occ_a)
+    out["occluded_lone"] = (seen_a.sum(1) + seen_b.sum(1)).astype(np.float64)
     sa, ha, da, ma = _vehicle(a, pair.a.label, cam_b, fov_a)
     sb, hb, db, mb = _vehicle(b, pair.b.label, ts, fov_b)  # a's camera, in b's frame
     out["veh_in_view"] = (sa.astype(np.float64) + sb)
@@ -144,9 +144,8 @@ def hypothesis_cues(pair, a, b, allowed, poses, options, names=CUES, s_app=None,
                 out["height"][h] = float(dy.mean())
                 out["height_bad"][h] = float((dy > 1.0).sum())
     if set(names) & {*INLIER_CUES, *APPEARANCE_CUES}:
-        near = ((va & ~shadowed(a_in_b, occ_b) & (np.linalg.norm(a_in_b, axis=-1) < NEAR_RANGE))
-                .sum(1) + (vb & ~shadowed(b_in_a, occ_a)
-                           & (np.linalg.norm(b_in_a, axis=-1) < NEAR_RANGE)).sum(1))
+        near = ((seen_a & (np.linalg.norm(a_in_b, axis=-1) < NEAR_RANGE)).sum(1)
+                + (seen_b & (np.linalg.norm(b_in_a, axis=-1) < NEAR_RANGE)).sum(1))
         out.update(inlier_cues(a, b, allowed, rs, ts, inlier, s_app, hog))
         out["near_lone"] = near.astype(np.float64)
     if probabilities is not None and set(names) & set(SCORER_CUES):

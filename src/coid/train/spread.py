@@ -20,7 +20,7 @@ import numpy as np
 
 from coid.data.progress import progress
 from coid.eval.pose import pose_error
-from coid.matchers.coid import pose_estimate, rank_disagreement, ranked
+from coid.matchers.coid import combined_spread, pose_estimate, rank_disagreement, ranked
 
 ALPHA = 0.32  # a +-1 std interval's miss rate
 
@@ -60,7 +60,7 @@ def spread_of(parts: dict, factors: dict) -> np.ndarray:
     ranked = parts["ranked"].astype(bool)[:, None]
     scale = np.where(ranked, factors["ranked_scale"], factors["scale"])
     rank = np.where(ranked, factors["rank_scale"], 0.0)
-    return np.sqrt((scale * parts["sd"]) ** 2 + rank ** 2 * parts["dis"])
+    return combined_spread(parts["sd"], parts["dis"], scale, rank)
 
 
 def cover(parts: dict, factors: dict, rows=None) -> np.ndarray:
