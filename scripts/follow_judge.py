@@ -31,7 +31,8 @@ ROWS = [  # (method, options)
     ("coid-nognss-track", {"pose_prior_weight": 2.0}),  # the fourth round's first default
     ("coid-nognss-track", {"pose_prior_weight": 8.0}),
     ("coid-nognss-track", {}),
-]
+] + [("coid-nognss", {"ranker": "blend", "ranker_mlp_share": s})  # issue 15h
+     for s in (0.7, 0.8, 0.85, 0.9)]
 
 
 def main():

@@ -57,7 +57,9 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
      {"rerank": "visibility"}),
 ] + [  # the track's prior weight under the MLP ranker (the fourth stop chose 4; it was 2)
     (f"coid-nognss-track pose_prior_weight={w}", "coid-nognss-track", {"pose_prior_weight": w})
-    for w in (1.0, 2.0, 8.0, 16.0, 32.0)]
+    for w in (1.0, 2.0, 8.0, 16.0, 32.0)] + [  # issue 15h: the linear and MLP rankers blended
+    (f"coid-nognss blend ranker_mlp_share={s}", "coid-nognss",
+     {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.7, 0.8, 0.85, 0.9)]
 
 
 def pose_figures(pairs, prepared) -> dict:

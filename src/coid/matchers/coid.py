@@ -30,7 +30,7 @@ from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
 from coid.matchers.gnss_pose import best_by_assignment, translation_hypotheses
-from coid.matchers.pose_cues import GRID_CUES, hypothesis_cues
+from coid.matchers.pose_cues import GRID_CUES, Ranker, hypothesis_cues
 from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
@@ -87,6 +87,8 @@ DEFAULTS = {
     # learned re-ranking: the weights file's linear ranker, or its MLP ranker (with the
     # road-grid prior; coid-nognss-track's default, the model card)
     "ranker": "linear",
+    # "blend": (1 - ranker_mlp_share) * the linear ranker's scores + ranker_mlp_share * the MLP's
+    "ranker_mlp_share": 0.85,
     # learned re-ranking: read the road-layout prior (pose_cues.GRID_CUES: relative yaws near
     # a multiple of 90 degrees, as on CAD's and the simulator's street grids); False where
     # streets meet at other angles
@@ -137,7 +139,7 @@ class CoidMatcher(Matcher):
     DEFAULTS = DEFAULTS
     TYPES = {"prior_pose": dict, "class_p_min": dict}
     CHOICES = {"pose": ("estimate", "truth"), "rerank": ("learned", "visibility"),
-               "ranker": ("linear", "mlp"),
+               "ranker": ("linear", "mlp", "blend"),
                **boxcues.CHOICES}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
@@ -209,7 +211,7 @@ class CoidMatcher(Matcher):
         if prior is not None and self.options["track"] and not self.options["track_rerank"]:
             k = 1  # the track's own last pose outranks the cues (out of fold, the model card)
         scorer = scorer or self.scorer
-        rank = scorer.rank_mlp if self.options["ranker"] == "mlp" else scorer.rank
+        rank = self.ranker_of(scorer)
         learned = (self.variant != "gnss" and k > 1 and self.options["rerank"] == "learned"
                    and rank is not None and pair is not None)
         poses = self.pose_hypotheses(a, b, allowed, s_app, prior, k, gate, rerank=not learned,
@@ -227,6 +229,16 @@ class CoidMatcher(Matcher):
         order = np.argsort(-score, kind="stable")
         e = np.exp(score[order] - score[order[0]])
         return [poses[h] for h in order], e / e.sum()
+
+    def ranker_of(self, scorer: PairScorer) -> Ranker | None:
+        """The weights' re-ranking the option ``ranker`` names: linear, MLP, or their blend
+        (``ranker_mlp_share`` the MLP's); None where the weights hold none."""
+        kind = self.options["ranker"]
+        if kind == "linear":
+            return scorer.rank
+        if kind == "mlp" or scorer.rank is None or scorer.rank_mlp is None:
+            return scorer.rank_mlp
+        return Ranker.blend(scorer.rank, scorer.rank_mlp, float(self.options["ranker_mlp_share"]))
 
     def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1, gate=None,
                         rerank: bool = True, fov=None) -> list:

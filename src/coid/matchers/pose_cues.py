@@ -209,10 +209,19 @@ class Ranker:
     weights on them or an MLP {mu, sd, w, W, c, v} (``train.pose_rank.fit_mlp_ranker``):
     score = w . z + v . tanh(W z + c), z the standardised ``relative_cues``."""
 
-    def __init__(self, names, linear=None, mlp: dict | None = None):
+    def __init__(self, names, linear=None, mlp: dict | None = None, parts=()):
         self.names = tuple(str(c) for c in names)
         self.linear = None if linear is None else dict(zip(self.names, map(float, linear)))
         self.mlp = mlp
+        self.parts = tuple(parts)  # [(share, Ranker)] of a blend, else empty
+
+    @classmethod
+    def blend(cls, linear: Ranker, mlp: Ranker, mlp_share: float) -> Ranker:
+        """A product of the two rankers' softmaxes, (1 - mlp_share) * linear + mlp_share * mlp
+        scores: the linear ranker's support-led order tempers the MLP's sharper reading of the
+        road-grid prior, which is CAD's street layout rather than evidence (the model card)."""
+        names = tuple(dict.fromkeys((*linear.names, *mlp.names)))
+        return cls(names, parts=((1.0 - mlp_share, linear), (mlp_share, mlp)))
 
     @classmethod
     def of(cls, w, pre: str, kind: str = "linear"):
@@ -228,6 +237,8 @@ class Ranker:
 
     def scores(self, cues: dict[str, np.ndarray]) -> np.ndarray:
         """[H] scores of one pair's hypotheses from their cues."""
+        if self.parts:
+            return sum(share * r.scores(cues) for share, r in self.parts)
         if self.linear is not None:
             return rank_scores(cues, self.linear)
         x = np.stack([np.asarray(cues[c], np.float64) for c in self.names], 1)
