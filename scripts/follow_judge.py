@@ -21,18 +21,21 @@ from coid.matchers.registry import get_matcher
 
 ROWS = [  # (method, options)
     ("coid-nognss", {"hypotheses": 1}),
+    ("coid-nognss", {"ranker": "linear"}),  # the fourth round's default
     ("coid-nognss", {}),
     ("coid-nognss-track", {"hypotheses": 1, "pose_prior_weight": 2.0}),
     ("coid-nognss", {"ranker": "mlp"}),
     ("coid-nognss-track", {"ranker": "linear", "track_rerank": False,  # round three's default
                            "pose_prior_weight": 2.0}),
     ("coid-nognss-track", {"ranker": "linear", "track_rerank": True, "pose_prior_weight": 2.0}),
-    ("coid-nognss-track", {"track_rerank": False, "pose_prior_weight": 2.0}),
-    ("coid-nognss-track", {"pose_prior_weight": 2.0}),  # the fourth round's first default
-    ("coid-nognss-track", {"pose_prior_weight": 8.0}),
+    ("coid-nognss-track", {"ranker": "mlp", "track_rerank": False, "pose_prior_weight": 2.0}),
+    ("coid-nognss-track", {"ranker": "mlp", "pose_prior_weight": 2.0}),  # the fourth's first
+    ("coid-nognss-track", {"ranker": "mlp", "pose_prior_weight": 8.0}),
+    ("coid-nognss-track", {"ranker": "mlp"}),  # the fourth round's default
     ("coid-nognss-track", {}),
 ] + [("coid-nognss", {"ranker": "blend", "ranker_mlp_share": s})  # issue 15h
-     for s in (0.7, 0.8, 0.85, 0.9)]
+     for s in (0.7, 0.8, 0.85, 0.9, 0.95)] + [
+    ("coid-nognss-track", {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)]
 
 
 def main():

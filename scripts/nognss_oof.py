@@ -33,14 +33,19 @@ FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,0
 # (label, method, options)
 RUNS = [  # in the order they are run (the cheapest, most telling first)
     ("coid-nognss (defaults)", "coid-nognss", {}),
-    ("coid-nognss learned re-ranking (hypotheses=8)", "coid-nognss", {"hypotheses": 8}),
+    ("coid-nognss linear ranker (round four's default)", "coid-nognss", {"ranker": "linear"}),
+    ("coid-nognss learned re-ranking (hypotheses=8)", "coid-nognss",
+     {"hypotheses": 8, "ranker": "linear"}),
     ("coid-nognss support only (hypotheses=1)", "coid-nognss", {"hypotheses": 1}),
-    ("coid-nognss learned, no ambiguity rule", "coid-nognss", {"ambiguity": 0.0}),
-    ("coid-nognss prune_ambiguous", "coid-nognss", {"prune_ambiguous": True}),
+    ("coid-nognss learned, no ambiguity rule", "coid-nognss",
+     {"ambiguity": 0.0, "ranker": "linear"}),
+    ("coid-nognss prune_ambiguous", "coid-nognss", {"prune_ambiguous": True, "ranker": "linear"}),
     ("coid-nognss pose=truth (bound)", "coid-nognss", {"pose": "truth"}),
     ("coid (defaults)", "coid", {}),
     ("coid pose=truth (bound)", "coid", {"pose": "truth"}),
     ("coid-nognss-track (defaults)", "coid-nognss-track", {}),
+    ("coid-nognss-track MLP ranker (round four's default)", "coid-nognss-track",
+     {"ranker": "mlp"}),
     ("coid-nognss-track hypotheses=1", "coid-nognss-track",
      {"hypotheses": 1, "pose_prior_weight": 2.0}),
     ("coid-nognss-track linear ranker every frame", "coid-nognss-track",
@@ -52,14 +57,16 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
     ("coid-nognss-track round three (linear ranker, re-ranked where a track starts)",
      "coid-nognss-track", {"ranker": "linear", "track_rerank": False, "pose_prior_weight": 2.0}),
     ("coid-nognss-track MLP ranker where a track starts", "coid-nognss-track",
-     {"track_rerank": False, "pose_prior_weight": 2.0}),
+     {"ranker": "mlp", "track_rerank": False, "pose_prior_weight": 2.0}),
     ("coid-nognss visibility (hypotheses=8, rerank=visibility)", "coid-nognss",
      {"rerank": "visibility"}),
 ] + [  # the track's prior weight under the MLP ranker (the fourth stop chose 4; it was 2)
-    (f"coid-nognss-track pose_prior_weight={w}", "coid-nognss-track", {"pose_prior_weight": w})
-    for w in (1.0, 2.0, 8.0, 16.0, 32.0)] + [  # issue 15h: the linear and MLP rankers blended
+    (f"coid-nognss-track pose_prior_weight={w}", "coid-nognss-track",
+     {"ranker": "mlp", "pose_prior_weight": w}) for w in (1.0, 2.0, 8.0, 16.0, 32.0)] + [  # issue 15h: the linear and MLP rankers blended
     (f"coid-nognss blend ranker_mlp_share={s}", "coid-nognss",
-     {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.7, 0.8, 0.85, 0.9)]
+     {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.7, 0.8, 0.85, 0.9, 0.95)] + [
+    (f"coid-nognss-track blend ranker_mlp_share={s}", "coid-nognss-track",
+     {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)]
 
 
 def pose_figures(pairs, prepared) -> dict:
@@ -108,6 +115,9 @@ def main():
     ap.add_argument("--only", help="labels containing this text only")
     ap.add_argument("--fold", choices=sorted(FOLDS), action="append",
                     help="these folds only (one process per fold runs them side by side)")
+    ap.add_argument("--rank-data", action="append", default=[],
+                    help="simulated sets the folds' rankers also learn from (fit-coid's "
+                         "--rank-data)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -126,7 +136,8 @@ def main():
         if not weights.is_file():
             from coid.train.coid_fit import fit
             t0 = time.time()
-            report = fit(data.select(train), str(weights), show=False)
+            report = fit(data.select(train), str(weights), show=False,
+                         rank=tuple(load(d) for d in args.rank_data))
             say(f"fold {f}: fit on {train} in {time.time() - t0:.0f} s: {json.dumps(report)}")
         test, calib = data.select(runs), data.select(train)
         for label, method, options in RUNS:

@@ -24,12 +24,17 @@ def main():
     ap.add_argument("weights")
     ap.add_argument("out")
     ap.add_argument("--hypotheses", type=int, default=coid_fit.RANK_HYPOTHESES)
+    ap.add_argument("--rank-data", action="append", default=[],
+                    help="simulated pairs the rankers also learn from (repeatable)")
     args = ap.parse_args()
     weights = dict(np.load(args.weights))
     report = json.loads(str(weights["meta"]))
     coid_fit.RANK_HYPOTHESES = args.hypotheses
     pairs = list(load(args.data).select(",".join(report["runs"])).pairs())
-    report["nognss_rank_w"] = coid_fit.fit_rank(weights, pairs, show=False)
+    rank_pairs = [p for d in args.rank_data for p in load(d).pairs()]
+    report["nognss_rank_w"] = coid_fit.fit_rank(weights, pairs, show=False, rank_pairs=rank_pairs)
+    if args.rank_data:
+        report["rank_data"] = f"{', '.join(args.rank_data)} ({len(rank_pairs)} pairs)"
     report["rank_hypotheses"] = args.hypotheses
     weights["meta"] = np.array(json.dumps(report))
     coid_fit.write(args.out, weights)

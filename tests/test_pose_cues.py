@@ -69,9 +69,11 @@ def _with_rank(weights):
 
 def test_a_pair_whose_hypotheses_tie_is_ambiguous_and_keeps_fewer_matches():
     pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
-    # all weights 0: every hypothesis ties
-    tie = CoidNoGnssMatcher(checkpoint=_with_rank({}), hypotheses=8, prune_ambiguous=True)
-    sure = CoidNoGnssMatcher(checkpoint=_with_rank({"first": 50.0}), hypotheses=8)
+    # all weights 0: every hypothesis ties (the linear ranker alone: the blend reads the MLP too)
+    tie = CoidNoGnssMatcher(checkpoint=_with_rank({}), hypotheses=8, prune_ambiguous=True,
+                            ranker="linear")
+    sure = CoidNoGnssMatcher(checkpoint=_with_rank({"first": 50.0}), hypotheses=8,
+                             ranker="linear")
     p_tie, extra_tie = tie.prepare(pair)
     p_sure, extra_sure = sure.prepare(pair)
     assert "rank_probability" in extra_sure["relative_pose"]  # several hypotheses
@@ -192,10 +194,13 @@ def test_an_mlp_ranker_in_the_weights_file_ranks_and_the_grid_prior_can_be_dropp
     pair = make_pair(n_common=4, n_only_a=4, n_only_b=4, seed=3)
     with_grid = CoidNoGnssMatcher(checkpoint=w, ranker="mlp")
     without = CoidNoGnssMatcher(checkpoint=w, ranker="mlp", grid_prior=False)
-    assert CoidNoGnssMatcher().options["ranker"] == "linear"  # the defaults (the model card)
+    # the defaults (the model card, issue 15h): both blend the two rankers
+    assert CoidNoGnssMatcher().options["ranker"] == "blend"
+    assert CoidNoGnssMatcher().options["ranker_mlp_share"] == 0.95
     from coid.matchers.coid import CoidNoGnssTrackMatcher
     track = CoidNoGnssTrackMatcher()
-    assert track.options["ranker"] == "mlp" and track.options["track_rerank"]
+    assert track.options["ranker"] == "blend" and track.options["track_rerank"]
+    assert track.options["ranker_mlp_share"] == 0.9
     a, b = with_grid.planes(pair)
     allowed = np.ones((len(a), len(b)), bool)
     poses, _ = without.ranked_poses(a, b, allowed, None, None, pair)
@@ -206,3 +211,37 @@ def test_an_mlp_ranker_in_the_weights_file_ranks_and_the_grid_prior_can_be_dropp
     yaw = np.degrees([np.arctan2(q[0][1, 0], q[0][0, 0]) for q in ranked])
     dev = np.abs(yaw - 90 * np.round(yaw / 90))
     assert dev[0] == dev.min()  # with it, the hypothesis nearest the grid first
+
+
+def test_the_blend_scores_the_two_rankers_shares_and_falls_back_to_the_one_a_file_holds():
+    from coid.matchers.pose_cues import Ranker
+
+    names = ("support", "grid_dev")
+    mlp = {"mu": np.zeros(4), "sd": np.ones(4), "w": np.array([0.0, -1.0, 0.0, 0.0]),
+           "W": np.zeros((2, 4)), "c": np.zeros(2), "v": np.zeros(2)}
+    w = _with_rank({"support": 2.0})
+    w["nognss_rank_mlp_cues"] = np.array(names)
+    w.update({f"nognss_rank_mlp_{k}": v for k, v in mlp.items()})
+    cues = {c: np.array([3.0, 2.0]) for c in RANK_CUES}
+    cues["grid_dev"] = np.array([8.0, 0.0])
+    m = CoidNoGnssMatcher(checkpoint=w, ranker="blend", ranker_mlp_share=0.75)
+    blend = m.ranker_of(m.scorer)
+    lin, net = Ranker.of(w, "nognss_"), Ranker.of(w, "nognss_", "mlp")
+    np.testing.assert_allclose(blend.scores(cues),
+                               0.25 * lin.scores(cues) + 0.75 * net.scores(cues), rtol=1e-12)
+    assert set(blend.names) == {*RANK_CUES, "grid_dev"}  # the cues either reads
+    only_linear = CoidNoGnssMatcher(checkpoint=_with_rank({"support": 2.0}))
+    only_linear.scorer.rank_mlp = None  # a file from before the MLP ranker
+    assert only_linear.ranker_of(only_linear.scorer) is only_linear.scorer.rank
+
+
+def test_simulated_rank_pairs_train_the_rankers_as_more_training_pairs_would():
+    from coid.train.coid_fit import fit_rank
+
+    pairs = [make_pair(n_common=4, n_only_a=3, n_only_b=3, seed=s) for s in range(6)]
+    w = _with_rank({})
+    apart, joined = dict(w), dict(w)
+    fit_rank(apart, pairs[:4], show=False, rank_pairs=pairs[4:])
+    fit_rank(joined, pairs, show=False)
+    for k in [k for k in joined if k.startswith("nognss_rank_")]:
+        np.testing.assert_array_equal(apart[k], joined[k])

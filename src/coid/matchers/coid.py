@@ -84,11 +84,11 @@ DEFAULTS = {
     # best poses (off: it cost 0.001 F1 out of fold, the model card)
     "ambiguity": 0.5,
     "prune_ambiguous": False,
-    # learned re-ranking: the weights file's linear ranker, or its MLP ranker (with the
-    # road-grid prior; coid-nognss-track's default, the model card)
+    # learned re-ranking: the weights file's linear ranker, its MLP ranker (with the road-grid
+    # prior), or "blend": (1 - ranker_mlp_share) * the linear one's scores + ranker_mlp_share *
+    # the MLP's (coid-nognss's and coid-nognss-track's defaults, below; the model card)
     "ranker": "linear",
-    # "blend": (1 - ranker_mlp_share) * the linear ranker's scores + ranker_mlp_share * the MLP's
-    "ranker_mlp_share": 0.85,
+    "ranker_mlp_share": 0.95,
     # learned re-ranking: read the road-layout prior (pose_cues.GRID_CUES: relative yaws near
     # a multiple of 90 degrees, as on CAD's and the simulator's street grids); False where
     # streets meet at other angles
@@ -232,12 +232,15 @@ class CoidMatcher(Matcher):
 
     def ranker_of(self, scorer: PairScorer) -> Ranker | None:
         """The weights' re-ranking the option ``ranker`` names: linear, MLP, or their blend
-        (``ranker_mlp_share`` the MLP's); None where the weights hold none."""
+        (``ranker_mlp_share`` the MLP's; the one ranker a file holds where it lacks the other,
+        as files from before the MLP ranker do); None where the weights hold none."""
         kind = self.options["ranker"]
         if kind == "linear":
             return scorer.rank
-        if kind == "mlp" or scorer.rank is None or scorer.rank_mlp is None:
+        if kind == "mlp":
             return scorer.rank_mlp
+        if scorer.rank is None or scorer.rank_mlp is None:
+            return scorer.rank or scorer.rank_mlp
         return Ranker.blend(scorer.rank, scorer.rank_mlp, float(self.options["ranker_mlp_share"]))
 
     def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1, gate=None,
@@ -488,9 +491,9 @@ class CoidNoGnssMatcher(CoidMatcher):
     variant = "nognss"
     needs_world = False
     takes_prior_pose = True
-    # the learned re-ranking of 8 hypotheses won out of fold and on simulated follow-the-leader
-    # pairs (the model card)
-    DEFAULTS = {**DEFAULTS, "hypotheses": 8}
+    # the learned re-ranking of 8 hypotheses, the two rankers blended, won out of fold and on
+    # simulated follow-the-leader pairs (the model card, issue 15h)
+    DEFAULTS = {**DEFAULTS, "hypotheses": 8, "ranker": "blend", "ranker_mlp_share": 0.95}
 
 
 class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
@@ -498,10 +501,10 @@ class CoidNoGnssTrackMatcher(CoidNoGnssMatcher):
     previous frame's own estimate (causal: never a later frame, never the ground truth)."""
 
     name = "coid-nognss-track"
-    # every frame re-ranked by the MLP ranker, the previous frame's prior among its cues (the
-    # model card, issue 15's fourth round)
-    DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8, "ranker": "mlp",
-                "track_rerank": True, "pose_prior_weight": 4.0}
+    # every frame re-ranked by the two rankers blended (MLP share 0.9), the previous frame's
+    # prior among its cues (the model card, issue 15's fourth round and 15h)
+    DEFAULTS = {**DEFAULTS, "track": True, "hypotheses": 8, "ranker": "blend",
+                "ranker_mlp_share": 0.9, "track_rerank": True, "pose_prior_weight": 4.0}
 
 
 def feature_inputs(pair: Pair, a, b, r, t, n_in, s_app, hog) -> tuple:

@@ -97,6 +97,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    "spreads are calibrated on them, per axis, to hold 68 %% of the errors "
                    "against the clean poses (default: on the training runs against the pose "
                    "fit on their true pairs, never below 1)")
+    p.add_argument("--rank-data", action="append", metavar="DATA",
+                   help="simulated pairs (coid simulate) the no-GNSS pose re-rankings also "
+                   "learn from besides the training runs, for encounters those lack "
+                   "(repeatable)")
     p.set_defaults(func=run_fit_coid)
     return p
 
@@ -107,8 +111,9 @@ def run_fit_coid(args) -> int:
 
     drop = tuple(args.drop_feature or ())
     spread = load(args.spread_data) if args.spread_data else None
+    rank = tuple(load(d) for d in args.rank_data or ())
     print(dumps(fit(load(args.data).select(args.runs), args.out, seed=args.seed, drop=drop,
-                    add=tuple(args.add_feature or ()), spread=spread), indent=1))
+                    add=tuple(args.add_feature or ()), spread=spread, rank=rank), indent=1))
     return 0
 
 

@@ -5,7 +5,8 @@
 2. For each variant (gnss, nognss): candidate features after the matcher's own pose stage, and an
    MLP trained with binary cross-entropy on ground truth; then a second round on the features
    after one round of the matcher's refinement (which uses the first round's MLP).
-3. The decision threshold p_min, fit by pooled F1 on the same training runs.
+3. The decision threshold p_min, fit by pooled F1 on the same training runs; the no-GNSS pose
+   re-rankings (``fit_rank``) on the training runs and any simulated ``rank`` sets.
 4. The pose spreads' factors per axis: with ``spread`` (simulated pairs with clean poses), fit
    there against the clean poses (``spread.fit_spread_scales``), the matcher at its defaults;
    else on the training runs against the pose fit on their true pairs, never below 1.
@@ -137,14 +138,19 @@ def write(path, weights: dict):
     os.replace(tmp, path)
 
 
-def fit_rank(weights: dict, pairs, show: bool = True) -> dict:
+def fit_rank(weights: dict, pairs, show: bool = True, rank_pairs=()) -> dict:
     """Fit coid-nognss's pose re-rankings into ``weights`` at ``RANK_HYPOTHESES``: the linear
     one on ``RANK_CUES`` (``nognss_rank_cues``, ``_w``) and the MLP one (``RANK_HIDDEN`` units,
-    ``RANK_L2``) on ``MLP_RANK_CUES`` (``nognss_rank_mlp_cues``, ``_mu`` ...). They read no
-    scorer, so they can be refit on their own. Returns the linear weights {cue: weight}."""
-    x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights),
-                                                  hypotheses=RANK_HYPOTHESES), pairs, show,
-                                MLP_RANK_CUES)
+    ``RANK_L2``) on ``MLP_RANK_CUES`` (``nognss_rank_mlp_cues``, ``_mu`` ...), from the
+    hypotheses of ``pairs`` and of ``rank_pairs`` (simulated pairs besides the training runs,
+    for encounters those lack). They read no scorer, so they can be refit on their own.
+    Returns the linear weights {cue: weight}."""
+    matcher = CoidNoGnssMatcher(checkpoint=dict(weights), hypotheses=RANK_HYPOTHESES)
+    tables = [cue_table(matcher, p, show, MLP_RANK_CUES) for p in (pairs, rank_pairs) if len(p)]
+    x, right = (np.concatenate([t[k] for t in tables]) for k in (0, 1))
+    # the groups of each table after the last one's
+    ends = np.cumsum([0] + [int(t[2].max()) + 1 for t in tables[:-1]])
+    group = np.concatenate([t[2] + e for t, e in zip(tables, ends)])
     for k in [k for k in weights if k.startswith("nognss_rank_")]:
         del weights[k]
     lin = [MLP_RANK_CUES.index(c) for c in RANK_CUES]
@@ -174,11 +180,12 @@ def check_fit_inputs(data: PairSet, drop: tuple, spread: PairSet | None = None) 
 
 
 def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple = (),
-        add: tuple = (), spread: PairSet | None = None) -> dict:
+        add: tuple = (), spread: PairSet | None = None, rank: tuple = ()) -> dict:
     """Fit and write the weights to ``out``; the file appears only when complete (with its
     ``meta`` record, the completeness marker the loader checks). ``add``: optional features
     (``scorer.OPTIONAL``) the MLPs read besides the others; ``spread``: the pairs the pose
-    spreads are calibrated on (above)."""
+    spreads are calibrated on (above); ``rank``: simulated sets (PairSets) the pose re-rankings
+    also learn from (``fit_rank``)."""
     import torch
 
     check_fit_inputs(data, tuple(drop), spread)
@@ -209,7 +216,10 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
         report["spread_data"] = f"{spread.source} ({len(spread)} pairs)"
     if drop:
         report["dropped_features"] = list(drop)
-    report["nognss_rank_w"] = fit_rank(weights, pairs, show)
+    rank_pairs = [p for d in rank for p in d.pairs()]
+    if rank:
+        report["rank_data"] = f"{', '.join(str(d.source) for d in rank)} ({len(rank_pairs)} pairs)"
+    report["nognss_rank_w"] = fit_rank(weights, pairs, show, rank_pairs)
     for v, cls in VARIANTS.items():
         for rnd, use_scorer in enumerate((False, True)):
             xs, ys = [], []
