@@ -8,9 +8,12 @@ F1 (stored p_min; geometric-nognss's θ fit on the other folds) over all pairs a
 one vehicle behind the other (encounter "same arm"), pose success at (2 m, 2°), the
 share of pairs whose |error| lies within t_std per axis and within yaw_std_deg, and how often
 the answer said ``ambiguous``. Mean over folds is the selection figure. Resumable: each fit and
-each evaluation is one file under OUT. Usage (about an hour on two shared cores):
+each evaluation is one file under OUT. Usage (fits and all rows in about 5 minutes on two cores;
+the shipped recipe's rankers also learn from the simulated sets ``fit-coid --rank-data`` names,
+checkpoints/coid.md):
 
-    python scripts/nognss_oof.py ../shared/data/cad/cad-val.npz [--out out/nognss-oof] [--fold A]
+    python scripts/nognss_oof.py ../shared/data/cad/cad-val.npz [--out out/nognss-oof] [--fold A] \
+        [--rank-data out/sim-rank-16 --rank-data out/sim-rank-17]
 """
 
 from __future__ import annotations
@@ -62,7 +65,8 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
      {"rerank": "visibility"}),
 ] + [  # the track's prior weight under the MLP ranker (the fourth stop chose 4; it was 2)
     (f"coid-nognss-track pose_prior_weight={w}", "coid-nognss-track",
-     {"ranker": "mlp", "pose_prior_weight": w}) for w in (1.0, 2.0, 8.0, 16.0, 32.0)] + [  # issue 15h: the linear and MLP rankers blended
+     {"ranker": "mlp", "pose_prior_weight": w}) for w in (1.0, 2.0, 8.0, 16.0, 32.0)] + [
+    # issue 15h: the linear and MLP rankers blended
     (f"coid-nognss blend ranker_mlp_share={s}", "coid-nognss",
      {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.7, 0.8, 0.85, 0.9, 0.95)] + [
     (f"coid-nognss-track blend ranker_mlp_share={s}", "coid-nognss-track",

@@ -62,10 +62,10 @@ def join(*parts: dict) -> dict:
 
 def scorer_of(kind: str, train: dict, hidden: int, l2: float, alpha: float, cols: list):
     """A function cues [N, C], group [N] -> scores [N], fit on ``train``: "linear" (RANK_CUES),
-    "mlp" (the columns ``cols`` of MLP_RANK_CUES), "ensemble" ((1 - alpha) * linear + alpha *
+    "mlp" (the columns ``cols`` of MLP_RANK_CUES), "blend" ((1 - alpha) * linear + alpha *
     mlp)."""
     x, y, g = train["x"], train["right"], train["group"]
-    lin = fit_ranker(x[:, LINEAR], y, g) if kind in ("linear", "ensemble") else None
+    lin = fit_ranker(x[:, LINEAR], y, g) if kind in ("linear", "blend") else None
     mlp = (fit_mlp_ranker(x[:, cols], y, g, hidden, l2, l2_linear=l2) if kind != "linear"
            else None)
 

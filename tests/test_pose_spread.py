@@ -110,10 +110,17 @@ def test_the_calibrated_spread_covers_held_out_pairs_nearer_68_percent(sim_pairs
 def test_least_scale_and_the_rules():
     err = np.array([0.5, 1.0, 2.0, 4.0])
     sd = np.ones(4)
-    assert least_scale(err, sd, np.zeros(4), 0.0, 0.5) == 1.0  # half covered at s = 1
+    # half covered at s = 1 (raised by 1e-12, so that rounding cannot uncover that pair)
+    assert least_scale(err, sd, np.zeros(4), 0.0, 0.5) == pytest.approx(1.0, rel=1e-11)
     # the disagreement alone covers the two largest errors: s covers the smaller ones
     dis = np.array([0.0, 0.0, 4.0, 16.0])
-    assert least_scale(err, sd, dis, 1.0, 1.0) == 1.0
+    assert least_scale(err, sd, dis, 1.0, 1.0) == pytest.approx(1.0, rel=1e-11)
+    rng = np.random.default_rng(1)  # the least s covers its share as spread_of computes it
+    for _ in range(50):
+        e, d, v = rng.uniform(0.1, 9.0, 31), rng.uniform(0.01, 3.0, 31), rng.uniform(0, 4, 31)
+        for r in (0.0, 0.7):
+            s_least = least_scale(e, d, v, r, 0.68)
+            assert (e <= np.sqrt((s_least * d) ** 2 + r ** 2 * v)).mean() >= 0.68
     parts = {"err": err[:, None].repeat(3, 1), "sd": np.ones((4, 3)), "dis": np.zeros((4, 3)),
              "ranked": np.zeros(4, bool), "ambiguous": np.zeros(4, bool)}
     f = fit_spread_scales(parts, coverage=0.75)

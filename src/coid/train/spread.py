@@ -71,10 +71,12 @@ def cover(parts: dict, factors: dict, rows=None) -> np.ndarray:
 
 def least_scale(err, sd, dis, rank_scale: float, coverage: float) -> float:
     """The smallest s with |error| <= sqrt((s sd)^2 + rank_scale^2 dis) for ``coverage`` of
-    the pairs: the order statistic of each pair's own least s."""
+    the pairs: the order statistic of each pair's own least s, raised by a relative 1e-12 so
+    that the pair it sits on is covered after rounding too (sqrt((s sd)^2) can come out an ulp
+    under |error|)."""
     need = np.sqrt(np.maximum(err ** 2 - rank_scale ** 2 * dis, 0.0)) / np.maximum(sd, 1e-12)
     k = int(np.ceil(coverage * len(need))) - 1
-    return float(np.sort(need)[min(max(k, 0), len(need) - 1)])
+    return float(np.sort(need)[min(max(k, 0), len(need) - 1)]) * (1.0 + 1e-12)
 
 
 RULES = ("ambiguous", "none", "mixture", "joint")
