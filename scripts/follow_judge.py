@@ -35,7 +35,8 @@ ROWS = [  # (method, options)
     ("coid-nognss-track", {}),
 ] + [("coid-nognss", {"ranker": "blend", "ranker_mlp_share": s})  # issue 15h
      for s in (0.7, 0.8, 0.85, 0.9, 0.95)] + [
-    ("coid-nognss-track", {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)]
+    ("coid-nognss-track", {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)] + [
+    ("coid-nognss-track", {"pose_prior_weight": w}) for w in (2.0, 3.0, 6.0, 8.0)]
 
 
 def main():

@@ -70,7 +70,9 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
     (f"coid-nognss blend ranker_mlp_share={s}", "coid-nognss",
      {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.7, 0.8, 0.85, 0.9, 0.95)] + [
     (f"coid-nognss-track blend ranker_mlp_share={s}", "coid-nognss-track",
-     {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)]
+     {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)] + [
+    (f"coid-nognss-track (blend) pose_prior_weight={w}", "coid-nognss-track",
+     {"pose_prior_weight": w}) for w in (2.0, 3.0, 6.0, 8.0)]
 
 
 def pose_figures(pairs, prepared) -> dict:
