@@ -210,6 +210,45 @@ def test_int8_precision_is_opt_in_and_close_to_fp32():
         fp32.with_options(precision="bf16", runtime="onnx")
 
 
+def test_bf16_weights_are_cast_once_and_leave_fp32_alone():
+    """``precision=bf16`` runs the products with weights from bf16 copies made once: Y stays near
+    fp32's, a second call reuses the copies, new weights are cast afresh, and fp32 run after it,
+    or under an autocast block after an fp32 call, gives what it gave before (the consensus
+    table kept from one precision served the other and crashed)."""
+    import torch
+
+    from coid.matchers.dmgm import DmgmMatcher
+    from coid.models.padded import infer_pairs, padded_batch
+
+    net = model(**AUTHORS)
+    pairs = [tiny_pair(8, n_common=6, extra_a=2, extra_b=1), tiny_pair(9, n_common=4)]
+    fp32 = DmgmMatcher(model=net)
+    bf16 = fp32.with_options(precision="bf16")
+    before = [p.Y for p in fp32.prepare_many(pairs)]
+    low = [p.Y for p in bf16.prepare_many(pairs)]
+    for a, b in zip(before, low):
+        assert 0 < np.abs(a - b).max() < 0.05
+    conv = net.psi.convs[0]
+    copies = {k: v[1] for k, v in conv.__dict__["_derived"].items() if k[0] == "bf16"}
+    assert copies and all(w.dtype == torch.bfloat16 for w in copies.values())
+    again = [p.Y for p in bf16.prepare_many(pairs)]
+    assert all(np.array_equal(a, b) for a, b in zip(low, again))
+    assert all(conv.__dict__["_derived"][k][1] is w for k, w in copies.items())
+    after = [p.Y for p in fp32.prepare_many(pairs)]
+    assert all(np.array_equal(a, b) for a, b in zip(before, after))
+    pp = padded_batch(pairs, net.cfg)
+    with torch.inference_mode():
+        plain = infer_pairs(net, pp)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            auto = infer_pairs(net, pp)
+    assert torch.equal(infer_pairs(net, pp), plain)
+    assert 0 < (auto.float() - plain).abs().max() < 0.05
+    with torch.no_grad():
+        conv.lin_query.weight.mul_(2.0)
+    moved = [p.Y for p in bf16.prepare_many(pairs)]
+    assert any(not np.array_equal(a, b) for a, b in zip(low, moved))
+
+
 def test_sorted_batches_keep_each_pairs_y_and_the_input_order():
     """The matcher sorts pairs by size into padded batches built straight from the
     observations (``padded_batch``) and runs attention head by head with the projections'

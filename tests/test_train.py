@@ -10,6 +10,7 @@ pytest.importorskip("torch_geometric")
 
 from tiny_pairs import TINY_MODEL, tiny_pair  # noqa: E402
 
+from coid.data.cpu import cpu_flags  # noqa: E402
 from coid.eval.protocol import evaluate  # noqa: E402
 from coid.matchers.dmgm import DmgmMatcher, DmgmNoGnssMatcher  # noqa: E402
 from coid.models.checkpoint import load_checkpoint  # noqa: E402
@@ -140,8 +141,11 @@ def test_train_and_bench_commands(tiny_npz, tmp_path, capsys, monkeypatch):
     assert out["floor_pairs_per_s"] > 0
     assert out["ratio_to_floor"] == pytest.approx(out["batched_pairs_per_s"]
                                                   / out["floor_pairs_per_s"])
-    assert {"onnx_single_pair_ms", "onnx_batched_pairs_per_s",
+    assert {"onnx_single_pair_ms", "onnx_batched_pairs_per_s", "bf16_single_pair_ms",
             "bf16_batched_pairs_per_s"} <= set(out)
+    if "amx_bf16" in cpu_flags():  # bf16 weight products timed beside fp32 where AMX runs them
+        assert out["bf16_single_pair_ms"] > 0 and out["bf16_single_cpu_ms_median"] > 0
+        assert out["bf16_batched_pairs_per_s"] > 0
     if importlib.util.find_spec("onnxruntime"):  # the deploy extra: ONNX timed beside torch
         assert out["onnx_single_pair_ms"] > 0 and out["onnx_batched_pairs_per_s"] > 0
         assert out["onnx_single_cpu_ms_median"] > 0

@@ -276,14 +276,16 @@ def bench(method: str, n_batch: int = 256, data=None, checkpoint=None, threads: 
 
 def dmgm_variants(matcher, pairs: list[Pair], singles: list[Pair], path: tuple) -> dict:
     """DMGM under ONNX Runtime, fp32 and int8 (where the deploy extra is installed), and, where
-    the CPU has AMX, under bf16 autocast, timed in the same run as torch's fp32 figures. ONNX's
-    one pair is ``latencies``' on the same ``singles`` and the same ``path`` (method, single,
-    checkpoint, wire) as torch's ``single_ms_median``: end to end, the decision included."""
+    the CPU has AMX, with bf16 weight products (``precision=bf16``), timed in the same run as
+    torch's fp32 figures. Each one pair is ``latencies``' on the same ``singles`` and the same
+    ``path`` (method, single, checkpoint, wire) as torch's ``single_ms_median``: end to end,
+    the decision included."""
     from coid.data.cpu import cpu_flags
 
     out = {"onnx_single_pair_ms": None, "onnx_single_cpu_ms_median": None,
            "onnx_batched_pairs_per_s": None, "onnx_int8_single_pair_ms": None,
            "onnx_int8_single_cpu_ms_median": None, "onnx_int8_batched_pairs_per_s": None,
+           "bf16_single_pair_ms": None, "bf16_single_cpu_ms_median": None,
            "bf16_batched_pairs_per_s": None}
     variants = []
     try:
@@ -299,13 +301,12 @@ def dmgm_variants(matcher, pairs: list[Pair], singles: list[Pair], path: tuple) 
     method, single, checkpoint, wire = path
     for key, options in variants:
         m = matcher.with_options(**options)
-        if key.startswith("onnx"):
-            if matcher.options["threads"]:
-                options = {**options, "threads": matcher.options["threads"]}
-            cpu: list = []
-            ms = latencies(m, singles, method, single, checkpoint, wire, cpu, options)
-            out[f"{key}_single_pair_ms"] = float(np.median(ms))
-            out[f"{key}_single_cpu_ms_median"] = float(np.median(cpu))
+        if key.startswith("onnx") and matcher.options["threads"]:
+            options = {**options, "threads": matcher.options["threads"]}
+        cpu: list = []
+        ms = latencies(m, singles, method, single, checkpoint, wire, cpu, options)
+        out[f"{key}_single_pair_ms"] = float(np.median(ms))
+        out[f"{key}_single_cpu_ms_median"] = float(np.median(cpu))
         out[f"{key}_batched_pairs_per_s"] = len(pairs) / median_seconds(
             lambda m=m: [m.decide(p, m.threshold) for p in m.prepare_many(pairs)], 3)
     return out
@@ -551,7 +552,9 @@ def run_one(args, method: str) -> None:
                   f"(CPU {r[f'{key}_single_cpu_ms_median']:.2f} ms), "
                   f"{r[f'{key}_batched_pairs_per_s']:.0f} pairs/s")
     if r.get("bf16_batched_pairs_per_s"):
-        print(f"  bf16 autocast: {r['bf16_batched_pairs_per_s']:.0f} pairs/s")
+        print(f"  bf16 weights: one pair {r['bf16_single_pair_ms']:.2f} ms "
+              f"(CPU {r['bf16_single_cpu_ms_median']:.2f} ms), "
+              f"{r['bf16_batched_pairs_per_s']:.0f} pairs/s")
     if r["gnss_pairs_per_s"] is not None:
         print(f"  gnss {r['gnss_pairs_per_s']:.0f} pairs/s in this run: {r['ratio_to_gnss']:.3g} "
               f"x gnss; torch threads {r['torch_threads']}; {r['cpu']}")

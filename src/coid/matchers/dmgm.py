@@ -48,10 +48,11 @@ class DmgmMatcher(NetworkMatcher):
 
     Options: ``decision`` (``authors`` or ``paper``, above), ``gnss_prior`` (the GNSS prior on
     Y before the Hungarian; needs world positions), ``steps`` overrides K (consensus steps) at
-    inference, e.g. 0 for an ablation; ``precision`` ``fp32``, ``bf16`` (autocast; pays
-    where the CPU has AMX) or ``int8`` (the attention layers' weights in int8: one pair's
-    latency, which reading the weights bounds; under ``runtime=onnx`` every weight product in
-    int8, ``coid.matchers.onnx_runtime``); ``runtime`` ``torch`` or ``onnx`` (the exported
+    inference, e.g. 0 for an ablation; ``precision`` ``fp32``, ``bf16`` (the products with
+    weights in bf16, from copies made once, everything else fp32; pays where the CPU has AMX)
+    or ``int8`` (the attention layers' weights in int8: one pair's latency, which reading the
+    weights bounds; under ``runtime=onnx`` every weight product in int8,
+    ``coid.matchers.onnx_runtime``); ``runtime`` ``torch`` or ``onnx`` (the exported
     network, cached on first use; ``--checkpoint X.onnx`` takes one); ``batch_size``,
     ``threads`` as every network.
     """

@@ -125,20 +125,22 @@ def tracing() -> bool:
 
 
 def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None,
-            int8: bool = False, bias: bool = True):
+            weights: str = "fp32", bias: bool = True):
     """Query, key, value and root projections of both sides' nodes in one product (inference is
     bound by reading the weights: one read serves both graphs), [B, n, d], [B, m, d] ->
     [B, n, 3HC + out], [B, m, 3HC + out]. With masks [B, n], [B, m] the padding rows are
     skipped (they would double Ψ's flops in a batch of unequal graphs) and come back zero.
-    ``int8``: the product with int8 weights (``int8_projection``); ``bias`` False leaves the
-    bias out (``attend_per_head`` adds it where it is cheaper; fp32 only)."""
+    ``weights``: the product's weights, "fp32", "bf16" (``weight_product``) or "int8"
+    (``int8_projection``); ``bias`` False leaves the bias out (``attend_per_head`` adds it
+    where it is cheaper; not with int8)."""
     w, b = fused_projection(conv)
-    packed = int8_projection(conv, w, b) if int8 else None
+    packed = int8_projection(conv, w, b) if weights == "int8" else None
     b = b if bias else None
 
     def lin(x):
-        return F.linear(x, w, b) if packed is None else \
-            torch.ops.quantized.linear_dynamic(x, packed)
+        if packed is not None:
+            return torch.ops.quantized.linear_dynamic(x, packed)
+        return weight_product(conv, x, w, b, weights)
 
     rows_a = x_a.reshape(-1, x_a.shape[-1]) if mask_a is None else x_a[mask_a]
     rows_b = x_b.reshape(-1, x_b.shape[-1]) if mask_b is None else x_b[mask_b]
@@ -157,6 +159,28 @@ def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None
             full[mask] = rows
             out.append(full)
     return out
+
+
+def autocast_dtype() -> torch.dtype | None:
+    """The dtype CPU autocast casts products to, or None outside it (and where traced)."""
+    if tracing() or not torch.is_autocast_enabled("cpu"):
+        return None
+    return torch.get_autocast_dtype("cpu")
+
+
+def weight_product(owner, x: torch.Tensor, w: torch.Tensor, b: torch.Tensor | None,
+                   weights: str = "fp32") -> torch.Tensor:
+    """x wᵀ + b in float32. ``weights`` "bf16": the product in bfloat16 (AMX's), from a bf16
+    copy of w made once (``cached`` on ``owner``), with float32 out and the bias added in
+    float32. Products with weights are what one pair's time goes to (reading the weights);
+    autocast would cast the fp32 weights again on every call, which on one pair costs as much
+    as the product, and it would run the small attention products in bf16 too, which are
+    slower there than in fp32."""
+    if weights != "bf16":
+        return F.linear(x, w, b)
+    w16 = cached(owner, ("bf16", w.shape), [w], lambda: w.to(torch.bfloat16))
+    y = F.linear(x.to(torch.bfloat16), w16).float()
+    return y if b is None else y.add_(b)
 
 
 def int8_available() -> bool:
@@ -288,20 +312,20 @@ def attend_per_head(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...],
 
 
 def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, final=True,
-             int8: bool = False):
+             weights: str = "fp32"):
     """``AttentionalGNN._run`` of Ψ or Ψ₂ on both sides at once: g_a, g_b the sides'
     ``graph_blocks``, masks as ``project``'s; ``first`` the first layer's projections of both
     sides where the caller has them (then x_a, x_b are unused); ``final`` False stops before
-    the final Linear (the caller folds it into what follows); ``int8`` as ``project``'s."""
+    the final Linear (the caller folds it into what follows); ``weights`` as ``project``'s."""
     last = len(net.convs) - 1
     drop = net.training and net.dropout > 0  # F.dropout is a no-op in eval: skip its calls
     # batched fp32 inference: the projections without their bias, which attention adds
-    late = not (int8 or net.training or tracing() or torch.is_autocast_enabled("cpu")) \
+    late = not (weights == "int8" or net.training or tracing() or autocast_dtype()) \
         and g_a[0].shape[0] >= PER_HEAD_PAIRS
     for l, conv in enumerate(net.convs):  # noqa: E741
         b = fused_projection(conv)[1] if late and not (l == 0 and first is not None) else None
         qa, qb = first if l == 0 and first is not None else project(conv, x_a, x_b, mask_a,
-                                                                    mask_b, int8, b is None)
+                                                                    mask_b, weights, b is None)
         x_a, x_b = attend(conv, qa, g_a, b), attend(conv, qb, g_b, b)
         if net.final_linear or l < last:
             x_a, x_b = x_a.relu_(), x_b.relu_()
@@ -310,7 +334,9 @@ def gnn_pair(net, x_a, x_b, g_a, g_b, mask_a=None, mask_b=None, first=None, fina
     if net.final_linear and final:
         if drop:
             x_a, x_b = (F.dropout(x, net.dropout, True) for x in (x_a, x_b))
-        x_a, x_b = net.final(x_a), net.final(x_b)
+        w = "fp32" if weights == "int8" else weights  # int8 covers the attention layers only
+        x_a, x_b = (weight_product(net.final, x, net.final.weight, net.final.bias, w)
+                    for x in (x_a, x_b))
     return x_a, x_b
 
 
@@ -352,7 +378,8 @@ def consensus_weights(model, U: torch.Tensor) -> tuple[torch.Tensor, ...]:
         W = lin1.weight @ model.psi2.final.weight if model.psi2.final_linear else lin1.weight
         return F.linear(U, w0), W, lin1.bias
 
-    return cached(model, ("consensus", U.shape), sources, build)
+    # under autocast P comes out in its dtype: a table kept from an fp32 call must not serve it
+    return cached(model, ("consensus", U.shape, autocast_dtype()), sources, build)
 
 
 def cached(model, key, sources: list[torch.Tensor], build):
@@ -372,16 +399,17 @@ def cached(model, key, sources: list[torch.Tensor], build):
 
 
 def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
-          U: torch.Tensor, flat_a=None, flat_b=None, int8: bool = False) -> torch.Tensor:
+          U: torch.Tensor, flat_a=None, flat_b=None, weights: str = "fp32") -> torch.Tensor:
     """Y [B, n, m] of DMGM (Eq. 5-10) on padded pairs, in eval mode (φ without its dropout,
     the consensus weights folded); U [K, ≥n, r] the indicators of the K
     steps (K = len(U)); ``flat_a``, ``flat_b`` the masks Ψ's projections skip padding by (None:
-    no padding, as in the exported graph); ``int8`` the attention layers' projections with int8
-    weights."""
+    no padding, as in the exported graph); ``weights`` those of the products with weights in
+    the attention layers (``project``) and Ψ's final Linear: "fp32", "bf16" or "int8" (the
+    attention layers' only)."""
     cfg = model.cfg
     valid = (mask_a[:, :, None] & mask_b[:, None, :]).to(x_a.dtype)
     g_a, g_b = graph_blocks(adj_a, att_a), graph_blocks(adj_b, att_b)
-    H, Hp = gnn_pair(model.psi, x_a, x_b, g_a, g_b, flat_a, flat_b, int8=int8)
+    H, Hp = gnn_pair(model.psi, x_a, x_b, g_a, g_b, flat_a, flat_b, weights=weights)
     S = (H @ Hp.transpose(1, 2)) * valid
     G = None
     if cfg.gnss:
@@ -400,7 +428,7 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
         Yt = (column_softmax(S, mask_b) * row).transpose(1, 2)  # [B, m, n]
         Pb = torch.addmm(b0, Yt.reshape(-1, n), P[k, :n]).view(Yt.shape[0], Yt.shape[1], -1)
         o, op = gnn_pair(model.psi2, None, None, g_a, g_b, first=((P[k, :n] + b0)[None], Pb),
-                         final=False, int8=int8)
+                         final=False, weights=weights)
         h = F.linear(torch.cat([o, op], 1), W)  # φ's first layer on both sides, one product
         d = torch.sub((h[:, :n] + b1)[:, :, None], h[:, None, n:])  # [B, n, m, r']
         S = S + F.linear(d.relu_(), lin2.weight, lin2.bias).squeeze(-1) * valid
@@ -412,8 +440,8 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
 def infer_pairs(model, pp: PaddedPairs, steps: int | None = None,
                 precision: str = "fp32") -> torch.Tensor:
     """Y [B, n, m] of the padded pairs, in eval mode; ``precision`` "bf16" runs the products
-    under bf16 autocast (the softmax and the sums stay fp32), "int8" the attention layers'
-    projections with int8 weights (``int8_projection``; everything else fp32)."""
+    with weights in bf16 (``weight_product``; everything else fp32), "int8" the attention
+    layers' projections with int8 weights (``int8_projection``; everything else fp32)."""
     K = model.cfg.steps if steps is None else steps
     U = model.padded_indicators(K, pp.x_a.shape[1])
     # Ψ skips padding rows only where there are many: gathering the valid rows and scattering
@@ -422,7 +450,4 @@ def infer_pairs(model, pp: PaddedPairs, steps: int | None = None,
             for mk in (pp.mask_a, pp.mask_b)]
     args = (pp.x_a, pp.x_b, pp.adj_a, pp.adj_b, pp.att_a, pp.att_b, pp.mask_a, pp.mask_b,
             pp.p_a, pp.p_b, U, *flat)
-    if precision == "bf16":
-        with torch.autocast("cpu", dtype=torch.bfloat16):
-            return infer(model, *args).float()
-    return infer(model, *args, int8=precision == "int8")
+    return infer(model, *args, weights=precision)
