@@ -229,7 +229,8 @@ def test_bf16_weights_are_cast_once_and_leave_fp32_alone():
     for a, b in zip(before, low):
         assert 0 < np.abs(a - b).max() < 0.05
     conv = net.psi.convs[0]
-    copies = {k: v[1] for k, v in conv.__dict__["_derived"].items() if k[0] == "bf16"}
+    copies = {k: v[1] for k, v in conv.__dict__["_derived"].items()
+              if k[0] in ("bf16", "bf16 packed")}
     assert copies and all(w.dtype == torch.bfloat16 for w in copies.values())
     again = [p.Y for p in bf16.prepare_many(pairs)]
     assert all(np.array_equal(a, b) for a, b in zip(low, again))
@@ -247,6 +248,24 @@ def test_bf16_weights_are_cast_once_and_leave_fp32_alone():
         conv.lin_query.weight.mul_(2.0)
     moved = [p.Y for p in bf16.prepare_many(pairs)]
     assert any(not np.array_equal(a, b) for a, b in zip(low, moved))
+
+
+def test_bf16_packed_weights_give_the_plain_products(monkeypatch):
+    """A few rows' bf16 products read oneDNN's packed weights (``PACKED_ROWS``): the same Y as
+    the plain bf16 product, bit for bit."""
+    from coid.matchers.dmgm import DmgmMatcher
+    from coid.models import padded
+
+    if not padded.packed_available():
+        pytest.skip("this torch has no oneDNN linear on packed weights")
+    net = model(**AUTHORS)
+    pairs = [tiny_pair(8, n_common=6, extra_a=2, extra_b=1), tiny_pair(9, n_common=4)]
+    bf16 = DmgmMatcher(model=net).with_options(precision="bf16")
+    packed = [p.Y for p in bf16.prepare_many(pairs)]
+    assert any(k[0] == "bf16 packed" for k in net.psi.convs[0].__dict__["_derived"])
+    monkeypatch.setattr(padded, "PACKED_ROWS", 0)
+    plain = [p.Y for p in bf16.prepare_many(pairs)]
+    assert all(np.array_equal(a, b) for a, b in zip(packed, plain))
 
 
 def test_sorted_batches_keep_each_pairs_y_and_the_input_order():

@@ -31,6 +31,7 @@ JOINT_ROWS = 256  # up to this many nodes, both sides' projections are one produ
 PER_HEAD_PAIRS = 8  # from this many pairs, attention runs head by head (``attend_per_head``)
 SKIP_PADDING = 0.25  # Ψ's projections skip the padding rows above this fraction of a side's
 OWN_SOFTMAX = 2048  # from this many entries, ``softmax`` is written out
+PACKED_ROWS = 64  # up to this many rows, bf16 products read their weights pre-packed
 
 
 @dataclass
@@ -178,9 +179,22 @@ def weight_product(owner, x: torch.Tensor, w: torch.Tensor, b: torch.Tensor | No
     slower there than in fp32."""
     if weights != "bf16":
         return F.linear(x, w, b)
-    w16 = cached(owner, ("bf16", w.shape), [w], lambda: w.to(torch.bfloat16))
-    y = F.linear(x.to(torch.bfloat16), w16).float()
+    rows = x.numel() // max(x.shape[-1], 1)
+    if 0 < rows <= PACKED_ROWS and packed_available() and not tracing():
+        pw = cached(owner, ("bf16 packed", w.shape), [w], lambda: torch.ops.mkldnn
+                    ._reorder_linear_weight(w.to(torch.bfloat16), PACKED_ROWS))
+        y = torch.ops.mkldnn._linear_pointwise(x.to(torch.bfloat16), pw, None, "none", [], "")
+    else:
+        w16 = cached(owner, ("bf16", w.shape), [w], lambda: w.to(torch.bfloat16))
+        y = F.linear(x.to(torch.bfloat16), w16)
+    y = y.float()
     return y if b is None else y.add_(b)
+
+
+def packed_available() -> bool:
+    """Whether this torch has oneDNN's linear on pre-packed weights."""
+    return torch.backends.mkldnn.is_available() and hasattr(torch.ops.mkldnn,
+                                                            "_linear_pointwise")
 
 
 def int8_available() -> bool:
