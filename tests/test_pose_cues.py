@@ -245,3 +245,19 @@ def test_simulated_rank_pairs_train_the_rankers_as_more_training_pairs_would():
     fit_rank(joined, pairs, show=False)
     for k in [k for k in joined if k.startswith("nognss_rank_")]:
         np.testing.assert_array_equal(apart[k], joined[k])
+
+
+def test_one_pairs_relative_cues_are_the_grouped_ones():
+    """The matcher's one-pair path of ``relative_cues`` (no grouping) gives the grouped numbers
+    bit for bit, and so the MLP ranker's scores."""
+    from coid.matchers.pose_cues import mlp_scores, relative_cues
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(8, 5))
+    group = np.zeros(8, np.int64)
+    assert np.array_equal(relative_cues(x), relative_cues(x, group))
+    model = {"mu": rng.normal(size=10), "sd": rng.uniform(0.5, 2, 10), "w": rng.normal(size=10),
+             "W": rng.normal(size=(4, 10)), "c": rng.normal(size=4), "v": rng.normal(size=4)}
+    assert np.array_equal(mlp_scores(model, x), mlp_scores(model, x, group))
+    two = np.concatenate([x, x + 1.0])
+    assert not np.array_equal(relative_cues(two), relative_cues(two, np.repeat([0, 1], 8)))

@@ -195,9 +195,12 @@ def rank_scores(cues: dict[str, np.ndarray], weights: dict[str, float]) -> np.nd
     return sum(float(w) * np.asarray(cues[c], np.float64) for c, w in weights.items())
 
 
-def relative_cues(x, group) -> np.ndarray:
+def relative_cues(x, group=None) -> np.ndarray:
     """[N, 2C]: the cues x [N, C] and each less its group's largest (what a hypothesis has
-    against the best rival of its own pair), the MLP ranker's input."""
+    against the best rival of its own pair), the MLP ranker's input; ``group`` None: one pair
+    (the matcher's case, without the grouping's cost)."""
+    if group is None:
+        return np.concatenate([x, x - x.max(0)], 1)
     _, inv = np.unique(group, return_inverse=True)
     top = np.full((inv.max() + 1, x.shape[1]), -np.inf)
     np.maximum.at(top, inv, x)
@@ -242,10 +245,11 @@ class Ranker:
         if self.linear is not None:
             return rank_scores(cues, self.linear)
         x = np.stack([np.asarray(cues[c], np.float64) for c in self.names], 1)
-        return mlp_scores(self.mlp, x, np.zeros(len(x), np.int64))
+        return mlp_scores(self.mlp, x)
 
 
-def mlp_scores(model: dict, x, group) -> np.ndarray:
-    """[N] the MLP ranker's scores of cues x [N, C] grouped by pair (``group`` [N])."""
+def mlp_scores(model: dict, x, group=None) -> np.ndarray:
+    """[N] the MLP ranker's scores of cues x [N, C] grouped by pair (``group`` [N]; None: one
+    pair)."""
     z = (relative_cues(x, group) - model["mu"]) / model["sd"]
     return z @ model["w"] + np.tanh(z @ model["W"].T + model["c"]) @ model["v"]
