@@ -176,7 +176,10 @@ def weight_product(owner, x: torch.Tensor, w: torch.Tensor, b: torch.Tensor | No
     float32. Products with weights are what one pair's time goes to (reading the weights);
     autocast would cast the fp32 weights again on every call, which on one pair costs as much
     as the product, and it would run the small attention products in bf16 too, which are
-    slower there than in fp32."""
+    slower there than in fp32. Up to ``PACKED_ROWS`` rows (one pair, a few) the bf16 product
+    reads oneDNN's packed copy of the weights, also made once, which spares oneDNN reordering
+    the plain copy on every call: the same numbers. (Packing fp32 weights gained nothing in
+    the network: there each product reads its weights from memory.)"""
     if weights != "bf16":
         return F.linear(x, w, b)
     rows = x.numel() // max(x.shape[-1], 1)
