@@ -1,5 +1,7 @@
 """coid-nognss's pose cues, their learned re-ranking, the ambiguity rule and the spread scales."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -232,7 +234,14 @@ def test_the_blend_scores_the_two_rankers_shares_and_falls_back_to_the_one_a_fil
     assert set(blend.names) == {*RANK_CUES, "grid_dev"}  # the cues either reads
     only_linear = CoidNoGnssMatcher(checkpoint=_with_rank({"support": 2.0}))
     only_linear.scorer.rank_mlp = None  # a file from before the MLP ranker
-    assert only_linear.ranker_of(only_linear.scorer) is only_linear.scorer.rank
+    with pytest.warns(UserWarning, match="no mlp pose ranker .*ranked by the other one"):
+        assert only_linear.ranker_of(only_linear.scorer) is only_linear.scorer.rank
+    with pytest.warns(UserWarning, match="no mlp pose ranker .*support and visibility"):
+        assert only_linear.with_options(ranker="mlp").ranker_of(only_linear.scorer) is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the ranker the file holds: no warning
+        assert only_linear.with_options(ranker="linear").ranker_of(only_linear.scorer) \
+            is only_linear.scorer.rank
 
 
 def test_simulated_rank_pairs_train_the_rankers_as_more_training_pairs_would():

@@ -21,6 +21,8 @@ The estimated relative pose is returned with its uncertainty in ``Matches.extra`
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from coid.data.types import CLASS_NAMES, DataError, Matches, Observation, Pair, yaw_of
@@ -235,13 +237,21 @@ class CoidMatcher(Matcher):
         (``ranker_mlp_share`` the MLP's; the one ranker a file holds where it lacks the other,
         as files from before the MLP ranker do); None where the weights hold none."""
         kind = self.options["ranker"]
-        if kind == "linear":
-            return scorer.rank
-        if kind == "mlp":
-            return scorer.rank_mlp
-        if scorer.rank is None or scorer.rank_mlp is None:
-            return scorer.rank or scorer.rank_mlp
-        return Ranker.blend(scorer.rank, scorer.rank_mlp, float(self.options["ranker_mlp_share"]))
+        held = {"linear": scorer.rank, "mlp": scorer.rank_mlp}
+        if kind in held:
+            rank = held[kind]
+        elif None in held.values():
+            rank = scorer.rank or scorer.rank_mlp
+        else:
+            return Ranker.blend(scorer.rank, scorer.rank_mlp,
+                                float(self.options["ranker_mlp_share"]))
+        missing = [k for k, r in held.items() if r is None and kind in (k, "blend")]
+        if missing and self.variant != "gnss":  # once a process (warnings' default filter)
+            instead = "the other one" if rank is not None else "support and visibility"
+            warnings.warn(f"method '{self.name}': its weights hold no {' or '.join(missing)} "
+                          f"pose ranker (ranker={kind}); the hypotheses are ranked by "
+                          f"{instead} (refit the file with coid fit-coid)", stacklevel=2)
+        return rank
 
     def pose_hypotheses(self, a, b, allowed, s_app, prior=None, k: int = 1, gate=None,
                         rerank: bool = True, fov=None) -> list:
