@@ -145,12 +145,9 @@ def fit_rank(weights: dict, pairs, show: bool = True, rank_pairs=()) -> dict:
     hypotheses of ``pairs`` and of ``rank_pairs`` (simulated pairs besides the training runs,
     for encounters those lack). They read no scorer, so they can be refit on their own.
     Returns the linear weights {cue: weight}."""
-    matcher = CoidNoGnssMatcher(checkpoint=dict(weights), hypotheses=RANK_HYPOTHESES)
-    tables = [cue_table(matcher, p, show, MLP_RANK_CUES) for p in (pairs, rank_pairs) if len(p)]
-    x, right = (np.concatenate([t[k] for t in tables]) for k in (0, 1))
-    # the groups of each table after the last one's
-    ends = np.cumsum([0] + [int(t[2].max()) + 1 for t in tables[:-1]])
-    group = np.concatenate([t[2] + e for t, e in zip(tables, ends)])
+    x, right, group = cue_table(CoidNoGnssMatcher(checkpoint=dict(weights),
+                                                  hypotheses=RANK_HYPOTHESES),
+                                [*pairs, *rank_pairs], show, MLP_RANK_CUES)
     for k in [k for k in weights if k.startswith("nognss_rank_")]:
         del weights[k]
     lin = [MLP_RANK_CUES.index(c) for c in RANK_CUES]
