@@ -28,7 +28,14 @@ from coid.matchers.coid import CoidNoGnssTrackMatcher
 from coid.matchers.geometric import class_mask
 from coid.matchers.pose_cues import hypothesis_cues
 from coid.matchers.registration import kabsch_2d, prior_bonus
-from coid.train.pose_rank import GOOD_DEG, GOOD_M, _softmax_groups, angle_diff, yaw_deg
+from coid.train.pose_rank import (
+    GOOD_DEG,
+    GOOD_M,
+    _groups_with_a_right,
+    _softmax_groups,
+    angle_diff,
+    yaw_deg,
+)
 
 FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
 
@@ -62,14 +69,10 @@ def prior_table(matcher, pairs) -> dict:
 def fit_weight(t: dict) -> float:
     """The prior bonus's weight w minimising the within-pair softmax loss of base + w * near,
     over the pairs with a right hypothesis (a grid of 0-32 in steps of 0.25)."""
-    _, inv = np.unique(t["group"], return_inverse=True)
-    has = np.zeros(inv.max() + 1, bool)
-    np.logical_or.at(has, inv, t["right"])
-    keep = has[inv]
-    inv = np.unique(inv[keep], return_inverse=True)[1]
-    base, near, right = t["base"][keep], t["near"][keep], t["right"][keep].astype(bool)
+    x, right, inv, n_groups = _groups_with_a_right(np.stack([t["base"], t["near"]], 1),
+                                                   t["right"].astype(bool), t["group"])
     grid = np.arange(0.0, 32.001, 0.25)
-    loss = [_softmax_groups(base + w * near, inv, right, inv.max() + 1)[0] for w in grid]
+    loss = [_softmax_groups(x[:, 0] + w * x[:, 1], inv, right, n_groups)[0] for w in grid]
     return float(grid[int(np.argmin(loss))])
 
 
