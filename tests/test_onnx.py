@@ -80,6 +80,28 @@ def test_runtime_onnx_exports_to_the_cache_once(tmp_path, monkeypatch, over):
     assert cached[0].stat().st_mtime_ns == stamp  # reused, not exported again
 
 
+def test_runtime_onnx_answers_a_pair_with_an_empty_side(tmp_path, monkeypatch):
+    """A side with no detections: an empty Y and no matches, as the torch path gives (the
+    graph's reshapes need a row, which torch's padding supplies)."""
+    import dataclasses
+
+    from tiny_pairs import tiny_pair
+
+    monkeypatch.setenv("COID_CACHE_DIR", str(tmp_path / "cache"))
+    ck = str(tiny_checkpoint(tmp_path / "tiny.pt", gnss=False))
+    pair = tiny_pair(0)
+    none = dataclasses.replace(pair.a, features=pair.a.features[:0], pos=pair.a.pos[:0],
+                               pos_world=pair.a.pos_world[:0], label=pair.a.label[:0],
+                               object_id=pair.a.object_id[:0])
+    for a, b in ((none, pair.b), (pair.a, none)):
+        empty = dataclasses.replace(pair, a=a, b=b)
+        for runtime in ("torch", "onnx"):
+            m = get_matcher("dmgm-nognss", checkpoint=ck, runtime=runtime)
+            prepared = m.prepare(empty)
+            assert prepared.Y.size == 0
+            assert len(m.decide(prepared, m.threshold).pairs) == 0
+
+
 def test_onnx_refuses_more_objects_than_its_table(tmp_path):
     from coid.matchers.network import load_network
     from coid.matchers.onnx_export import export_dmgm
@@ -90,6 +112,21 @@ def test_onnx_refuses_more_objects_than_its_table(tmp_path):
     m.prepare(PAIRS[0])  # 3 objects: fine
     with pytest.raises(DataError, match="at most 8 objects"):
         m.prepare(PAIRS[-1])  # 20
+
+
+def test_exported_graph_reads_few_sizes(tmp_path):
+    """The exported pair reads its sizes a handful of times, not once per layer and step: each
+    traced size is a Shape and a Gather that ONNX Runtime runs on every call (before, 3
+    consensus steps of the tiny network exported 77 Shape nodes, now 8)."""
+    import onnx
+
+    from coid.matchers.network import load_network
+    from coid.matchers.onnx_export import export_dmgm
+
+    model, _ = load_network(tiny_checkpoint(tmp_path / "tiny.pt"))
+    out = export_dmgm(model, tmp_path / "tiny.onnx", "dmgm", 0.1)
+    ops = [n.op_type for n in onnx.load(str(out)).graph.node]
+    assert ops.count("Shape") <= 12
 
 
 def test_scorer_mlp_onnx_matches_numpy(tmp_path):

@@ -23,7 +23,7 @@ import torch
 
 from coid.data.types import DataError
 
-FORMAT = "1"  # bumped when the exported graph's interface changes: old cache files are unused
+FORMAT = "2"  # bumped when the exported graph changes: old cache files are unused
 
 
 def cache_dir() -> Path:
@@ -191,6 +191,9 @@ def onnx_outputs(matcher, items: list) -> list[np.ndarray]:
     out = []
     for it in items:
         n, m = len(it.x_a), len(it.x_b)
+        if not n or not m:  # nothing to match: the graph's reshapes need a row (torch pads one)
+            out.append(np.zeros((n, m), np.float32))
+            continue
         if matcher.n_max and n > matcher.n_max:
             raise DataError(f"{matcher.onnx_path}: exported for at most {matcher.n_max} objects "
                             f"on side a, got {n}")

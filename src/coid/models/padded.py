@@ -143,8 +143,8 @@ def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None
             return torch.ops.quantized.linear_dynamic(x, packed)
         return weight_product(conv, x, w, b, weights)
 
-    rows_a = x_a.reshape(-1, x_a.shape[-1]) if mask_a is None else x_a[mask_a]
-    rows_b = x_b.reshape(-1, x_b.shape[-1]) if mask_b is None else x_b[mask_b]
+    rows_a = flat_rows(x_a) if mask_a is None else x_a[mask_a]
+    rows_b = flat_rows(x_b) if mask_b is None else x_b[mask_b]
     na = rows_a.shape[0]  # not len(): a trace keeps shape[0] symbolic
     if tracing() or na + rows_b.shape[0] <= JOINT_ROWS:
         flat = lin(torch.cat([rows_a, rows_b]))
@@ -154,12 +154,23 @@ def project(conv, x_a: torch.Tensor, x_b: torch.Tensor, mask_a=None, mask_b=None
     out = []
     for x, mask, rows in ((x_a, mask_a, flat_a), (x_b, mask_b, flat_b)):
         if mask is None:
-            out.append(rows.reshape(x.shape[0], x.shape[1], -1))
+            out.append(rows[None] if tracing() else rows.reshape(x.shape[0], -1, rows.shape[-1]))
         else:
             full = rows.new_zeros(x.shape[0], x.shape[1], rows.shape[-1])
             full[mask] = rows
             out.append(full)
     return out
+
+
+def batch(t: torch.Tensor) -> int:
+    """t's leading (pair) size; 1 where traced, as the exported graph is one pair: a traced size
+    becomes a Shape and a Gather in the graph, about 2 µs each a call in ONNX Runtime."""
+    return 1 if tracing() else t.shape[0]
+
+
+def flat_rows(x: torch.Tensor) -> torch.Tensor:
+    """[B, n, d] -> [B·n, d] (traced: the one pair's [n, d], with no size read)."""
+    return x[0] if tracing() else x.reshape(-1, x.shape[-1])
 
 
 def autocast_dtype() -> torch.dtype | None:
@@ -230,9 +241,8 @@ def graph_blocks(adj: torch.Tensor, att: torch.Tensor) -> tuple[torch.Tensor, ..
 def heads(qkvs: torch.Tensor, H: int, C: int) -> tuple[torch.Tensor, ...]:
     """q, k, v [B, H, n, C] of projections [B, n, 3HC + out], in one contiguous block: one
     copy here, none in the three products that read them."""
-    B, n = qkvs.shape[:2]
-    return qkvs[..., :3 * H * C].reshape(B, n, 3, H, C).permute(2, 0, 3, 1, 4).contiguous() \
-        .unbind(0)
+    return qkvs[..., :3 * H * C].reshape(batch(qkvs), -1, 3, H, C).permute(2, 0, 3, 1, 4) \
+        .contiguous().unbind(0)
 
 
 def softmax(x: torch.Tensor) -> torch.Tensor:
@@ -264,7 +274,7 @@ def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...], bias=None) -> 
     Not ``scaled_dot_product_attention``: the message α_ij (v_j + a_ij w_e) needs α itself."""
     H, C = conv.heads, conv.out_channels
     no_edge, a, has_nb = g
-    B, n = no_edge.shape[0], qkvs.shape[1]  # qkvs may be one [1, n, ·] block every pair shares
+    B, n = batch(no_edge), qkvs.shape[1]  # qkvs may be one [1, n, ·] block every pair shares
     if bias is not None or (qkvs.shape[0] == B >= PER_HEAD_PAIRS and not conv.training
                             and not tracing()):
         return attend_per_head(conv, qkvs, g, bias)
@@ -283,7 +293,7 @@ def attend(conv, qkvs: torch.Tensor, g: tuple[torch.Tensor, ...], bias=None) -> 
         out = (alpha.transpose(0, 1).reshape(H, B * n, n) @ v[0]).view(H, B, n, C).transpose(0, 1)
     out = out.addcmul_((alpha * a).sum(-1, keepdim=True), we[None, :, None, :])
     if conv.concat:
-        return torch.add(qkvs[..., 3 * H * C:], out.transpose(1, 2).reshape(B, n, H * C))
+        return torch.add(qkvs[..., 3 * H * C:], out.transpose(1, 2).reshape(B, -1, H * C))
     return torch.add(qkvs[..., 3 * H * C:], out.mean(1))
 
 
@@ -443,7 +453,7 @@ def infer(model, x_a, x_b, adj_a, adj_b, att_a, att_b, mask_a, mask_b, p_a, p_b,
         # side a's first projections are the table's, one block for every pair (a padding row
         # carries junk no valid row attends to); side b's are Yᵀ P over a's valid rows
         Yt = (column_softmax(S, mask_b) * row).transpose(1, 2)  # [B, m, n]
-        Pb = torch.addmm(b0, Yt.reshape(-1, n), P[k, :n]).view(Yt.shape[0], Yt.shape[1], -1)
+        Pb = torch.addmm(b0, Yt.reshape(-1, n), P[k, :n]).view(batch(Yt), -1, P.shape[-1])
         o, op = gnn_pair(model.psi2, None, None, g_a, g_b, first=((P[k, :n] + b0)[None], Pb),
                          final=False, weights=weights)
         h = F.linear(torch.cat([o, op], 1), W)  # φ's first layer on both sides, one product
