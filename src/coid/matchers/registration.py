@@ -398,13 +398,18 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
     a refit is a function of its first assignment (``refit``), so one seen before is reused.
     """
     raw = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]  # [H, n, 2]: a moved by each pose
-    flat = raw.reshape(len(rs), -1)  # flat, so that one pose's test against all is one max
-    both = np.empty((2, flat.shape[1]))  # a pose tried, raw and refit
-    poses, known, kept = [], {}, np.empty((k, flat.shape[1]))  # kept: the poses' moved a, flat
-    left = np.arange(len(rs))  # the poses not yet tried or skipped, in order
+    # flat and transposed, [2n, H]: the tests' maxima over coordinates then run along whole
+    # rows of poses (one pass a coordinate, not one reduction a pose)
+    flat = np.ascontiguousarray(raw.reshape(len(rs), -1).T)
+    both = np.empty((2, len(flat), 1))  # a pose tried, raw and refit
+    poses, known, kept = [], {}, np.empty((len(flat), k))  # kept: the poses' moved a, flat
+    alive = np.ones(len(rs), bool)  # the poses not yet tried or skipped
     clipped = {}  # pose -> the matrix of its first assignment, found for a few poses at once
-    while len(poses) < k and len(left):
-        h = left[0]
+    while len(poses) < k:
+        left = np.flatnonzero(alive)  # in order; every pose before left[0] is done
+        if not len(left):
+            break
+        h = int(left[0])
         if callable(allowed):
             g = allowed(h)
             i, j = _gated(_distances(raw[h], b), g, inlier)
@@ -425,17 +430,34 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
             moved = (a @ r.T + t if moved is None else moved).ravel()
             if key is not None:
                 known[key] = r, t, n_in, moved
-        if not poses or not _near(kept[:len(poses)], moved, distinct).any():
-            kept[len(poses)] = moved
+        if not poses or not _near(kept[:, :len(poses)], moved, distinct).any():
+            kept[:, len(poses)] = moved
             poses.append((r, t, n_in))
-        left = left[1:]
-        if len(left) and flat.shape[1]:
-            both[0], both[1] = flat[h], moved
-            d = np.subtract(flat[left][:, None], both)
-            left = left[~(np.abs(d, out=d).max(2) < distinct).any(1)]
+        alive[h] = False
+        if len(flat):
+            both[0, :, 0], both[1, :, 0] = flat[:, h], moved
+            alive[h + 1:] &= ~_near_either(flat[:, h + 1:], both, distinct)
         else:  # a has no objects: every pose moves them alike
-            left = left[:0]
+            alive[:] = False
     return poses
+
+
+def _near_either(many, both, tol: float) -> np.ndarray:
+    """[H] bool: each of ``many`` [2n, H] (a's objects moved, flat, a pose a column) within
+    ``tol`` in every coordinate of either column of ``both`` [2, 2n, 1].
+
+    Most poses are far already in a's first object: the whole test (the same differences)
+    runs on the few near there only, not on all 2n coordinates of every pose."""
+    d = np.subtract(many[:2], both[:, :2])  # [2, 2, H]: the first object's x and z
+    np.abs(d, out=d)
+    first = np.maximum.reduce(d, axis=1) < tol
+    near = first[0] | first[1]
+    maybe = np.flatnonzero(near)
+    if len(maybe):
+        d = np.subtract(many[:, maybe], both)
+        whole = np.maximum.reduce(np.abs(d, out=d), axis=1) < tol
+        near[maybe] = whole[0] | whole[1]
+    return near
 
 
 def prior_bonus(a, rs, ts, prior, weight: float, sigma: float) -> np.ndarray:
@@ -510,9 +532,9 @@ def per_side(fov_deg) -> tuple[float, float]:
 
 
 def _near(many, one, tol: float) -> np.ndarray:
-    """[H] bool: each of ``many`` [H, 2n] (a's objects moved, flat) within ``tol`` of ``one``
-    [2n] in every coordinate."""
-    if many.shape[1] == 0:
-        return np.ones(len(many), bool)
-    d = np.subtract(many, one)
-    return np.abs(d, out=d).max(1) < tol
+    """[H] bool: each of ``many`` [2n, H] (a's objects moved, flat, a pose a column) within
+    ``tol`` of ``one`` [2n] in every coordinate."""
+    if many.shape[0] == 0:
+        return np.ones(many.shape[1], bool)
+    d = np.subtract(many, one[:, None])
+    return np.maximum.reduce(np.abs(d, out=d), axis=0) < tol
