@@ -406,7 +406,7 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
     alive = np.ones(len(rs), bool)  # the poses not yet tried or skipped
     clipped = {}  # pose -> the matrix of its first assignment, found for a few poses at once
     while len(poses) < k:
-        left = np.flatnonzero(alive)  # in order; every pose before left[0] is done
+        left = alive.nonzero()[0]  # in order; every pose before left[0] is done
         if not len(left):
             break
         h = int(left[0])
@@ -422,14 +422,7 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
                 clipped = dict(zip(ahead.tolist(),
                                    np.where(g, np.minimum(dist, inlier), inlier)))
             i, j = _solve(clipped[h], inlier)
-        key = (i.tobytes(), j.tobytes(), g.tobytes()) if len(i) >= 2 else None
-        if key in known:
-            r, t, n_in, moved = known[key]
-        else:
-            r, t, n_in, moved = _refit(a, b, g, rs[h], ts[h], inlier, True, first=(i, j))
-            moved = (a @ r.T + t if moved is None else moved).ravel()
-            if key is not None:
-                known[key] = r, t, n_in, moved
+        r, t, n_in, moved = _known_refit(a, b, g, rs[h], ts[h], inlier, (i, j), known)
         if not poses or not _near(kept[:, :len(poses)], moved, distinct).any():
             kept[:, len(poses)] = moved
             poses.append((r, t, n_in))
@@ -442,17 +435,62 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
     return poses
 
 
+def _known_refit(a, b, g, r, t, inlier: float, first, known: dict, iters: int = 3):
+    """``_refit(a, b, g, r, t, inlier, True, iters, first)``'s (R, t, n_inliers) and a moved
+    by that pose, flat [2n], reusing and adding to ``known`` refits.
+
+    From an assignment of two pairs or more, the rest of a refit is a function of that
+    assignment alone (a Kabsch fit on it, then the next assignment). ``known`` maps an
+    assignment (i, j, and the candidates g) to (R, t, n_inliers, moved, steps): its refit
+    started afresh, which stops ``steps`` assignments later (a repeat or none), or None where
+    it ran out of iterations (valid at a fresh start only). A refit that stops adds all its
+    assignments; one that runs out, its first.
+    """
+    gkey, chain, previous, moved, stop = g.tobytes(), [], None, None, None
+    for it in range(iters):
+        if it == 0:
+            i, j = first
+        else:
+            moved = a @ r.T + t
+            i, j = _gated(_distances(moved, b), g, inlier)
+        n_in = len(i)
+        if n_in == 0:
+            stop = it
+            break
+        key = (i.tobytes(), j.tobytes())
+        if key == previous:
+            stop = it
+            break
+        if n_in >= 2:
+            seen = known.get(key + (gkey,))
+            if seen is not None and (it == 0 or seen[4] is not None
+                                     and it + seen[4] < iters):
+                r, t, n_in, moved, steps = seen
+                stop = None if steps is None else it + steps
+                break
+            chain.append((key + (gkey,), it))
+        previous = key
+        if n_in >= 2:
+            r, t = kabsch_2d(a[i], b[j])
+        else:
+            t = (b[j] - a[i] @ r.T).mean(0)
+        moved = None
+    moved = (a @ r.T + t).ravel() if moved is None else moved.ravel()
+    for key, it in chain if stop is not None else chain[:1] if chain and not chain[0][1] else ():
+        known.setdefault(key, (r, t, n_in, moved, None if stop is None else stop - it))
+    return r, t, n_in, moved
+
+
 def _near_either(many, both, tol: float) -> np.ndarray:
     """[H] bool: each of ``many`` [2n, H] (a's objects moved, flat, a pose a column) within
     ``tol`` in every coordinate of either column of ``both`` [2, 2n, 1].
 
-    Most poses are far already in a's first object: the whole test (the same differences)
+    Most poses are far already in the first coordinate: the whole test (the same differences)
     runs on the few near there only, not on all 2n coordinates of every pose."""
-    d = np.subtract(many[:2], both[:, :2])  # [2, 2, H]: the first object's x and z
-    np.abs(d, out=d)
-    first = np.maximum.reduce(d, axis=1) < tol
-    near = first[0] | first[1]
-    maybe = np.flatnonzero(near)
+    d = np.subtract(many[0], both[:, 0])  # [2, H]
+    near = np.abs(d, out=d) < tol
+    near = near[0] | near[1]
+    maybe = near.nonzero()[0]
     if len(maybe):
         d = np.subtract(many[:, maybe], both)
         whole = np.maximum.reduce(np.abs(d, out=d), axis=1) < tol
