@@ -10,7 +10,11 @@ from coid.matchers.geometric import class_mask
 from coid.matchers.pose_cues import CUES, hypothesis_cues
 from coid.matchers.registration import (
     FIRST_BLOCK,
+    _distances,
     _gated,
+    _known_refit,
+    _near_either,
+    _refit,
     distinct_refits,
     kabsch_2d,
     lengths,
@@ -221,6 +225,41 @@ def test_more_distinct_poses_than_a_block_of_first_assignments(seed):
     assert len(got) == len(want)
     for (r, t, n), (r0, t0, n0) in zip(got, want):
         assert n == n0 and np.array_equal(r, r0) and np.array_equal(t, t0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_refits_reusing_known_assignments_are_refits(seed):
+    # every top pose refit afresh and through the shared table of known assignments, in order;
+    # noise on b's side, so that refits take more than one assignment
+    inlier, steps = DEFAULTS["inlier"], []
+    for noise in (0.5, 1.0, 1.5, 2.0):
+        pair, a, b, allowed = _scene(seed)
+        b = b + np.random.default_rng(seed).normal(0.0, noise, b.shape)
+        rs, ts = two_point_hypotheses(a, b, allowed, 1.5)
+        known = {}
+        for h in np.argsort(-score_poses(a, b, allowed, rs, ts, inlier), kind="stable")[:128]:
+            first = _gated(_distances(a @ rs[h].T + ts[h], b), allowed, inlier)
+            r, t, n, moved = _known_refit(a, b, allowed, rs[h], ts[h], inlier, first, known)
+            r0, t0, n0, moved0 = _refit(a, b, allowed, rs[h], ts[h], inlier, True, first=first)
+            moved0 = a @ r0.T + t0 if moved0 is None else moved0
+            assert n == n0 and np.array_equal(r, r0) and np.array_equal(t, t0)
+            assert np.array_equal(moved, moved0.ravel())
+        steps += [q[4] for q in known.values()]
+    # refits that stopped two assignments after their first: their second was known too
+    assert 2 in steps
+
+
+def test_the_skip_tests_prefilter_changes_nothing():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n2, h = 2 * int(rng.integers(1, 19)), int(rng.integers(0, 130))
+        many = rng.normal(0.0, 3.0, (n2, h))
+        both = rng.normal(0.0, 3.0, (2, n2, 1))
+        if h:  # near ones: a copy of a column, moved a little
+            both[int(rng.integers(2)), :, 0] = many[:, int(rng.integers(h))] + rng.normal(
+                0.0, 0.4, n2)
+        want = (np.abs(many[None] - both).max(1) < 1.0).any(0)
+        assert np.array_equal(_near_either(many, both, 1.0), want)
 
 
 @pytest.mark.parametrize("method", ["coid", "coid-nognss"])
