@@ -259,8 +259,10 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
                 if exact else slice(max_hypotheses))
         ip, jp, iq, jq, va, vb = ip[pick], jp[pick], iq[pick], jq[pick], va[pick], vb[pick]
     ang = np.arctan2(vb[:, 1], vb[:, 0]) - np.arctan2(va[:, 1], va[:, 0])
-    c, s = np.cos(ang), np.sin(ang)
-    rs = np.stack([np.stack([c, -s], 1), np.stack([s, c], 1)], 1)
+    rs = np.empty((len(ang), 2, 2))  # [[c, -s], [s, c]], filled as np.stack would lay it
+    rs[:, 0, 0] = rs[:, 1, 1] = np.cos(ang)
+    rs[:, 1, 0] = s = np.sin(ang)
+    rs[:, 0, 1] = -s
     mid_a = 0.5 * (a[ip] + a[iq])
     mid_b = 0.5 * (b[jp] + b[jq])
     return rs, mid_b - np.einsum("hij,hj->hi", rs, mid_a)
@@ -402,7 +404,7 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
     # rows of poses (one pass a coordinate, not one reduction a pose)
     flat = np.ascontiguousarray(raw.reshape(len(rs), -1).T)
     both = np.empty((2, len(flat), 1))  # a pose tried, raw and refit
-    poses, known, kept = [], {}, np.empty((len(flat), k))  # kept: the poses' moved a, flat
+    poses, known, kept = [], {}, np.empty((k, len(flat)))  # kept: the poses' moved a, flat
     alive = np.ones(len(rs), bool)  # the poses not yet tried or skipped
     clipped = {}  # pose -> the matrix of its first assignment, found for a few poses at once
     while len(poses) < k:
@@ -423,8 +425,8 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
                                    np.where(g, np.minimum(dist, inlier), inlier)))
             i, j = _solve(clipped[h], inlier)
         r, t, n_in, moved = _known_refit(a, b, g, rs[h], ts[h], inlier, (i, j), known)
-        if not poses or not _near(kept[:, :len(poses)], moved, distinct).any():
-            kept[:, len(poses)] = moved
+        if not poses or not _near(kept[:len(poses)], moved, distinct).any():
+            kept[len(poses)] = moved
             poses.append((r, t, n_in))
         alive[h] = False
         if len(flat):
@@ -570,9 +572,9 @@ def per_side(fov_deg) -> tuple[float, float]:
 
 
 def _near(many, one, tol: float) -> np.ndarray:
-    """[H] bool: each of ``many`` [2n, H] (a's objects moved, flat, a pose a column) within
-    ``tol`` of ``one`` [2n] in every coordinate."""
-    if many.shape[0] == 0:
-        return np.ones(many.shape[1], bool)
-    d = np.subtract(many, one[:, None])
-    return np.maximum.reduce(np.abs(d, out=d), axis=0) < tol
+    """[H] bool: each of ``many`` [H, 2n] (a's objects moved, flat) within ``tol`` of ``one``
+    [2n] in every coordinate."""
+    if many.shape[1] == 0:
+        return np.ones(len(many), bool)
+    d = np.subtract(many, one)
+    return np.maximum.reduce(np.abs(d, out=d), axis=1) < tol
