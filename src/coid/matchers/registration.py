@@ -397,7 +397,8 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
     A pose whose raw form moves every object of a within ``distinct`` metres of a pose tried
     before (raw or refit) is skipped, its refit being already known; a refit within that of an
     earlier kept one is a duplicate. The skip test runs over the poses still left at once, and
-    a refit is a function of its first assignment (``refit``), so one seen before is reused.
+    a refit from an assignment seen before, first or inside an earlier refit, is reused
+    (``_known_refit``).
     """
     raw = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]  # [H, n, 2]: a moved by each pose
     # flat and transposed, [2n, H]: the tests' maxima over coordinates then run along whole
@@ -478,7 +479,9 @@ def _known_refit(a, b, g, r, t, inlier: float, first, known: dict, iters: int = 
             t = (b[j] - a[i] @ r.T).mean(0)
         moved = None
     moved = (a @ r.T + t).ravel() if moved is None else moved.ravel()
-    for key, it in chain if stop is not None else chain[:1] if chain and not chain[0][1] else ():
+    if stop is None:  # it ran out: the answer of a fresh start from its first assignment only
+        chain = chain[:1] if chain and chain[0][1] == 0 else []
+    for key, it in chain:
         known.setdefault(key, (r, t, n_in, moved, None if stop is None else stop - it))
     return r, t, n_in, moved
 
