@@ -259,8 +259,10 @@ def two_point_hypotheses(a, b, allowed, length_tol: float = 1.0, min_span: float
                 if exact else slice(max_hypotheses))
         ip, jp, iq, jq, va, vb = ip[pick], jp[pick], iq[pick], jq[pick], va[pick], vb[pick]
     ang = np.arctan2(vb[:, 1], vb[:, 0]) - np.arctan2(va[:, 1], va[:, 0])
-    c, s = np.cos(ang), np.sin(ang)
-    rs = np.stack([np.stack([c, -s], 1), np.stack([s, c], 1)], 1)
+    rs = np.empty((len(ang), 2, 2))  # [[c, -s], [s, c]], filled as np.stack would lay it
+    rs[:, 0, 0] = rs[:, 1, 1] = np.cos(ang)
+    rs[:, 1, 0] = s = np.sin(ang)
+    rs[:, 0, 1] = -s
     mid_a = 0.5 * (a[ip] + a[iq])
     mid_b = 0.5 * (b[jp] + b[jq])
     return rs, mid_b - np.einsum("hij,hj->hi", rs, mid_a)
@@ -395,16 +397,22 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
     A pose whose raw form moves every object of a within ``distinct`` metres of a pose tried
     before (raw or refit) is skipped, its refit being already known; a refit within that of an
     earlier kept one is a duplicate. The skip test runs over the poses still left at once, and
-    a refit is a function of its first assignment (``refit``), so one seen before is reused.
+    a refit from an assignment seen before, first or inside an earlier refit, is reused
+    (``_known_refit``).
     """
     raw = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]  # [H, n, 2]: a moved by each pose
-    flat = raw.reshape(len(rs), -1)  # flat, so that one pose's test against all is one max
-    both = np.empty((2, flat.shape[1]))  # a pose tried, raw and refit
-    poses, known, kept = [], {}, np.empty((k, flat.shape[1]))  # kept: the poses' moved a, flat
-    left = np.arange(len(rs))  # the poses not yet tried or skipped, in order
+    # flat and transposed, [2n, H]: the tests' maxima over coordinates then run along whole
+    # rows of poses (one pass a coordinate, not one reduction a pose)
+    flat = np.ascontiguousarray(raw.reshape(len(rs), -1).T)
+    both = np.empty((2, len(flat), 1))  # a pose tried, raw and refit
+    poses, known, kept = [], {}, np.empty((k, len(flat)))  # kept: the poses' moved a, flat
+    alive = np.ones(len(rs), bool)  # the poses not yet tried or skipped
     clipped = {}  # pose -> the matrix of its first assignment, found for a few poses at once
-    while len(poses) < k and len(left):
-        h = left[0]
+    while len(poses) < k:
+        left = alive.nonzero()[0]  # in order; every pose before left[0] is done
+        if not len(left):
+            break
+        h = int(left[0])
         if callable(allowed):
             g = allowed(h)
             i, j = _gated(_distances(raw[h], b), g, inlier)
@@ -417,25 +425,82 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
                 clipped = dict(zip(ahead.tolist(),
                                    np.where(g, np.minimum(dist, inlier), inlier)))
             i, j = _solve(clipped[h], inlier)
-        key = (i.tobytes(), j.tobytes(), g.tobytes()) if len(i) >= 2 else None
-        if key in known:
-            r, t, n_in, moved = known[key]
-        else:
-            r, t, n_in, moved = _refit(a, b, g, rs[h], ts[h], inlier, True, first=(i, j))
-            moved = (a @ r.T + t if moved is None else moved).ravel()
-            if key is not None:
-                known[key] = r, t, n_in, moved
+        r, t, n_in, moved = _known_refit(a, b, g, rs[h], ts[h], inlier, (i, j), known)
         if not poses or not _near(kept[:len(poses)], moved, distinct).any():
             kept[len(poses)] = moved
             poses.append((r, t, n_in))
-        left = left[1:]
-        if len(left) and flat.shape[1]:
-            both[0], both[1] = flat[h], moved
-            d = np.subtract(flat[left][:, None], both)
-            left = left[~(np.abs(d, out=d).max(2) < distinct).any(1)]
+        alive[h] = False
+        if len(flat):
+            both[0, :, 0], both[1, :, 0] = flat[:, h], moved
+            alive[h + 1:] &= ~_near_either(flat[:, h + 1:], both, distinct)
         else:  # a has no objects: every pose moves them alike
-            left = left[:0]
+            alive[:] = False
     return poses
+
+
+def _known_refit(a, b, g, r, t, inlier: float, first, known: dict, iters: int = 3):
+    """``_refit(a, b, g, r, t, inlier, True, iters, first)``'s (R, t, n_inliers) and a moved
+    by that pose, flat [2n], reusing and adding to ``known`` refits.
+
+    From an assignment of two pairs or more, the rest of a refit is a function of that
+    assignment alone (a Kabsch fit on it, then the next assignment). ``known`` maps an
+    assignment (i, j, and the candidates g) to (R, t, n_inliers, moved, steps): its refit
+    started afresh, which stops ``steps`` assignments later (a repeat or none), or None where
+    it ran out of iterations (valid at a fresh start only). A refit that stops adds all its
+    assignments; one that runs out, its first.
+    """
+    gkey, chain, previous, moved, stop = g.tobytes(), [], None, None, None
+    for it in range(iters):
+        if it == 0:
+            i, j = first
+        else:
+            moved = a @ r.T + t
+            i, j = _gated(_distances(moved, b), g, inlier)
+        n_in = len(i)
+        if n_in == 0:
+            stop = it
+            break
+        key = (i.tobytes(), j.tobytes())
+        if key == previous:
+            stop = it
+            break
+        if n_in >= 2:
+            seen = known.get(key + (gkey,))
+            if seen is not None and (it == 0 or seen[4] is not None
+                                     and it + seen[4] < iters):
+                r, t, n_in, moved, steps = seen
+                stop = None if steps is None else it + steps
+                break
+            chain.append((key + (gkey,), it))
+        previous = key
+        if n_in >= 2:
+            r, t = kabsch_2d(a[i], b[j])
+        else:
+            t = (b[j] - a[i] @ r.T).mean(0)
+        moved = None
+    moved = (a @ r.T + t).ravel() if moved is None else moved.ravel()
+    if stop is None:  # it ran out: the answer of a fresh start from its first assignment only
+        chain = chain[:1] if chain and chain[0][1] == 0 else []
+    for key, it in chain:
+        known.setdefault(key, (r, t, n_in, moved, None if stop is None else stop - it))
+    return r, t, n_in, moved
+
+
+def _near_either(many, both, tol: float) -> np.ndarray:
+    """[H] bool: each of ``many`` [2n, H] (a's objects moved, flat, a pose a column) within
+    ``tol`` in every coordinate of either column of ``both`` [2, 2n, 1].
+
+    Most poses are far already in the first coordinate: the whole test (the same differences)
+    runs on the few near there only, not on all 2n coordinates of every pose."""
+    d = np.subtract(many[0], both[:, 0])  # [2, H]
+    near = np.abs(d, out=d) < tol
+    near = near[0] | near[1]
+    maybe = near.nonzero()[0]
+    if len(maybe):
+        d = np.subtract(many[:, maybe], both)
+        whole = np.maximum.reduce(np.abs(d, out=d), axis=1) < tol
+        near[maybe] = whole[0] | whole[1]
+    return near
 
 
 def prior_bonus(a, rs, ts, prior, weight: float, sigma: float) -> np.ndarray:
@@ -515,4 +580,4 @@ def _near(many, one, tol: float) -> np.ndarray:
     if many.shape[1] == 0:
         return np.ones(len(many), bool)
     d = np.subtract(many, one)
-    return np.abs(d, out=d).max(1) < tol
+    return np.maximum.reduce(np.abs(d, out=d), axis=1) < tol
