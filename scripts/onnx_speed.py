@@ -1,8 +1,8 @@
 """ONNX Runtime's CPU time for one pair of exported DMGM graphs, alternated in one process on the
 same pairs, so that load on shared cores falls on every graph alike (one intra-op thread):
 
-    PYTHONPATH=src python scripts/onnx_speed.py A.onnx B.onnx [--data ../shared/data/cad/cad-val.npz]
-        [--pairs 50] [--rounds 8]
+    PYTHONPATH=src python scripts/onnx_speed.py A.onnx B.onnx
+        [--data ../shared/data/cad/cad-val.npz] [--pairs 50] [--rounds 8]
 
 Write the graphs with ``coid export-onnx dmgm OUT.onnx`` in each checkout. It prints each
 graph's nodes (all, and those that are not constants), its median and quartile ms a pair, and

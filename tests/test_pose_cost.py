@@ -12,7 +12,6 @@ from coid.matchers.registration import (
     FIRST_BLOCK,
     _distances,
     _gated,
-    _known_refit,
     _near_either,
     _refit,
     distinct_refits,
@@ -239,11 +238,11 @@ def test_refits_reusing_known_assignments_are_refits(seed):
         known = {}
         for h in np.argsort(-score_poses(a, b, allowed, rs, ts, inlier), kind="stable")[:128]:
             first = _gated(_distances(a @ rs[h].T + ts[h], b), allowed, inlier)
-            r, t, n, moved = _known_refit(a, b, allowed, rs[h], ts[h], inlier, first, known)
-            r0, t0, n0, moved0 = _refit(a, b, allowed, rs[h], ts[h], inlier, True, first=first)
-            moved0 = a @ r0.T + t0 if moved0 is None else moved0
+            r, t, n, moved = _refit(a, b, allowed, rs[h], ts[h], inlier, first, known)
+            r0, t0, n0, moved0 = _refit(a, b, allowed, rs[h], ts[h], inlier, first)
+            moved0 = (a @ r0.T + t0).ravel() if moved0 is None else moved0
             assert n == n0 and np.array_equal(r, r0) and np.array_equal(t, t0)
-            assert np.array_equal(moved, moved0.ravel())
+            assert np.array_equal(moved, moved0)
         steps += [q[4] for q in known.values()]
     # refits that stopped two assignments after their first: their second was known too
     assert 2 in steps

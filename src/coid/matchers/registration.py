@@ -130,32 +130,7 @@ def refit(a, b, allowed, r, t, inlier: float, rotate: bool, iters: int = 3, firs
     Stops early once the inlier assignment no longer changes (then neither would the fit).
     ``first``: the current hypothesis's assignment (i, j), where the caller has solved it.
     """
-    return _refit(a, b, allowed, r, t, inlier, rotate, iters, first)[:3]
-
-
-def _refit(a, b, allowed, r, t, inlier, rotate, iters=3, first=None):
-    """``refit``'s (R, t, n_inliers) and a moved by that pose [n, 2], where the last
-    assignment computed it (else None)."""
-    n_in, previous, moved = 0, None, None
-    for it in range(iters):
-        if it == 0 and first is not None:
-            i, j = first
-        else:
-            moved = a @ r.T + t
-            i, j = _gated(_distances(moved, b), allowed, inlier)
-        n_in = len(i)
-        if n_in == 0:
-            break
-        key = (i.tobytes(), j.tobytes())
-        if key == previous:
-            break
-        previous = key
-        if rotate and n_in >= 2:
-            r, t = kabsch_2d(a[i], b[j])
-        else:
-            t = (b[j] - a[i] @ r.T).mean(0)
-        moved = None
-    return r, t, n_in, moved
+    return _refit(a, b, allowed, r, t, inlier, first, rotate=rotate, iters=iters)[:3]
 
 
 def translation_consensus(a, b, allowed, candidate_radius: float, inlier: float,
@@ -398,7 +373,7 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
     before (raw or refit) is skipped, its refit being already known; a refit within that of an
     earlier kept one is a duplicate. The skip test runs over the poses still left at once, and
     a refit from an assignment seen before, first or inside an earlier refit, is reused
-    (``_known_refit``).
+    (``_refit``'s ``known``).
     """
     raw = a[None] @ rs.transpose(0, 2, 1) + ts[:, None]  # [H, n, 2]: a moved by each pose
     # flat and transposed, [2n, H]: the tests' maxima over coordinates then run along whole
@@ -425,7 +400,7 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
                 clipped = dict(zip(ahead.tolist(),
                                    np.where(g, np.minimum(dist, inlier), inlier)))
             i, j = _solve(clipped[h], inlier)
-        r, t, n_in, moved = _known_refit(a, b, g, rs[h], ts[h], inlier, (i, j), known)
+        r, t, n_in, moved = _refit(a, b, g, rs[h], ts[h], inlier, (i, j), known)
         if not poses or not _near(kept[:len(poses)], moved, distinct).any():
             kept[len(poses)] = moved
             poses.append((r, t, n_in))
@@ -438,9 +413,11 @@ def distinct_refits(a, b, allowed, rs, ts, inlier: float, k: int, distinct: floa
     return poses
 
 
-def _known_refit(a, b, g, r, t, inlier: float, first, known: dict, iters: int = 3):
-    """``_refit(a, b, g, r, t, inlier, True, iters, first)``'s (R, t, n_inliers) and a moved
-    by that pose, flat [2n], reusing and adding to ``known`` refits.
+def _refit(a, b, g, r, t, inlier: float, first=None, known: dict | None = None,
+           rotate: bool = True, iters: int = 3):
+    """``refit``'s (R, t, n_inliers) and a moved by that pose, flat [2n] (without ``known``,
+    None where the last assignment did not compute it); with ``known``, reusing and adding to
+    the refits met before (rotating ones only).
 
     From an assignment of two pairs or more, the rest of a refit is a function of that
     assignment alone (a Kabsch fit on it, then the next assignment). ``known`` maps an
@@ -449,9 +426,10 @@ def _known_refit(a, b, g, r, t, inlier: float, first, known: dict, iters: int = 
     it ran out of iterations (valid at a fresh start only). A refit that stops adds all its
     assignments; one that runs out, its first.
     """
-    gkey, chain, previous, moved, stop = g.tobytes(), [], None, None, None
+    gkey = g.tobytes() if known is not None else None
+    chain, previous, moved, stop = [], None, None, None
     for it in range(iters):
-        if it == 0:
+        if it == 0 and first is not None:
             i, j = first
         else:
             moved = a @ r.T + t
@@ -464,7 +442,7 @@ def _known_refit(a, b, g, r, t, inlier: float, first, known: dict, iters: int = 
         if key == previous:
             stop = it
             break
-        if n_in >= 2:
+        if known is not None and n_in >= 2:
             seen = known.get(key + (gkey,))
             if seen is not None and (it == 0 or seen[4] is not None
                                      and it + seen[4] < iters):
@@ -473,11 +451,13 @@ def _known_refit(a, b, g, r, t, inlier: float, first, known: dict, iters: int = 
                 break
             chain.append((key + (gkey,), it))
         previous = key
-        if n_in >= 2:
+        if rotate and n_in >= 2:
             r, t = kabsch_2d(a[i], b[j])
         else:
             t = (b[j] - a[i] @ r.T).mean(0)
         moved = None
+    if known is None:
+        return r, t, n_in, None if moved is None else moved.ravel()
     moved = (a @ r.T + t).ravel() if moved is None else moved.ravel()
     if stop is None:  # it ran out: the answer of a fresh start from its first assignment only
         chain = chain[:1] if chain and chain[0][1] == 0 else []
