@@ -72,7 +72,10 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
     (f"coid-nognss-track blend ranker_mlp_share={s}", "coid-nognss-track",
      {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)] + [
     (f"coid-nognss-track (blend) pose_prior_weight={w}", "coid-nognss-track",
-     {"pose_prior_weight": w}) for w in (2.0, 3.0, 6.0, 8.0)]
+     {"pose_prior_weight": w}) for w in (2.0, 3.0, 6.0, 8.0)] + [
+    # issue 15j: the prior as the learned track ranker's cues (the folds' fits need it:
+    # fit-coid writes it, scripts/track_rank_study.py adds it to fits from before)
+    ("coid-nognss-track pose_prior=learned", "coid-nognss-track", {"pose_prior": "learned"})]
 
 
 def pose_figures(pairs, prepared) -> dict:

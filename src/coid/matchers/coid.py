@@ -32,7 +32,7 @@ from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
 from coid.matchers.gnss_pose import best_by_assignment, translation_hypotheses
-from coid.matchers.pose_cues import GRID_CUES, Ranker, hypothesis_cues
+from coid.matchers.pose_cues import GRID_CUES, Ranker, hypothesis_cues, prior_cues
 from coid.matchers.registration import (
     kabsch_2d,
     prior_bonus,
@@ -109,6 +109,11 @@ DEFAULTS = {
     "track_rerank": False,
     "pose_prior_weight": 2.0,  # bonus, in inlier counts, of a hypothesis agreeing with the prior
     "pose_prior_sigma": 3.0,  # metres of displacement over which the bonus fades
+    # how a re-ranked hypothesis's score reads the prior: "bonus" adds pose_prior_weight times
+    # the kernel; "learned" lets the weights' track ranker (pose_cues.PRIOR_CUES: the ranker's
+    # score, the kernel, displacement, yaw difference, the previous answer's confidence) score
+    # it (issue 15j, the model card); the bonus where the weights hold no track ranker
+    "pose_prior": "bonus",
     "prior_pose": None,  # a given prior {"yaw_deg", "t"} (a live stack passes the last answer)
     # "truth": the pose fit on the ground-truth correspondences instead of estimated, a
     # diagnostic bound (what the scorer reaches when the pose is right), never a result
@@ -141,7 +146,7 @@ class CoidMatcher(Matcher):
     DEFAULTS = DEFAULTS
     TYPES = {"prior_pose": dict, "class_p_min": dict}
     CHOICES = {"pose": ("estimate", "truth"), "rerank": ("learned", "visibility"),
-               "ranker": ("linear", "mlp", "blend"),
+               "ranker": ("linear", "mlp", "blend"), "pose_prior": ("bonus", "learned"),
                **boxcues.CHOICES}
 
     def __init__(self, threshold: float | None = None, checkpoint: str | None = None, **options):
@@ -151,7 +156,8 @@ class CoidMatcher(Matcher):
         self.default_threshold = self.scorer.p_min
         super().__init__(threshold, **options)
         self.threshold_given = threshold is not None
-        self._track: dict[tuple, tuple] = {}  # track_key -> (frame, (R, t)) of its last estimate
+        # track_key -> (frame, (R, t), ranking probability) of its last estimate
+        self._track: dict[tuple, tuple] = {}
 
     def with_options(self, **options) -> CoidMatcher:
         new = super().with_options(**options)
@@ -224,13 +230,24 @@ class CoidMatcher(Matcher):
         if not self.options["grid_prior"]:  # the same for every hypothesis: no road grid
             cues.update({c: np.zeros(len(poses)) for c in GRID_CUES})
         score = rank.scores(cues)
-        if prior is not None and self.options["pose_prior_weight"]:
-            rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
-            score = score + prior_bonus(a, rs, ts, prior, self.options["pose_prior_weight"],
-                                        self.options["pose_prior_sigma"])
+        if prior is not None:
+            score = self.with_prior(score, a, poses, prior, scorer, pair)
         order = np.argsort(-score, kind="stable")
         e = np.exp(score[order] - score[order[0]])
         return [poses[h] for h in order], e / e.sum()
+
+    def with_prior(self, score, a, poses, prior, scorer: PairScorer, pair: Pair) -> np.ndarray:
+        """[H] the ranker's scores of the poses with the prior read in: the fixed bonus, or
+        (``pose_prior`` "learned", where the weights hold one) the track ranker's scores."""
+        rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
+        c = self.options
+        if c["pose_prior"] == "learned" and scorer.track_rank is not None:
+            cues = prior_cues(a, rs, ts, prior, c["pose_prior_sigma"], self.confidence(pair))
+            return scorer.track_rank.scores({**cues, "rank_score": score})
+        if not c["pose_prior_weight"]:
+            return score
+        return score + prior_bonus(a, rs, ts, prior, c["pose_prior_weight"],
+                                   c["pose_prior_sigma"])
 
     def ranker_of(self, scorer: PairScorer) -> Ranker | None:
         """The weights' re-ranking the option ``ranker`` names: linear, MLP, or their blend
@@ -294,9 +311,15 @@ class CoidMatcher(Matcher):
         gap = int(pair.frame) - last[0] if last else None
         return last[1] if gap is not None and 0 < gap <= self.options["track_max_gap"] else None
 
-    def remember(self, pair: Pair, r, t, n_matches: int) -> None:
+    def confidence(self, pair: Pair) -> float:
+        """The ranking probability of the estimate ``prior`` gives for this pair (1 where it
+        was not chosen among ranked hypotheses, or is a given prior pose)."""
+        last = self._track.get(track_key(pair))
+        return 1.0 if self.options["prior_pose"] is not None or last is None else last[2]
+
+    def remember(self, pair: Pair, r, t, n_matches: int, confidence: float = 1.0) -> None:
         if self.options["track"] and str(pair.frame).isdigit() and n_matches >= 2:
-            self._track[track_key(pair)] = (int(pair.frame), (r, t))
+            self._track[track_key(pair)] = (int(pair.frame), (r, t), float(confidence))
 
     def features(self, pair, a, b, r, t, n_in, s_app, hog, names=None) -> np.ndarray:
         """[n, m, F] candidate features after the pose (R, t): those of ``names`` (default: the
@@ -443,7 +466,8 @@ class CoidMatcher(Matcher):
         if q.p_rank is not None:
             pose["ambiguous"] = q.ambiguous
             pose["rank_probability"] = float(q.p_rank[0])
-        self.remember(pair, r, t, pose["n_matches"])
+        self.remember(pair, r, t, pose["n_matches"],
+                      1.0 if q.p_rank is None else float(q.p_rank[0]))
         return p, {"relative_pose": pose}
 
     def chosen_correction(self, pair, a, b, allowed, s_app, hog, scorer, cues):

@@ -74,6 +74,36 @@ RANK_CUES = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occl
 MLP_RANK_CUES = RANK_CUES + GRID_CUES
 
 
+# the track's prior as cues (coid-nognss-track, option pose_prior "learned"): the ranker's own
+# score and how far each hypothesis lies from the previous frame's estimate, weighed by a linear
+# track ranker (``nognss_track_rank_*``, fit by ``coid fit-coid`` on the training runs' tracks)
+PRIOR_CUES = ("rank_score", "prior_kernel", "prior_dist", "prior_dyaw", "prior_nearest",
+              "prior_kernel_conf")
+PRIOR_DIST_CAP, PRIOR_DYAW_CAP = 20.0, 30.0  # m, deg: beyond, a hypothesis is simply elsewhere
+
+
+def prior_cues(a, rs, ts, prior, sigma: float, confidence: float = 1.0) -> dict:
+    """{cue: [H]} of the poses (R [H, 2, 2], t [H, 2]) against the prior (R0, t0): the largest
+    displacement of a's objects (m, capped; ``registration.prior_bonus``'s d), its kernel
+    exp(-d^2 / 2 sigma^2), the yaw difference (deg, capped), the hypothesis nearest the prior,
+    and the kernel times ``confidence`` (the previous answer's ranking probability): a prior
+    from a near-tied frame should count less than one from a sure frame."""
+    r0, t0 = np.asarray(prior[0], np.float64), np.asarray(prior[1], np.float64)
+    if len(a):
+        moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]
+        d = lengths(moved - (a @ r0.T + t0)[None]).max(1)
+    else:
+        d = lengths(ts - t0)
+    yaw = np.arctan2(rs[:, 1, 0], rs[:, 0, 0]) - np.arctan2(r0[1, 0], r0[0, 0])
+    dyaw = np.degrees(np.abs((yaw + np.pi) % (2 * np.pi) - np.pi))
+    kernel = np.exp(-0.5 * (d / sigma) ** 2)
+    nearest = np.zeros(len(rs))
+    nearest[int(np.argmin(d))] = 1.0
+    return {"prior_kernel": kernel, "prior_dist": np.minimum(d, PRIOR_DIST_CAP),
+            "prior_dyaw": np.minimum(dyaw, PRIOR_DYAW_CAP), "prior_nearest": nearest,
+            "prior_kernel_conf": kernel * float(confidence)}
+
+
 def _vehicle(points, labels, cameras, fov_deg):
     """[H] arrays (camera inside the view, a vehicle detection within VEHICLE_NEAR, distance to
     it, the camera near, unshadowed and with no such detection) of the other camera placed at

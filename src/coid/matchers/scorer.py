@@ -177,6 +177,8 @@ class PairScorer:
         # no GNSS: the learned re-ranking of pose hypotheses (``pose_cues``), where fit
         self.rank = Ranker.of(w, pre)
         self.rank_mlp = Ranker.of(w, pre, "mlp")
+        # tracking: the linear track ranker on pose_cues.PRIOR_CUES (option pose_prior learned)
+        self.track_rank = Ranker.of(w, pre + "track_")
         # the factors that make the pose's residual-based spread cover ~68 % of held-out errors
         self.t_std_scale = (w[pre + "t_std_scale"].astype(np.float64)
                             if pre + "t_std_scale" in w else np.ones(2))

@@ -96,7 +96,7 @@ class CoidTrackMatcher(CoidMatcher):
                                            sigma)
         return [(r, r @ mu + t, n_in)], None
 
-    def remember(self, pair: Pair, r, t, n_matches: int) -> None:
+    def remember(self, pair: Pair, r, t, n_matches: int, confidence: float = 1.0) -> None:
         if not self.options["track"] or not str(pair.frame).isdigit() or n_matches < 2:
             return
         frame, z = int(pair.frame), np.asarray(t, np.float64)

@@ -26,11 +26,17 @@ from coid.data.npz import PairSet
 from coid.data.progress import progress
 from coid.data.types import DataError
 from coid.eval.protocol import fit_threshold, prepare_all
-from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, pose_matrix
+from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, CoidNoGnssTrackMatcher, pose_matrix
 from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import MLP_RANK_CUES, RANK_CUES
+from coid.matchers.pose_cues import MLP_RANK_CUES, PRIOR_CUES, RANK_CUES
 from coid.matchers.scorer import APPEARANCE, FEATURES, OPTIONAL, cosine, embed
-from coid.train.pose_rank import cue_table, fit_mlp_ranker, fit_ranker, fit_std_scales
+from coid.train.pose_rank import (
+    cue_table,
+    fit_mlp_ranker,
+    fit_ranker,
+    fit_std_scales,
+    track_table,
+)
 from coid.train.spread import fit_spread_scales, spread_parts
 
 VARIANTS = {"gnss": CoidMatcher, "nognss": CoidNoGnssMatcher}
@@ -136,6 +142,20 @@ def write(path, weights: dict):
     with open(tmp, "wb") as f:  # a handle: np.savez would append .npz to a bare name
         np.savez(f, **weights)
     os.replace(tmp, path)
+
+
+def fit_track_rank(weights: dict, data: PairSet, show: bool = True) -> dict:
+    """Fit coid-nognss-track's linear track ranker (``PRIOR_CUES``: its ranker's score and the
+    previous frame's pose as cues, option ``pose_prior`` "learned") into ``weights``
+    (``nognss_track_rank_cues``, ``_w``): the track at its defaults, with these weights (their
+    ranker, MLP and p_min fit already), over the training runs in frame order, its priors its
+    own earlier answers. Returns {cue: weight}."""
+    matcher = CoidNoGnssTrackMatcher(checkpoint=dict(weights))
+    x, right, group = track_table(matcher, list(data.pairs()), show)
+    w = fit_ranker(x, right, group)
+    weights["nognss_track_rank_cues"] = np.array(PRIOR_CUES)
+    weights["nognss_track_rank_w"] = w
+    return {c: round(float(v), 4) for c, v in zip(PRIOR_CUES, w)}
 
 
 def fit_rank(weights: dict, pairs, show: bool = True, rank_pairs=()) -> dict:
@@ -252,6 +272,7 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
         weights[f"{v}_t_std_scale"] = np.asarray(t_scale, np.float64)
         weights[f"{v}_yaw_std_scale"] = np.float64(yaw_scale)
         report[f"{v}_std_scale"] = [*np.round(t_scale, 3).tolist(), round(yaw_scale, 3)]
+    report["nognss_track_rank_w"] = fit_track_rank(weights, data, show)
     report["seconds"] = round(time.time() - t0, 1)
     weights["meta"] = np.array(json.dumps(report))
     write(out, weights)

@@ -15,7 +15,13 @@ import numpy as np
 from coid.data.progress import progress
 from coid.data.types import yaw_of
 from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import RANK_CUES, hypothesis_cues, relative_cues
+from coid.matchers.pose_cues import (
+    PRIOR_CUES,
+    RANK_CUES,
+    hypothesis_cues,
+    prior_cues,
+    relative_cues,
+)
 from coid.matchers.registration import kabsch_2d
 
 GOOD_M, GOOD_DEG = 2.0, 2.0  # a hypothesis this close to the true pose counts as right
@@ -47,6 +53,38 @@ def cue_table(matcher, pairs, show=True, names=RANK_CUES):
         ys.append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
                    and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
         gs.append(np.full(len(poses), g))
+    return np.concatenate(xs), np.concatenate(ys).astype(bool), np.concatenate(gs)
+
+
+def track_table(matcher, pairs, show=True):
+    """(cues [N, len(PRIOR_CUES)], right [N] bool, group [N]) over the hypotheses of the pairs
+    that the track (``matcher``, a ``coid-nognss-track``) meets with a prior, several
+    hypotheses and a true pose. ``pairs`` in frame order within each run: the track advances
+    over every pair by its own answers (causal: the priors are its own earlier estimates,
+    never the ground truth), and its ranker's score is a cue (``rank_score``)."""
+    xs, ys, gs = [], [], []
+    k = int(matcher.options["hypotheses"])
+    for g, pair in enumerate(progress(pairs, len(pairs), "track cues", show)):
+        prior, gt = matcher.prior(pair), pair.ground_truth()
+        if prior is not None and len(gt) >= 2 and len(pair.a) and len(pair.b):
+            a, b = matcher.planes(pair)
+            allowed = class_mask(pair)
+            poses = matcher.pose_hypotheses(a, b, allowed, None, prior, k, rerank=False)
+            rank = matcher.ranker_of(matcher.scorer_for(pair))
+            if len(poses) > 1 and rank is not None:
+                rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
+                cues = prior_cues(a, rs, ts, prior, matcher.options["pose_prior_sigma"],
+                                  matcher.confidence(pair))
+                cues["rank_score"] = rank.scores(
+                    hypothesis_cues(pair, a, b, allowed, poses, matcher.options, rank.names))
+                r0, t0 = kabsch_2d(a[gt[:, 0]], b[gt[:, 1]])
+                xs.append(np.stack([cues[c] for c in PRIOR_CUES], 1))
+                ys.append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
+                           and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
+                gs.append(np.full(len(poses), g))
+        matcher.prepare(pair)  # the track's own answer: the next frame's prior
+    if not xs:
+        return np.zeros((0, len(PRIOR_CUES))), np.zeros(0, bool), np.zeros(0, int)
     return np.concatenate(xs), np.concatenate(ys).astype(bool), np.concatenate(gs)
 
 
