@@ -36,21 +36,25 @@ ROWS = [  # (method, options)
 ] + [("coid-nognss", {"ranker": "blend", "ranker_mlp_share": s})  # issue 15h
      for s in (0.7, 0.8, 0.85, 0.9, 0.95)] + [
     ("coid-nognss-track", {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)] + [
-    ("coid-nognss-track", {"pose_prior_weight": w}) for w in (2.0, 3.0, 6.0, 8.0)]
+    ("coid-nognss-track", {"pose_prior_weight": w}) for w in (2.0, 3.0, 6.0, 8.0)] + [
+    ("coid-nognss-track", {"pose_prior": "learned"})]  # issue 15j (weights with a track ranker)
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("data")
     ap.add_argument("--checkpoint", help="default: the shipped weights")
+    ap.add_argument("--only", help="rows whose label contains this text only")
     args = ap.parse_args()
     data = load(args.data)
     kw = {"checkpoint": args.checkpoint} if args.checkpoint else {}
     for method, options in ROWS:
+        label = method + "".join(f" --option {k}={v}" for k, v in options.items())
+        if args.only and args.only not in label:
+            continue
         m = get_matcher(method, **kw).with_options(**options)
         ev = evaluate(m, data, None, n_boot=0, breakdown=False, show=False)
         success = ev.summary.get("pose", {}).get("success", {}).get("2m_2deg", float("nan"))
-        label = method + "".join(f" --option {k}={v}" for k, v in options.items())
         print(f"{label:55} F1 {ev.summary['f1']:.4f}  pose success (2 m, 2°) {success:.3f}",
               flush=True)
     return 0

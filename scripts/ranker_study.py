@@ -30,13 +30,14 @@ FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,0
 LINEAR = [MLP_RANK_CUES.index(c) for c in RANK_CUES]
 
 
-def cached_table(pairs, path: Path) -> dict:
+def cached_table(pairs, path: Path, hypotheses: int = 8) -> dict:
     """{x [N, C] (``MLP_RANK_CUES``), right [N], group [N], run [P]} of the pairs with a true
-    pose, cached at ``path``."""
+    pose, their ``hypotheses`` best by support, cached at ``path``."""
     if path.is_file():
         return dict(np.load(path))
     pairs = [p for p in pairs if len(p.ground_truth()) >= 2]
-    x, right, group = cue_table(CoidNoGnssMatcher(hypotheses=8), pairs, False, MLP_RANK_CUES)
+    x, right, group = cue_table(CoidNoGnssMatcher(hypotheses=hypotheses), pairs, False,
+                                MLP_RANK_CUES)
     t = {"x": x, "right": right, "group": group, "run": np.array([p.run for p in pairs])}
     np.savez(path, **t)
     return t
@@ -98,15 +99,21 @@ def main():
                          "without that cue of MLP_RANK_CUES)")
     ap.add_argument("--disagree", action="store_true",
                     help="list the follow-set pairs where the first two variants disagree")
+    ap.add_argument("--hypotheses", type=int, default=8,
+                    help="the hypotheses ranked (fit and judged; the caches' names say it)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     data = load(args.data).select(",".join(FOLDS.values()))
-    cad = cached_table(data.pairs(), out / "cues-cad.npz")
-    sims = [cached_table(load(s).pairs(), out / f"cues-{Path(s).name}.npz")
-            for s in args.train_sim]
-    follow = cached_table(load(args.follow).pairs(), out / f"cues-{Path(args.follow).name}.npz") \
-        if args.follow else None
+    k = args.hypotheses
+    tag = "" if k == 8 else f"-h{k}"  # 8: the caches from before the option
+
+    def cached(pairs, name):
+        return cached_table(pairs, out / f"cues-{name}{tag}.npz", k)
+
+    cad = cached(data.pairs(), "cad")
+    sims = [cached(load(s).pairs(), Path(s).name) for s in args.train_sim]
+    follow = cached(load(args.follow).pairs(), Path(args.follow).name) if args.follow else None
     n_pairs = len(cad["run"])
     print(f"{'variant':28} " + "  ".join(f"{f:>5}" for f in FOLDS) + "   mean  follow")
     picks = []

@@ -24,11 +24,13 @@ from coid.train import coid_fit
 FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
 
 
-def add_track_rank(data, src: str, out: str) -> dict:
-    """``src``'s weights plus the track ranker fit on the runs they were fit on, into ``out``."""
+def add_track_rank(data, src: str, out: str, rank=(), names=coid_fit.PRIOR_CUES) -> dict:
+    """``src``'s weights plus the track ranker (on ``names``) fit on the runs they were fit on
+    (and the simulated sets ``rank``), into ``out``."""
     weights = dict(np.load(src))
     report = json.loads(str(weights["meta"]))
-    got = coid_fit.fit_track_rank(weights, data.select(",".join(report["runs"])), show=False)
+    got = coid_fit.fit_track_rank(weights, data.select(",".join(report["runs"])), False, rank,
+                                  names)
     report["nognss_track_rank_w"] = got
     weights["meta"] = np.array(json.dumps(report))
     coid_fit.write(out, weights)
@@ -42,13 +44,19 @@ def main():
     ap.add_argument("--out", default="out/oof-track")
     ap.add_argument("--shipped", help="weights fit on 069-083 (the follow set's)")
     ap.add_argument("--shipped-out")
+    ap.add_argument("--cues", default=",".join(coid_fit.PRIOR_CUES),
+                    help="the track ranker's cues, comma-separated (rank_score among them)")
+    ap.add_argument("--rank-data", action="append", default=[],
+                    help="simulated sequences the track ranker also learns from")
     args = ap.parse_args()
     data = load(args.data)
+    kw = {"rank": tuple(load(d) for d in args.rank_data), "names": tuple(args.cues.split(","))}
     for f in FOLDS:
-        got = add_track_rank(data, f"{args.oof}/fit-not-{f}.npz", f"{args.out}/fit-not-{f}.npz")
+        got = add_track_rank(data, f"{args.oof}/fit-not-{f}.npz", f"{args.out}/fit-not-{f}.npz",
+                             **kw)
         print(f"fold {f}: {json.dumps(got)}", flush=True)
     if args.shipped:
-        got = add_track_rank(data, args.shipped, args.shipped_out)
+        got = add_track_rank(data, args.shipped, args.shipped_out, **kw)
         print(f"{args.shipped}: {json.dumps(got)}", flush=True)
     return 0
 

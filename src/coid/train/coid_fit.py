@@ -144,18 +144,24 @@ def write(path, weights: dict):
     os.replace(tmp, path)
 
 
-def fit_track_rank(weights: dict, data: PairSet, show: bool = True) -> dict:
-    """Fit coid-nognss-track's linear track ranker (``PRIOR_CUES``: its ranker's score and the
-    previous frame's pose as cues, option ``pose_prior`` "learned") into ``weights``
-    (``nognss_track_rank_cues``, ``_w``): the track at its defaults, with these weights (their
-    ranker, MLP and p_min fit already), over the training runs in frame order, its priors its
-    own earlier answers. Returns {cue: weight}."""
+def fit_track_rank(weights: dict, data: PairSet, show: bool = True, rank=(),
+                   names=PRIOR_CUES) -> dict:
+    """Fit coid-nognss-track's linear track ranker (``names`` of ``PRIOR_CUES``: its ranker's
+    score and the previous frame's pose as cues, option ``pose_prior`` "learned") into
+    ``weights`` (``nognss_track_rank_cues``, ``_w``): the track at its defaults, with these
+    weights (their ranker, MLP and p_min fit already), over the training runs (and the
+    simulated sets ``rank``) in frame order, its priors its own earlier answers.
+    Returns {cue: weight}."""
     matcher = CoidNoGnssTrackMatcher(checkpoint=dict(weights))
-    x, right, group = track_table(matcher, list(data.pairs()), show)
-    w = fit_ranker(x, right, group)
-    weights["nognss_track_rank_cues"] = np.array(PRIOR_CUES)
+    tables = [track_table(matcher.with_options(), list(d.pairs()), show) for d in (data, *rank)]
+    x = np.concatenate([t[0] for t in tables])
+    right = np.concatenate([t[1] for t in tables])
+    group = np.concatenate([t[2] + k * 10 ** 7 for k, t in enumerate(tables)])
+    cols = [PRIOR_CUES.index(c) for c in names]
+    w = fit_ranker(x[:, cols], right, group)
+    weights["nognss_track_rank_cues"] = np.array(names)
     weights["nognss_track_rank_w"] = w
-    return {c: round(float(v), 4) for c, v in zip(PRIOR_CUES, w)}
+    return {c: round(float(v), 4) for c, v in zip(names, w)}
 
 
 def fit_rank(weights: dict, pairs, show: bool = True, rank_pairs=()) -> dict:
