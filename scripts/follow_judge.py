@@ -37,7 +37,9 @@ ROWS = [  # (method, options)
      for s in (0.7, 0.8, 0.85, 0.9, 0.95)] + [
     ("coid-nognss-track", {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)] + [
     ("coid-nognss-track", {"pose_prior_weight": w}) for w in (2.0, 3.0, 6.0, 8.0)] + [
-    ("coid-nognss-track", {"pose_prior": "learned"})]  # issue 15j (weights with a track ranker)
+    ("coid-nognss-track", {"pose_prior": "learned"})] + [  # issue 15j (weights with a track
+    # ranker; for more hypotheses, weights whose rankers were fit at that many)
+    (m, {"hypotheses": k}) for k in (12, 16) for m in ("coid-nognss", "coid-nognss-track")]
 
 
 def main():

@@ -73,9 +73,12 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
      {"ranker": "blend", "ranker_mlp_share": s}) for s in (0.9, 0.95)] + [
     (f"coid-nognss-track (blend) pose_prior_weight={w}", "coid-nognss-track",
      {"pose_prior_weight": w}) for w in (2.0, 3.0, 6.0, 8.0)] + [
-    # issue 15j: the prior as the learned track ranker's cues (the folds' fits need it:
-    # fit-coid writes it, scripts/track_rank_study.py adds it to fits from before)
-    ("coid-nognss-track pose_prior=learned", "coid-nognss-track", {"pose_prior": "learned"})]
+    # issue 15j: the prior as the learned track ranker's cues (the folds' fits need one:
+    # scripts/track_rank_study.py adds it; fit-coid writes none)
+    ("coid-nognss-track pose_prior=learned", "coid-nognss-track", {"pose_prior": "learned"})] + [
+    # issue 15j: more hypotheses (the folds' rankers refit at that many: refit_ranker.py)
+    (f"{m} hypotheses={k}", m, {"hypotheses": k}) for k in (12, 16)
+    for m in ("coid-nognss", "coid-nognss-track")]
 
 
 def pose_figures(pairs, prepared) -> dict:

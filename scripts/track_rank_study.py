@@ -1,7 +1,8 @@
 """The track's prior as learned cues (issue 15j): add ``coid_fit.fit_track_rank``'s track ranker
 to weights fit already, so that ``nognss_oof.py`` and ``follow_judge.py`` can judge the option
-``pose_prior=learned`` without refitting every fold's scorer (the track ranker is fit last, on
-the weights' own track, so this is what ``coid fit-coid`` writes for it). Never reads 084-087.
+``pose_prior=learned`` without refitting every fold's scorer (the track ranker reads the
+weights' own track, fit already; ``coid fit-coid`` writes none, the option having lost out of
+fold: the model card, issue 15j). Never reads 084-087.
 
     python scripts/track_rank_study.py ../shared/data/cad/cad-val.npz --oof out/oof-rank \\
         --out out/oof-track [--shipped src/coid/checkpoints/coid.npz --shipped-out FILE]
@@ -29,8 +30,8 @@ def add_track_rank(data, src: str, out: str, rank=(), names=coid_fit.PRIOR_CUES)
     (and the simulated sets ``rank``), into ``out``."""
     weights = dict(np.load(src))
     report = json.loads(str(weights["meta"]))
-    got = coid_fit.fit_track_rank(weights, data.select(",".join(report["runs"])), False, rank,
-                                  names)
+    pairs = list(data.select(",".join(report["runs"])).pairs())
+    got = coid_fit.fit_track_rank(weights, pairs, False, rank, names)
     report["nognss_track_rank_w"] = got
     weights["meta"] = np.array(json.dumps(report))
     coid_fit.write(out, weights)
@@ -50,7 +51,8 @@ def main():
                     help="simulated sequences the track ranker also learns from")
     args = ap.parse_args()
     data = load(args.data)
-    kw = {"rank": tuple(load(d) for d in args.rank_data), "names": tuple(args.cues.split(","))}
+    kw = {"rank": [p for d in args.rank_data for p in load(d).pairs()],
+          "names": tuple(args.cues.split(","))}
     for f in FOLDS:
         got = add_track_rank(data, f"{args.oof}/fit-not-{f}.npz", f"{args.out}/fit-not-{f}.npz",
                              **kw)

@@ -244,6 +244,10 @@ class CoidMatcher(Matcher):
         if c["pose_prior"] == "learned" and scorer.track_rank is not None:
             cues = prior_cues(a, rs, ts, prior, c["pose_prior_sigma"], self.confidence(pair))
             return scorer.track_rank.scores({**cues, "rank_score": score})
+        if c["pose_prior"] == "learned":  # once a process (warnings' default filter)
+            warnings.warn(f"method '{self.name}': its weights hold no track ranker "
+                          "(pose_prior=learned); the prior adds the fixed bonus "
+                          "(scripts/track_rank_study.py fits one)", stacklevel=2)
         if not c["pose_prior_weight"]:
             return score
         return score + prior_bonus(a, rs, ts, prior, c["pose_prior_weight"],

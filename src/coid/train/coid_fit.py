@@ -144,24 +144,22 @@ def write(path, weights: dict):
     os.replace(tmp, path)
 
 
-def fit_track_rank(weights: dict, data: PairSet, show: bool = True, rank=(),
+def fit_track_rank(weights: dict, pairs, show: bool = True, rank_pairs=(),
                    names=PRIOR_CUES) -> dict:
     """Fit coid-nognss-track's linear track ranker (``names`` of ``PRIOR_CUES``: its ranker's
     score and the previous frame's pose as cues, option ``pose_prior`` "learned") into
     ``weights`` (``nognss_track_rank_cues``, ``_w``): the track at its defaults, with these
-    weights (their ranker, MLP and p_min fit already), over the training runs (and the
-    simulated sets ``rank``) in frame order, its priors its own earlier answers.
+    weights (their ranker, MLP and p_min fit already), over the training ``pairs`` (and the
+    simulated ``rank_pairs``), each run in frame order, its priors its own earlier answers.
+    Not part of ``fit``: the option lost out of fold (the model card, issue 15j), so the
+    shipped files hold no track ranker; ``scripts/track_rank_study.py`` adds one to a file.
     Returns {cue: weight}."""
     matcher = CoidNoGnssTrackMatcher(checkpoint=dict(weights))
-    tables = [track_table(matcher.with_options(), list(d.pairs()), show) for d in (data, *rank)]
-    x = np.concatenate([t[0] for t in tables])
-    right = np.concatenate([t[1] for t in tables])
-    group = np.concatenate([t[2] + k * 10 ** 7 for k, t in enumerate(tables)])
+    x, right, group = track_table(matcher, [*pairs, *rank_pairs], show)
     cols = [PRIOR_CUES.index(c) for c in names]
-    w = fit_ranker(x[:, cols], right, group)
     weights["nognss_track_rank_cues"] = np.array(names)
-    weights["nognss_track_rank_w"] = w
-    return {c: round(float(v), 4) for c, v in zip(names, w)}
+    weights["nognss_track_rank_w"] = fit_ranker(x[:, cols], right, group)
+    return {c: round(float(v), 4) for c, v in zip(names, weights["nognss_track_rank_w"])}
 
 
 def fit_rank(weights: dict, pairs, show: bool = True, rank_pairs=()) -> dict:
@@ -278,7 +276,6 @@ def fit(data: PairSet, out: str, seed: int = 0, show: bool = True, drop: tuple =
         weights[f"{v}_t_std_scale"] = np.asarray(t_scale, np.float64)
         weights[f"{v}_yaw_std_scale"] = np.float64(yaw_scale)
         report[f"{v}_std_scale"] = [*np.round(t_scale, 3).tolist(), round(yaw_scale, 3)]
-    report["nognss_track_rank_w"] = fit_track_rank(weights, data, show)
     report["seconds"] = round(time.time() - t0, 1)
     weights["meta"] = np.array(json.dumps(report))
     write(out, weights)
