@@ -4,7 +4,8 @@ pairs of runs 069-083, twice each, with the CPU's avx512f / amx_tile flags:
 
     OMP_NUM_THREADS=1 python scripts/nognss_rerank_cost.py ../shared/data/cad/cad-val.npz [--track]
 
-(``--track``: coid-nognss-track too, as shipped and as in round three, in frame order.
+(``--track``: coid-nognss-track too, as shipped and as in round three, in frame order;
+``--hypotheses K``: coid-nognss at K hypotheses too, and with ``--track`` the track too.
 ``--rankers``: instead, µs of one pair's ranking by each of the shipped rankers, linear, MLP
 and their blend, on 8 hypotheses' random cues, 20,000 calls each.)
 """
@@ -47,6 +48,10 @@ def main():
         rows += [("coid-nognss-track", "round three", {"ranker": "linear", "track_rerank": False,
                                                         "pose_prior_weight": 2.0}),
                  ("coid-nognss-track", "default", {})]
+    if "--hypotheses" in sys.argv:  # more hypotheses ranked (issue 15j)
+        k = int(sys.argv[sys.argv.index("--hypotheses") + 1])
+        rows += [(m, f"hypotheses {k}", {"hypotheses": k}) for m in ("coid-nognss",
+                 *(("coid-nognss-track",) if "--track" in sys.argv else ()))]
     for rep in range(2):
         for method, label, opts in rows:
             m = get_matcher(method).with_options(**opts)

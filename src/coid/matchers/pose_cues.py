@@ -78,7 +78,7 @@ MLP_RANK_CUES = RANK_CUES + GRID_CUES
 # score and how far each hypothesis lies from the previous frame's estimate, weighed by a linear
 # track ranker (``nognss_track_rank_*``, fit by ``coid fit-coid`` on the training runs' tracks)
 PRIOR_CUES = ("rank_score", "prior_kernel", "prior_dist", "prior_dyaw", "prior_nearest",
-              "prior_kernel_conf")
+              "prior_kernel_conf", "prior_narrow_conf", "prior_wide_conf")
 PRIOR_DIST_CAP, PRIOR_DYAW_CAP = 20.0, 30.0  # m, deg: beyond, a hypothesis is simply elsewhere
 
 
@@ -87,7 +87,8 @@ def prior_cues(a, rs, ts, prior, sigma: float, confidence: float = 1.0) -> dict:
     displacement of a's objects (m, capped; ``registration.prior_bonus``'s d), its kernel
     exp(-d^2 / 2 sigma^2), the yaw difference (deg, capped), the hypothesis nearest the prior,
     and the kernel times ``confidence`` (the previous answer's ranking probability): a prior
-    from a near-tied frame should count less than one from a sure frame."""
+    from a near-tied frame should count less than one from a sure frame; the same at half and
+    twice the width (``narrow``, ``wide``), so that a linear ranker can shape the kernel."""
     r0, t0 = np.asarray(prior[0], np.float64), np.asarray(prior[1], np.float64)
     if len(a):
         moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]
@@ -101,7 +102,9 @@ def prior_cues(a, rs, ts, prior, sigma: float, confidence: float = 1.0) -> dict:
     nearest[int(np.argmin(d))] = 1.0
     return {"prior_kernel": kernel, "prior_dist": np.minimum(d, PRIOR_DIST_CAP),
             "prior_dyaw": np.minimum(dyaw, PRIOR_DYAW_CAP), "prior_nearest": nearest,
-            "prior_kernel_conf": kernel * float(confidence)}
+            "prior_kernel_conf": kernel * float(confidence),
+            "prior_narrow_conf": np.exp(-0.5 * (2 * d / sigma) ** 2) * float(confidence),
+            "prior_wide_conf": np.exp(-0.5 * (d / (2 * sigma)) ** 2) * float(confidence)}
 
 
 def _vehicle(points, labels, cameras, fov_deg):
