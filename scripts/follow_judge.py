@@ -39,7 +39,8 @@ ROWS = [  # (method, options)
     ("coid-nognss-track", {"pose_prior_weight": w}) for w in (2.0, 3.0, 6.0, 8.0)] + [
     ("coid-nognss-track", {"pose_prior": "learned"})] + [  # issue 15j (weights with a track
     # ranker; for more hypotheses, weights whose rankers were fit at that many)
-    (m, {"hypotheses": k}) for k in (12, 16) for m in ("coid-nognss", "coid-nognss-track")]
+    (m, {"hypotheses": k}) for k in (12, 16) for m in ("coid-nognss", "coid-nognss-track")] + [
+    ("coid-nognss-track", {"pose_prior": "learned", "hypotheses": 16})]  # issue 15k
 
 
 def main():

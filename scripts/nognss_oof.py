@@ -78,7 +78,11 @@ RUNS = [  # in the order they are run (the cheapest, most telling first)
     ("coid-nognss-track pose_prior=learned", "coid-nognss-track", {"pose_prior": "learned"})] + [
     # issue 15j: more hypotheses (the folds' rankers refit at that many: refit_ranker.py)
     (f"{m} hypotheses={k}", m, {"hypotheses": k}) for k in (12, 16)
-    for m in ("coid-nognss", "coid-nognss-track")]
+    for m in ("coid-nognss", "coid-nognss-track")] + [
+    # issue 15k: the learned prior at 16 hypotheses (fits whose rankers and track ranker were
+    # fit at 16: refit_ranker.py, then track_rank_study.py --hypotheses 16)
+    ("coid-nognss-track pose_prior=learned hypotheses=16", "coid-nognss-track",
+     {"pose_prior": "learned", "hypotheses": 16})]
 
 
 def pose_figures(pairs, prepared) -> dict:

@@ -5,10 +5,17 @@ weights' own track, fit already; ``coid fit-coid`` writes none, the option havin
 fold: the model card, issue 15j). Never reads 084-087.
 
     python scripts/track_rank_study.py ../shared/data/cad/cad-val.npz --oof out/oof-rank \\
-        --out out/oof-track [--shipped src/coid/checkpoints/coid.npz --shipped-out FILE]
+        --out out/oof-track [--shipped src/coid/checkpoints/coid.npz --shipped-out FILE] \\
+        [--hypotheses 16] [--held-out --ranker-data out/sim-rank-16 --ranker-data ...]
 
 For each fold F: ``OOF/fit-not-F.npz`` plus the track ranker fit on the other folds' runs, as
 ``OUT/fit-not-F.npz``; with ``--shipped``: that file plus the track ranker fit on its own runs.
+``--hypotheses K``: the track runs at K hypotheses while its table is made (for weights whose
+rankers were fit at K, ``refit_ranker.py``). ``--held-out`` (issue 15k): the training priors
+come from tracks driven by weights that did not see the run: for fold F's fit, the runs of each
+other fold G by F's fit with its pose rankers refit on the third fold alone (and the
+``--ranker-data`` sets, fit-coid's ``--rank-data``; the MLP and p_min are F's fit's, which saw
+G); for the shipped file, each fold's runs by ``OOF/fit-not-F.npz``.
 """
 
 from __future__ import annotations
@@ -25,17 +32,41 @@ from coid.train import coid_fit
 FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
 
 
-def add_track_rank(data, src: str, out: str, rank=(), names=coid_fit.PRIOR_CUES) -> dict:
+def add_track_rank(data, src: str, out: str, rank=(), names=coid_fit.PRIOR_CUES, options=None,
+                   drivers=()) -> dict:
     """``src``'s weights plus the track ranker (on ``names``) fit on the runs they were fit on
-    (and the simulated sets ``rank``), into ``out``."""
+    (and the simulated sets ``rank``), into ``out``; ``drivers`` as ``fit_track_rank``'s."""
     weights = dict(np.load(src))
     report = json.loads(str(weights["meta"]))
     pairs = list(data.select(",".join(report["runs"])).pairs())
-    got = coid_fit.fit_track_rank(weights, pairs, False, rank, names)
+    got = coid_fit.fit_track_rank(weights, pairs, False, rank, names, options, drivers)
     report["nognss_track_rank_w"] = got
+    if drivers:
+        report["track_rank_priors"] = "held out (scripts/track_rank_study.py --held-out)"
     weights["meta"] = np.array(json.dumps(report))
     coid_fit.write(out, weights)
     return got
+
+
+def refit_on(data, weights: dict, runs: str, ranker_data=()) -> dict:
+    """``weights`` with their pose rankers refit (``coid_fit.fit_rank``, at
+    ``coid_fit.RANK_HYPOTHESES``) on ``runs`` alone (and the simulated ``ranker_data``)."""
+    w = dict(weights)
+    coid_fit.fit_rank(w, list(data.select(runs).pairs()), False, list(ranker_data))
+    return w
+
+
+def held_out_drivers(data, oof: str, fold: str | None, ranker_data=()) -> list:
+    """[(weights, pairs)]: for fold ``fold``'s fit, each other fold's runs and that fit with its
+    rankers refit on the third fold; for the shipped file (``fold`` None), each fold's runs and
+    ``OOF/fit-not-F.npz``."""
+    if fold is None:
+        return [(dict(np.load(f"{oof}/fit-not-{f}.npz")), list(data.select(runs).pairs()))
+                for f, runs in FOLDS.items()]
+    base = dict(np.load(f"{oof}/fit-not-{fold}.npz"))
+    rest = [f for f in FOLDS if f != fold]
+    return [(refit_on(data, base, FOLDS[other], ranker_data), list(data.select(FOLDS[g]).pairs()))
+            for g, other in (rest, rest[::-1])]
 
 
 def main():
@@ -49,16 +80,27 @@ def main():
                     help="the track ranker's cues, comma-separated (rank_score among them)")
     ap.add_argument("--rank-data", action="append", default=[],
                     help="simulated sequences the track ranker also learns from")
+    ap.add_argument("--hypotheses", type=int, default=coid_fit.RANK_HYPOTHESES,
+                    help="the track's hypotheses while it makes its table (and the held-out "
+                         "rankers' refit)")
+    ap.add_argument("--held-out", action="store_true",
+                    help="training priors from tracks driven by weights that did not see the run")
+    ap.add_argument("--ranker-data", action="append", default=[],
+                    help="with --held-out: simulated sets the refit rankers also learn from")
     args = ap.parse_args()
     data = load(args.data)
+    coid_fit.RANK_HYPOTHESES = args.hypotheses
+    ranker_data = [p for d in args.ranker_data for p in load(d).pairs()]
     kw = {"rank": [p for d in args.rank_data for p in load(d).pairs()],
-          "names": tuple(args.cues.split(","))}
+          "names": tuple(args.cues.split(",")), "options": {"hypotheses": args.hypotheses}}
     for f in FOLDS:
+        drivers = held_out_drivers(data, args.oof, f, ranker_data) if args.held_out else ()
         got = add_track_rank(data, f"{args.oof}/fit-not-{f}.npz", f"{args.out}/fit-not-{f}.npz",
-                             **kw)
+                             drivers=drivers, **kw)
         print(f"fold {f}: {json.dumps(got)}", flush=True)
     if args.shipped:
-        got = add_track_rank(data, args.shipped, args.shipped_out, **kw)
+        drivers = held_out_drivers(data, args.oof, None) if args.held_out else ()
+        got = add_track_rank(data, args.shipped, args.shipped_out, drivers=drivers, **kw)
         print(f"{args.shipped}: {json.dumps(got)}", flush=True)
     return 0
 

@@ -145,17 +145,30 @@ def write(path, weights: dict):
 
 
 def fit_track_rank(weights: dict, pairs, show: bool = True, rank_pairs=(),
-                   names=PRIOR_CUES) -> dict:
+                   names=PRIOR_CUES, options=None, drivers=()) -> dict:
     """Fit coid-nognss-track's linear track ranker (``names`` of ``PRIOR_CUES``: its ranker's
     score and the previous frame's pose as cues, option ``pose_prior`` "learned") into
-    ``weights`` (``nognss_track_rank_cues``, ``_w``): the track at its defaults, with these
-    weights (their ranker, MLP and p_min fit already), over the training ``pairs`` (and the
-    simulated ``rank_pairs``), each run in frame order, its priors its own earlier answers.
-    Not part of ``fit``: the option lost out of fold (the model card, issue 15j), so the
-    shipped files hold no track ranker; ``scripts/track_rank_study.py`` adds one to a file.
-    Returns {cue: weight}."""
-    matcher = CoidNoGnssTrackMatcher(checkpoint=dict(weights))
-    x, right, group = track_table(matcher, [*pairs, *rank_pairs], show)
+    ``weights`` (``nognss_track_rank_cues``, ``_w``): the track at its defaults and
+    ``options`` (e.g. ``hypotheses``), with these weights (their ranker, MLP and p_min fit
+    already), over the training ``pairs`` (and the simulated ``rank_pairs``), each run in frame
+    order, its priors its own earlier answers. ``drivers``, [(weights, pairs)], instead drive
+    the track over those pairs with those weights (held-out priors: each run's track driven by
+    weights that did not see it; ``pairs`` is then unused, ``rank_pairs`` still tracked with
+    ``weights``). Not part of ``fit``: the option lost out of fold (the model card, issue
+    15j/15k), so the shipped files hold no track ranker; ``scripts/track_rank_study.py`` adds
+    one to a file. Returns {cue: weight}."""
+    parts = list(drivers) if drivers else [(weights, [*pairs, *rank_pairs])]
+    if drivers and len(rank_pairs):
+        parts.append((weights, list(rank_pairs)))
+    xs, ys, gs, offset = [], [], [], 0
+    for w, ps in parts:
+        matcher = CoidNoGnssTrackMatcher(checkpoint=dict(w), **(options or {}))
+        x, right, group = track_table(matcher, ps, show)
+        xs.append(x)
+        ys.append(right)
+        gs.append(group + offset)
+        offset += len(ps)
+    x, right, group = np.concatenate(xs), np.concatenate(ys), np.concatenate(gs)
     cols = [PRIOR_CUES.index(c) for c in names]
     weights["nognss_track_rank_cues"] = np.array(names)
     weights["nognss_track_rank_w"] = fit_ranker(x[:, cols], right, group)
