@@ -114,3 +114,28 @@ def test_the_track_ranker_is_fit_causally_on_the_tracks_own_answers():
     rank = Ranker.of(w, "nognss_track_")
     assert rank.names == ("rank_score", "prior_kernel")
     assert CoidNoGnssTrackMatcher(checkpoint=w).scorer.track_rank is not None
+
+
+def test_held_out_drivers_make_the_same_table_as_one_pass_and_options_reach_the_track(
+        monkeypatch):
+    """fit_track_rank's ``drivers`` (issue 15k: each run's track driven by its own weights)
+    with the fit's own weights over two runs fit what one pass over both runs fits; ``options``
+    set the track's hypotheses while it makes its table."""
+    from coid.train import coid_fit
+
+    one, two = _sequence(5, run="001"), _sequence(5, run="002")
+    names = ("rank_score", "prior_kernel_conf")
+    w_pass, w_drive = _weights(), _weights()
+    got = coid_fit.fit_track_rank(w_pass, [*one, *two], show=False, names=names)
+    other = _weights()
+    driven = coid_fit.fit_track_rank(w_drive, [], show=False, names=names,
+                                     drivers=[(other, one), (other, two)])
+    assert driven == pytest.approx(got)
+    seen = []
+    table = coid_fit.track_table
+    monkeypatch.setattr(coid_fit, "track_table",
+                        lambda m, ps, show: seen.append(m.options["hypotheses"])
+                        or table(m, ps, show))
+    coid_fit.fit_track_rank(_weights(), one, show=False, names=names, options={"hypotheses": 16})
+    assert seen == [16]
+    assert "nognss_track_rank_w" not in other  # a driver's weights are only read
