@@ -115,7 +115,7 @@ def test_visibility_settles_a_tie_toward_the_pose_that_explains_what_b_sees(lone
     """Two matched objects support the identity and the half-turn about (0, 20) equally; a's third
     object lands in b's view with no partner under one of them (b would have seen it) and out of
     b's range under the other, which is then the answer."""
-    from coid.matchers.registration import unexplained_in_view
+    from coid.matchers.views import unexplained_in_view
 
     a = np.array([[-4.0, 20.0], [4.0, 20.0], lone])
     b = a[:2].copy()

@@ -1,4 +1,4 @@
-"""A LiDAR sees all round: the visibility cues (registration.in_view, unexplained_in_view, the
+"""A LiDAR sees all round: the visibility cues (views.in_view, unexplained_in_view, the
 pose cues, coid-nognss's visibility re-ranking, the view gate and the view_out feature) take a
 360° field of view for a ``lidar`` observation, and the cameras' ``fov_deg`` for a ``camera``
 one."""
@@ -8,7 +8,7 @@ import numpy as np
 from coid.data.types import Observation, Pair
 from coid.matchers.coid import DEFAULTS, CoidNoGnssMatcher
 from coid.matchers.pose_cues import hypothesis_cues
-from coid.matchers.registration import in_view, unexplained_in_view, view_fovs
+from coid.matchers.views import in_view, unexplained_in_view, view_fovs
 
 
 def _obs(bev, frame):

@@ -10,7 +10,7 @@ from fault_rules import refused, strict_json
 from coid.data.npz import from_pairs, save
 from coid.data.types import Observation, Pair
 from coid.eval.pose import clean_true_pose, pose_error
-from coid.matchers.coid import pose_estimate, rank_disagreement
+from coid.matchers.pose_answer import pose_estimate, rank_disagreement
 from coid.matchers.registry import get_matcher, shipped_weights
 from coid.matchers.scorer import read_weights
 from coid.sim.synthetic import generate_pairs

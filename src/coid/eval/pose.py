@@ -45,7 +45,7 @@ import numpy as np
 
 from coid.data.encounter import camera_pose
 from coid.data.types import CLASS_NAMES, DataError, Pair, bev_basis, yaw_of
-from coid.matchers.coid import pose_matrix
+from coid.matchers.pose_answer import pose_matrix
 from coid.matchers.registration import kabsch_2d
 
 MIN_TRUE = 2

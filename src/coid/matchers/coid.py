@@ -25,13 +25,14 @@ import warnings
 
 import numpy as np
 
-from coid.data.types import CLASS_NAMES, DataError, Matches, Observation, Pair, yaw_of
+from coid.data.types import CLASS_NAMES, DataError, Matches, Observation, Pair
 from coid.matchers import boxcues
 from coid.matchers.assign import assign
 from coid.matchers.base import Matcher
 from coid.matchers.boxcues import BoxCues
 from coid.matchers.geometric import GeometricNoGnssMatcher, GnssConsensusMatcher, class_mask
 from coid.matchers.gnss_pose import best_by_assignment, translation_hypotheses
+from coid.matchers.pose_answer import logit, pose_estimate, pose_matrix
 from coid.matchers.pose_cues import GRID_CUES, Ranker, hypothesis_cues, prior_cues
 from coid.matchers.registration import (
     kabsch_2d,
@@ -40,8 +41,6 @@ from coid.matchers.registration import (
     rigid_two_point_poses,
     score_poses,
     translation_consensus,
-    unexplained_in_view,
-    view_fovs,
 )
 from coid.matchers.registry import shipped_weights
 from coid.matchers.scorer import (
@@ -52,6 +51,7 @@ from coid.matchers.scorer import (
     padded_features,
 )
 from coid.matchers.view_gate import in_other_view, view_excess
+from coid.matchers.views import unexplained_in_view, view_fovs
 
 # Why each default is what it is (the measurements) is in the model card, checkpoints/coid.md.
 DEFAULTS = {
@@ -128,11 +128,6 @@ DEFAULTS = {
 TRAINED_OBJECTS = 18
 FALLBACK_GATE = {"gnss": GnssConsensusMatcher.default_threshold,
                  "nognss": GeometricNoGnssMatcher.default_threshold}
-
-
-def _logit(p: np.ndarray) -> np.ndarray:
-    p = np.clip(p, 1e-6, 1 - 1e-6)
-    return np.log(p / (1 - p))
 
 
 class CoidMatcher(Matcher):
@@ -344,7 +339,7 @@ class CoidMatcher(Matcher):
         scorer = scorer or self.scorer
         if max(len(a), len(b)) > TRAINED_OBJECTS:
             gate = FALLBACK_GATE[self.variant]
-            z = _logit(np.array(scorer.p_min)) + gate - np.minimum(residuals(a, b, r, t), 1e3)
+            z = logit(np.array(scorer.p_min)) + gate - np.minimum(residuals(a, b, r, t), 1e3)
             p = np.where(class_mask(pair), 1.0 / (1.0 + np.exp(-z)), 0.0)
         else:
             p = scorer.probability(self.features(pair, a, b, r, t, n_in, s_app, hog,
@@ -455,7 +450,7 @@ class CoidMatcher(Matcher):
             p = np.minimum(p, self.probabilities(pair, a, b, *q.poses[1], q.s_app, q.hog,
                                                  scorer, cues))
         for _ in range(int(self.options["refine"])):
-            i, j = assign(-_logit(p), float(-_logit(np.array(self.options["refine_p"]))))
+            i, j = assign(-logit(p), float(-logit(np.array(self.options["refine_p"]))))
             if len(i) < 2:
                 break
             r, t = self.refit(a[i], b[j], p[i, j], r)
@@ -502,12 +497,12 @@ class CoidMatcher(Matcher):
         p, extra = prepared
         if p.size == 0:
             return Matches(np.zeros((0, 2), np.int64), np.zeros(0), p, extra)
-        i, j = assign(-_logit(p), float(-_logit(np.array(threshold))))
+        i, j = assign(-logit(p), float(-logit(np.array(threshold))))
         return Matches(np.stack([i, j], 1), p[i, j], p, extra)
 
     def pair_weights(self, prepared, threshold: float) -> np.ndarray:
         """The log-odds beyond p_min that ``decide``'s assignment sums."""
-        return _logit(prepared[0]) - _logit(np.array(threshold))
+        return logit(prepared[0]) - logit(np.array(threshold))
 
 
 class Posed:
@@ -558,9 +553,9 @@ def class_shifted(p: np.ndarray, label_a: np.ndarray, class_p_min: dict, p_min: 
     shift = np.zeros(len(label_a))
     for code, name in CLASS_NAMES.items():
         if name in class_p_min:
-            shift[label_a == code] = float(_logit(np.array(p_min))
-                                           - _logit(np.array(float(class_p_min[name]))))
-    return 1.0 / (1.0 + np.exp(-(_logit(p) + shift[:, None])))
+            shift[label_a == code] = float(logit(np.array(p_min))
+                                           - logit(np.array(float(class_p_min[name]))))
+    return 1.0 / (1.0 + np.exp(-(logit(p) + shift[:, None])))
 
 
 def track_key(pair: Pair) -> tuple:
@@ -571,66 +566,3 @@ def track_key(pair: Pair) -> tuple:
 
 def has_features(obs: Observation) -> bool:
     return obs.features is not None and obs.features.ndim == 2 and obs.features.shape[1] > 0
-
-
-def pose_matrix(pose: dict):
-    """(R, t) of a relative pose given as {"yaw_deg": .., "t": [x, z]}."""
-    y = np.radians(float(pose["yaw_deg"]))
-    return (np.array([[np.cos(y), -np.sin(y)], [np.sin(y), np.cos(y)]]),
-            np.asarray(pose["t"], np.float64).reshape(2))
-
-
-def pose_estimate(a, b, p, r, t, variant: str, scorer: PairScorer | None = None,
-                  poses=None, p_rank=None) -> dict:
-    """The relative pose (a's frame onto b's; world-frame correction with GNSS) and its
-    uncertainty: ``t_std`` [x, z] (world [x, y] with GNSS) and ``yaw_std_deg``, per axis
-    sqrt((s * residual spread)^2 + s_rank^2 * disagreement). The residual spread comes from the
-    weighted residuals of the probable matches; the disagreement is the ranking-probability-
-    weighted squared offset of the ranked hypotheses (``poses``, ``p_rank``) from (R, t). The
-    scorer's factors (``train.spread``: about 68 % of simulated errors against the clean
-    poses): s_rank 0 and s ``t_std_scale``, ``yaw_std_scale`` where no hypotheses were ranked,
-    else ``ranked_std_scale`` and ``rank_std_scale``."""
-    i, j = assign(-_logit(p), 0.0)
-    w = p[i, j]
-    out = {"frame": "world x-y correction" if variant == "gnss" else "bird's-eye a -> b",
-           "yaw_deg": float(np.degrees(yaw_of(r))),
-           "t": [float(t[0]), float(t[1])], "n_matches": int(len(i))}
-    if len(i) >= 2:
-        res = b[j] - (a[i] @ r.T + t)
-        var = float((w * (res ** 2).sum(1)).sum() / (2 * w.sum()))  # per axis
-        spread = float((w * ((a[i] - a[i].mean(0)) ** 2).sum(1)).sum())
-        sd = np.array([np.sqrt(var / w.sum())] * 2
-                      + [np.degrees(np.sqrt(var / max(spread, 1e-9)))])
-        scale, rank_scale = np.ones(3), np.zeros(3)
-        if scorer is not None and ranked(poses, p_rank):
-            scale, rank_scale = scorer.ranked_std_scale, scorer.rank_std_scale
-        elif scorer is not None:
-            scale = np.array([*scorer.t_std_scale, scorer.yaw_std_scale])
-        std = combined_spread(sd, rank_disagreement(r, t, poses, p_rank), scale, rank_scale)
-        out["t_std"] = [float(std[0]), float(std[1])]
-        out["yaw_std_deg"] = float(std[2])
-    return out
-
-
-def combined_spread(sd, disagreement, scale, rank_scale):
-    """[..., 3] sqrt((scale * sd)^2 + rank_scale^2 * disagreement): the residual spread ``sd``
-    and the ranked hypotheses' ``disagreement`` (x, z or y, yaw) under their factors."""
-    return np.sqrt((scale * sd) ** 2 + rank_scale ** 2 * disagreement)
-
-
-def ranked(poses, p_rank) -> bool:
-    """Whether the pose was chosen among ranked hypotheses (the learned re-ranking)."""
-    return poses is not None and p_rank is not None and len(poses) > 1
-
-
-def rank_disagreement(r, t, poses, p_rank) -> np.ndarray:
-    """[3] sum_h p_h * (t_h - t)^2 per axis and p_h * (yaw_h - yaw)^2 (degrees^2) over the
-    ranked hypotheses (R_h, t_h, _) of ``poses`` with probabilities ``p_rank``; zeros where
-    none were ranked."""
-    if not ranked(poses, p_rank):
-        return np.zeros(3)
-    ts = np.array([q[1] for q in poses], np.float64)
-    yaw = np.degrees(np.array([yaw_of(q[0]) for q in poses]))
-    dyaw = (yaw - np.degrees(yaw_of(r)) + 180.0) % 360.0 - 180.0
-    d2 = np.concatenate([(ts - np.asarray(t, np.float64)) ** 2, dyaw[:, None] ** 2], 1)
-    return np.asarray(p_rank, np.float64) @ d2

@@ -42,14 +42,8 @@ from __future__ import annotations
 import numpy as np
 
 from coid.matchers.assign import assign
-from coid.matchers.registration import (
-    in_view,
-    lengths,
-    lone_in_view,
-    residuals,
-    score_poses,
-    view_fovs,
-)
+from coid.matchers.registration import lengths, residuals, score_poses
+from coid.matchers.views import in_view, lone_in_view, view_fovs
 
 VEHICLES = (2, 5, 7)  # car, bus, truck: what the other connected vehicle is detected as
 VEHICLE_NEAR = 4.0  # m, camera to its vehicle's detected centre (mounting offset + depth)

@@ -14,7 +14,7 @@ import numpy as np
 
 from coid.data.perturb import procrustes
 from coid.data.types import Pair
-from coid.matchers.registration import per_side
+from coid.matchers.views import per_side
 
 
 def bearing_deg(uv: np.ndarray) -> np.ndarray:

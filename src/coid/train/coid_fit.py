@@ -26,8 +26,9 @@ from coid.data.npz import PairSet
 from coid.data.progress import progress
 from coid.data.types import DataError
 from coid.eval.protocol import fit_threshold, prepare_all
-from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, CoidNoGnssTrackMatcher, pose_matrix
+from coid.matchers.coid import CoidMatcher, CoidNoGnssMatcher, CoidNoGnssTrackMatcher
 from coid.matchers.geometric import class_mask
+from coid.matchers.pose_answer import pose_matrix
 from coid.matchers.pose_cues import MLP_RANK_CUES, PRIOR_CUES, RANK_CUES
 from coid.matchers.scorer import APPEARANCE, FEATURES, OPTIONAL, cosine, embed
 from coid.train.pose_rank import (

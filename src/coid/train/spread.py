@@ -1,7 +1,7 @@
 """Calibrate coid's pose spreads per axis against a truth that is not refit from the detections.
 
 An answer's spread is, per axis (translation x and z, world x and y with GNSS; yaw),
-``sqrt((s * residual)^2 + s_rank^2 * disagreement)`` (``matchers.coid.pose_estimate``).
+``sqrt((s * residual)^2 + s_rank^2 * disagreement)`` (``matchers.pose_answer.pose_estimate``).
 
 - ``spread_parts`` runs a matcher over pairs and keeps, for each pair with a defined truth and a
   spread, both unscaled parts and the |error| against a truth (``eval.pose.TRUTHS``; the
@@ -20,7 +20,7 @@ import numpy as np
 
 from coid.data.progress import progress
 from coid.eval.pose import pose_error
-from coid.matchers.coid import combined_spread, pose_estimate, rank_disagreement, ranked
+from coid.matchers.pose_answer import combined_spread, pose_estimate, rank_disagreement, ranked
 
 ALPHA = 0.32  # a +-1 std interval's miss rate
 
