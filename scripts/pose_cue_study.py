@@ -33,11 +33,10 @@ from coid.matchers.pose_cues import (
 )
 from coid.matchers.registration import kabsch_2d
 from coid.train.pose_rank import (
-    GOOD_DEG,
-    GOOD_M,
     angle_diff,
     fit_mlp_ranker,
     fit_ranker,
+    right_poses,
     yaw_deg,
 )
 
@@ -98,8 +97,7 @@ def table(data, weights: str, path: Path, k: int = 8) -> dict:
                 lambda r, t, n, q=(pair, a, b): m.probabilities(*q, r, t, n, s_app, hog, scorer),  # noqa: B023
                 float(scorer.p_min))
             xs.append(np.stack([cues[c] for c in TABLED], 1))
-            ys.append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
-                       and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
+            ys.append(right_poses(poses, r0, t0))
             gs.append(np.full(len(poses), g))
             es.append([(np.linalg.norm(t - t0), abs(angle_diff(yaw_deg(r), yaw_deg(r0))))
                        for r, t, _ in poses])

@@ -25,7 +25,7 @@ from coid.matchers.coid import CoidNoGnssMatcher
 from coid.matchers.geometric import class_mask
 from coid.matchers.pose_cues import CUES, RANK_CUES, hypothesis_cues
 from coid.matchers.registration import kabsch_2d
-from coid.train.pose_rank import GOOD_DEG, GOOD_M, angle_diff, fit_ranker, yaw_deg
+from coid.train.pose_rank import fit_ranker, right_poses
 
 FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
 KS = (8, 16, 32)
@@ -33,8 +33,7 @@ TABLED = tuple(c for c in CUES if not c.startswith("height"))
 
 
 def right_of(poses, r0, t0) -> np.ndarray:
-    return np.array([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
-                     and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses], bool)
+    return np.array(right_poses(poses, r0, t0), bool)
 
 
 def table(data, path: Path) -> dict:

@@ -35,6 +35,13 @@ def angle_diff(a: float, b: float) -> float:
     return float((a - b + 180.0) % 360.0 - 180.0)
 
 
+def right_poses(poses, r0, t0) -> list[bool]:
+    """For each hypothesis (R, t, _) of ``poses``: within ``GOOD_M`` and ``GOOD_DEG`` of the
+    true pose (R0, t0)."""
+    return [abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
+            and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses]
+
+
 def cue_table(matcher, pairs, show=True, names=RANK_CUES):
     """(cues [N, C] (``names``), right [N] bool, group [N]) over the hypotheses of every pair
     with a true pose (two true correspondences)."""
@@ -50,8 +57,7 @@ def cue_table(matcher, pairs, show=True, names=RANK_CUES):
         poses = matcher.pose_hypotheses(a, b, allowed, None, None, k, rerank=False)
         cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, names)
         xs.append(np.stack([cues[c] for c in names], 1))
-        ys.append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
-                   and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
+        ys.append(right_poses(poses, r0, t0))
         gs.append(np.full(len(poses), g))
     return np.concatenate(xs), np.concatenate(ys).astype(bool), np.concatenate(gs)
 
@@ -79,8 +85,7 @@ def track_table(matcher, pairs, show=True):
                     hypothesis_cues(pair, a, b, allowed, poses, matcher.options, rank.names))
                 r0, t0 = kabsch_2d(a[gt[:, 0]], b[gt[:, 1]])
                 xs.append(np.stack([cues[c] for c in PRIOR_CUES], 1))
-                ys.append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
-                           and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
+                ys.append(right_poses(poses, r0, t0))
                 gs.append(np.full(len(poses), g))
         matcher.prepare(pair)  # the track's own answer: the next frame's prior
     if not xs:
