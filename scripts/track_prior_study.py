@@ -25,45 +25,19 @@ import numpy as np
 from coid.data.npz import load
 from coid.eval.protocol import evaluate
 from coid.matchers.coid import CoidNoGnssTrackMatcher
-from coid.matchers.geometric import class_mask
-from coid.matchers.pose_cues import hypothesis_cues
-from coid.matchers.registration import kabsch_2d, prior_bonus
-from coid.train.pose_rank import (
-    GOOD_DEG,
-    GOOD_M,
-    _groups_with_a_right,
-    _softmax_groups,
-    angle_diff,
-    yaw_deg,
-)
+from coid.matchers.pose_cues import PRIOR_CUES
+from coid.train.pose_rank import _groups_with_a_right, _softmax_groups, track_table
 
 FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
 
 
 def prior_table(matcher, pairs) -> dict:
     """{base [N], near [N], right [N], group [N]} over the pairs (in frame order) that the track
-    meets with a prior, several hypotheses and a true pose; the track advances over every pair."""
-    out = {"base": [], "near": [], "right": [], "group": []}
-    k, sigma = int(matcher.options["hypotheses"]), matcher.options["pose_prior_sigma"]
-    for g, pair in enumerate(pairs):
-        prior = matcher.prior(pair)
-        gt = pair.ground_truth()
-        if prior is not None and len(gt) >= 2 and len(pair.a) and len(pair.b):
-            a, b = matcher.planes(pair)
-            allowed = class_mask(pair)
-            poses = matcher.pose_hypotheses(a, b, allowed, None, prior, k, rerank=False)
-            if len(poses) > 1:
-                rank = matcher.ranker_of(matcher.scorer_for(pair))
-                cues = hypothesis_cues(pair, a, b, allowed, poses, matcher.options, rank.names)
-                rs, ts = np.stack([q[0] for q in poses]), np.stack([q[1] for q in poses])
-                r0, t0 = kabsch_2d(a[gt[:, 0]], b[gt[:, 1]])
-                out["base"].append(rank.scores(cues))
-                out["near"].append(prior_bonus(a, rs, ts, prior, 1.0, sigma))
-                out["right"].append([abs(angle_diff(yaw_deg(r), yaw_deg(r0))) < GOOD_DEG
-                                     and np.linalg.norm(t - t0) < GOOD_M for r, t, _ in poses])
-                out["group"].append(np.full(len(poses), g))
-        matcher.prepare(pair)  # the track's own answer: the next frame's prior
-    return {k: np.concatenate(v) for k, v in out.items()}
+    meets with a prior, several hypotheses and a true pose; the track advances over every pair
+    (``pose_rank.track_table``: base its ranker's score, near the prior bonus's kernel)."""
+    x, right, group = track_table(matcher, pairs, show=False)
+    return {"base": x[:, PRIOR_CUES.index("rank_score")],
+            "near": x[:, PRIOR_CUES.index("prior_kernel")], "right": right, "group": group}
 
 
 def fit_weight(t: dict) -> float:

@@ -42,7 +42,7 @@ from __future__ import annotations
 import numpy as np
 
 from coid.matchers.assign import assign
-from coid.matchers.registration import lengths, residuals, score_poses
+from coid.matchers.registration import lengths, prior_displacement, residuals, score_poses
 from coid.matchers.views import in_view, lone_in_view, view_fovs
 
 VEHICLES = (2, 5, 7)  # car, bus, truck: what the other connected vehicle is detected as
@@ -70,7 +70,8 @@ MLP_RANK_CUES = RANK_CUES + GRID_CUES
 
 # the track's prior as cues (coid-nognss-track, option pose_prior "learned"): the ranker's own
 # score and how far each hypothesis lies from the previous frame's estimate, weighed by a linear
-# track ranker (``nognss_track_rank_*``, fit by ``coid fit-coid`` on the training runs' tracks)
+# track ranker (``nognss_track_rank_*``, fit by ``coid_fit.fit_track_rank`` on the training
+# runs' tracks; ``scripts/track_rank_study.py`` adds one to a file, fit-coid does not)
 PRIOR_CUES = ("rank_score", "prior_kernel", "prior_dist", "prior_dyaw", "prior_nearest",
               "prior_kernel_conf", "prior_narrow_conf", "prior_wide_conf")
 PRIOR_DIST_CAP, PRIOR_DYAW_CAP = 20.0, 30.0  # m, deg: beyond, a hypothesis is simply elsewhere
@@ -78,17 +79,13 @@ PRIOR_DIST_CAP, PRIOR_DYAW_CAP = 20.0, 30.0  # m, deg: beyond, a hypothesis is s
 
 def prior_cues(a, rs, ts, prior, sigma: float, confidence: float = 1.0) -> dict:
     """{cue: [H]} of the poses (R [H, 2, 2], t [H, 2]) against the prior (R0, t0): the largest
-    displacement of a's objects (m, capped; ``registration.prior_bonus``'s d), its kernel
+    displacement of a's objects (m, capped; ``registration.prior_displacement``), its kernel
     exp(-d^2 / 2 sigma^2), the yaw difference (deg, capped), the hypothesis nearest the prior,
     and the kernel times ``confidence`` (the previous answer's ranking probability): a prior
     from a near-tied frame should count less than one from a sure frame; the same at half and
     twice the width (``narrow``, ``wide``), so that a linear ranker can shape the kernel."""
     r0, t0 = np.asarray(prior[0], np.float64), np.asarray(prior[1], np.float64)
-    if len(a):
-        moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]
-        d = lengths(moved - (a @ r0.T + t0)[None]).max(1)
-    else:
-        d = lengths(ts - t0)
+    d = prior_displacement(a, rs, ts, prior) if len(a) else lengths(ts - t0)
     yaw = np.arctan2(rs[:, 1, 0], rs[:, 0, 0]) - np.arctan2(r0[1, 0], r0[0, 0])
     dyaw = np.degrees(np.abs((yaw + np.pi) % (2 * np.pi) - np.pi))
     kernel = np.exp(-0.5 * (d / sigma) ** 2)

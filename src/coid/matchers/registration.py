@@ -483,14 +483,18 @@ def _near_either(many, both, tol: float) -> np.ndarray:
 
 
 def prior_bonus(a, rs, ts, prior, weight: float, sigma: float) -> np.ndarray:
-    """[H] weight * exp(-d² / 2 sigma²), d the largest distance between a's objects moved by each
-    pose (R [H, 2, 2], t [H, 2]) and by the prior (R0, t0)."""
+    """[H] weight * exp(-d² / 2 sigma²), d ``prior_displacement``'s."""
     if len(a) == 0:
         return np.full(len(rs), float(weight))
+    return weight * np.exp(-0.5 * (prior_displacement(a, rs, ts, prior) / sigma) ** 2)
+
+
+def prior_displacement(a, rs, ts, prior) -> np.ndarray:
+    """[H] the largest distance between a's objects (at least one) moved by each pose
+    (R [H, 2, 2], t [H, 2]) and by the prior (R0, t0)."""
     moved = np.einsum("hij,nj->hni", rs, a) + ts[:, None, :]
     ref = a @ np.asarray(prior[0], np.float64).T + np.asarray(prior[1], np.float64)
-    d = lengths(moved - ref[None]).max(1)
-    return weight * np.exp(-0.5 * (d / sigma) ** 2)
+    return lengths(moved - ref[None]).max(1)
 
 
 def _near(many, one, tol: float) -> np.ndarray:
