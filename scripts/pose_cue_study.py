@@ -40,7 +40,9 @@ from coid.train.pose_rank import (
     yaw_deg,
 )
 
-FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
+sys.path.insert(0, str(Path(__file__).parent))
+from nognss_oof import FOLDS  # noqa: E402  (the folds of whole runs 069-083)
+
 TABLED = (*(c for c in CUES if not c.startswith("height")), *INLIER_CUES, *APPEARANCE_CUES,
           *SCORER_CUES)
 SHIPPED = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone",

@@ -27,7 +27,9 @@ from coid.matchers.pose_cues import CUES, RANK_CUES, hypothesis_cues
 from coid.matchers.registration import kabsch_2d
 from coid.train.pose_rank import fit_ranker, right_poses
 
-FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
+sys.path.insert(0, str(Path(__file__).parent))
+from nognss_oof import FOLDS  # noqa: E402  (the folds of whole runs 069-083)
+
 KS = (8, 16, 32)
 TABLED = tuple(c for c in CUES if not c.startswith("height"))
 

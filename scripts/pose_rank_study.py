@@ -28,7 +28,9 @@ from coid.matchers.coid import CoidNoGnssMatcher
 from coid.matchers.pose_cues import CUES
 from coid.train.pose_rank import cue_table, fit_ranker
 
-FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
+sys.path.insert(0, str(Path(__file__).parent))
+from nognss_oof import FOLDS  # noqa: E402  (the folds of whole runs 069-083)
+
 TABLED = tuple(c for c in CUES if not c.startswith("height"))
 BASE = ("first", "vis_first", "support", "n_inliers", "lone_in_view", "occluded_lone")
 SETS = {  # label: cues

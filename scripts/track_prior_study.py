@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -28,7 +29,8 @@ from coid.matchers.coid import CoidNoGnssTrackMatcher
 from coid.matchers.pose_cues import PRIOR_CUES
 from coid.train.pose_rank import _groups_with_a_right, _softmax_groups, track_table
 
-FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
+sys.path.insert(0, str(Path(__file__).parent))
+from nognss_oof import FOLDS  # noqa: E402  (the folds of whole runs 069-083)
 
 
 def prior_table(matcher, pairs) -> dict:

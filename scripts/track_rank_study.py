@@ -23,13 +23,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from coid.data.npz import load
 from coid.train import coid_fit
 
-FOLDS = {"A": "071,075,076,080,083", "B": "077,078,081,082", "C": "069,070,072,073,079"}
+sys.path.insert(0, str(Path(__file__).parent))
+from nognss_oof import FOLDS  # noqa: E402  (the folds of whole runs 069-083)
 
 
 def add_track_rank(data, src: str, out: str, rank=(), names=coid_fit.PRIOR_CUES, options=None,
